@@ -1,0 +1,121 @@
+//! The FTSMC height law (30)–(31) and attitude laws (32)–(33), with the chattering-suppressed
+//! reaching part (41), and the comparison controller [29] on the same surfaces (MATH.md §8).
+//!
+//! For every channel the closed loop of the controller's model (29) becomes ṡ = ρ(s) + h(t):
+//! the topology enters only through m_A, J (about the model's reference point) and allocation.
+
+use super::gains::GainSet;
+use super::laws::LawKind;
+use mrfa_shared::{profile::RefPoint, scenario::ControllerKind};
+use nalgebra::{Matrix3, Vector3, Vector4};
+use std::f64::consts::PI;
+
+/// The controller's estimate of the flight state at its model's reference point.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlState {
+    /// Height of the reference point [m], z up.
+    pub z_m: f64,
+    /// Its vertical speed [m/s].
+    pub vz_m_s: f64,
+    /// ZYX Euler angles [φ, θ, ψ] [rad].
+    pub euler_rad: Vector3<f64>,
+    /// Euler-angle rates [rad/s].
+    pub euler_rate_rad_s: Vector3<f64>,
+    /// Body rates [p, q, r] [rad/s].
+    pub body_rate_rad_s: Vector3<f64>,
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlOutput {
+    /// Virtual input [T_z (total thrust), τ_x, τ_y, τ_z] [N, N m].
+    pub tau: Vector4<f64>,
+    /// Tracking errors [z, φ, θ, ψ].
+    pub error: [f64; 4],
+    /// Sliding variables [s1..s4].
+    pub s: [f64; 4],
+}
+
+/// Smallest cos φ cos θ the height law divides by (tilt ≈ 78°): beyond it the array is lost
+/// anyway, and the guard keeps the thrust command finite (MATH.md §8.3: |φ|, |θ| < π/2).
+const MIN_TILT_COSINE: f64 = 0.2;
+
+/// Wraps an angle difference to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w <= -PI { w + 2.0 * PI } else { w }
+}
+
+/// The height-and-attitude controller.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    /// Gains.
+    pub gains: GainSet,
+    /// FTSMC or [29].
+    pub kind: ControllerKind,
+}
+
+impl Controller {
+    /// A controller.
+    pub fn new(gains: GainSet, kind: ControllerKind) -> Self {
+        Self { gains, kind }
+    }
+
+    fn rate(&self, channel: usize, s: f64) -> f64 {
+        let g = &self.gains.channels[channel];
+        match self.kind {
+            ControllerKind::Ftsmc => g.ftsmc_rate(self.gains.law, s),
+            ControllerKind::Ref29 => g.ref29.rate(s),
+        }
+    }
+
+    /// Law in use (for reports).
+    pub fn law(&self) -> LawKind {
+        self.gains.law
+    }
+
+    /// One step: virtual input from the state and the references [z, φ, θ, ψ].
+    pub fn step(
+        &self,
+        mass_kg: f64,
+        gravity_m_s2: f64,
+        inertia: &Matrix3<f64>,
+        x: &ControlState,
+        refs: &[RefPoint; 4],
+    ) -> ControlOutput {
+        let mut out = ControlOutput::default();
+        // Height (30)–(31)/(41).
+        let sz = &self.gains.channels[0].surface;
+        let e1 = x.z_m - refs[0].value;
+        let e1_dot = x.vz_m_s - refs[0].d1;
+        let s1 = sz.s(e1, e1_dot);
+        let tilt = (x.euler_rad[0].cos() * x.euler_rad[1].cos()).max(MIN_TILT_COSINE);
+        out.tau[0] =
+            mass_kg / tilt * (gravity_m_s2 + refs[0].d2 - sz.g(e1) * e1_dot + self.rate(0, s1));
+        out.error[0] = e1;
+        out.s[0] = s1;
+        // Attitude (32)–(33).
+        let mut v = Vector3::zeros();
+        for j in 0..3 {
+            let ch = j + 1;
+            let surf = &self.gains.channels[ch].surface;
+            let r = &refs[ch];
+            let e = if ch == 3 {
+                wrap_angle(x.euler_rad[j] - r.value)
+            } else {
+                x.euler_rad[j] - r.value
+            };
+            let e_dot = x.euler_rate_rad_s[j] - r.d1;
+            let s = surf.s(e, e_dot);
+            v[j] = r.d2 - surf.g(e) * e_dot + self.rate(ch, s);
+            out.error[ch] = e;
+            out.s[ch] = s;
+        }
+        let w = x.body_rate_rad_s;
+        let moments = inertia * v + w.cross(&(inertia * w));
+        out.tau[1] = moments[0];
+        out.tau[2] = moments[1];
+        out.tau[3] = moments[2];
+        out
+    }
+}
