@@ -1,1 +1,468 @@
-fn main() {}
+//! `mrfa`: check arrays, allocate, simulate, reproduce the paper, plot.
+//! With no arguments it runs the embedded default: the paper reproduction on MRFA-1.
+
+use anyhow::{Context, Result, bail};
+use array_coordinator::control::laws::{QKind, RKind, ReachingGains};
+use clap::{Parser, Subcommand};
+use mrfa::{analysis, files, plots, sim};
+use mrfa_shared::{
+    ModuleId,
+    model::ModelKind,
+    scenario::{ControllerKind, Environment, PlantKind},
+};
+use serde::Serialize;
+use std::{io::IsTerminal, path::PathBuf};
+
+#[derive(Parser)]
+#[command(
+    name = "mrfa",
+    version,
+    about = "Modular reconfigurable flight arrays: model, allocation, fixed-time SMC, simulation",
+    long_about = "\
+Modular reconfigurable flight arrays (MRFA): hexagonal one-rotor modules docked into a planar array.
+
+ARRAY and SCENARIO are a path or the name of a shipped file: arrays mrfa-1, mrfa-2, mrfa-3, hex-19;
+scenarios paper-a1, paper-a2, paper-a3, flyable. Every command takes --json for one JSON document on stdout.
+
+Start with:
+  mrfa check mrfa-1                     the model of an array
+  mrfa sim --array mrfa-1 --scenario flyable --out runs/fly
+  mrfa report --out runs/paper          the paper's figures"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate an array file and print its model: mass, inertia, B_e1, B_e2, hover inputs, rank, ACAI.
+    Check {
+        /// Array file or shipped name.
+        array: String,
+        /// Origin module to write the model about (default: the file's origin or the most central module).
+        #[arg(long)]
+        origin: Option<ModuleId>,
+        /// Model reference point: origin (the paper) or com (geometric centre of mass).
+        #[arg(long, value_enum, default_value = "origin")]
+        model: ModelArg,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Allocate a virtual input [Tz, τx, τy, τz] (total thrust N, moments N m) to the motors.
+    Alloc {
+        /// Array file or shipped name.
+        array: String,
+        /// Virtual input TZ,TX,TY,TZ (e.g. 13.8321,0,0,0 hovers MRFA-1).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            num_args = 4,
+            allow_negative_numbers = true,
+            required = true
+        )]
+        wrench: Vec<f64>,
+        /// Origin module.
+        #[arg(long)]
+        origin: Option<ModuleId>,
+        /// Dead motors: ID,ID,..
+        #[arg(long, value_delimiter = ',')]
+        failed: Vec<ModuleId>,
+        /// Stuck motors: ID=U,..
+        #[arg(long, value_delimiter = ',')]
+        stuck: Vec<String>,
+        /// Bounded allocation u ∈ [0,1] (default: the paper's unbounded pseudo-inverse (12)).
+        #[arg(long)]
+        bounded: bool,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reach times of the reaching law (21) from the six initial states of Fig. 5, and the bound (22).
+    ReachingLaw {
+        #[arg(long, default_value_t = 2.0)]
+        k1: f64,
+        #[arg(long, default_value_t = 6.0)]
+        k2: f64,
+        #[arg(long, default_value_t = 2.0)]
+        k3: f64,
+        #[arg(long, default_value_t = 1.2)]
+        p: f64,
+        #[arg(long, default_value_t = 0.2)]
+        lambda: f64,
+        #[arg(long, default_value_t = 0.1)]
+        mu: f64,
+        /// Disturbance bound d̄ (the simulation uses d = sin(10t)).
+        #[arg(long, default_value_t = 1.0)]
+        dbar: f64,
+        /// Practical-lemma factor Δ of the bound (0.99 gives the paper's 1.489 s).
+        #[arg(long, default_value_t = 0.99)]
+        delta: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate a scenario in one process (no transport) and write trajectory.csv and plots.
+    Sim {
+        /// Array file or shipped name (default: the scenario's).
+        #[arg(long)]
+        array: Option<String>,
+        /// Scenario file or shipped name.
+        #[arg(long, default_value = "flyable")]
+        scenario: String,
+        /// Control law (default: the scenario's).
+        #[arg(long, value_enum)]
+        controller: Option<ControllerArg>,
+        /// Seed (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Plant (default: the scenario's).
+        #[arg(long, value_enum)]
+        plant: Option<PlantArg>,
+        /// Coordinator model reference point (default: the scenario's).
+        #[arg(long, value_enum)]
+        model: Option<ModelArg>,
+        /// Output folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print JSON (and no progress bar).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Open-loop run of the rigid plant with motor commands from a CSV (t,u_1..u_n, ascending id).
+    Plant {
+        /// Array file or shipped name.
+        array: String,
+        /// Command CSV.
+        #[arg(long)]
+        commands: PathBuf,
+        /// Duration [s].
+        #[arg(long)]
+        duration: f64,
+        /// Initial CoM height [m].
+        #[arg(long, default_value_t = 10.0)]
+        height: f64,
+        /// Motor time constant [s] (0 = ideal).
+        #[arg(long, default_value_t = 0.02)]
+        motor_tau: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reproduce the paper: Figs. 5–12 as PNG and the accumulated-error table.
+    Report {
+        /// Output folder.
+        #[arg(long, default_value = "runs/paper")]
+        out: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModelArg {
+    Origin,
+    Com,
+}
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ControllerArg {
+    Ftsmc,
+    Ref29,
+}
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PlantArg {
+    Paper,
+    Rigid,
+}
+
+impl From<ModelArg> for ModelKind {
+    fn from(m: ModelArg) -> Self {
+        match m {
+            ModelArg::Origin => ModelKind::Origin,
+            ModelArg::Com => ModelKind::Com,
+        }
+    }
+}
+impl From<ControllerArg> for ControllerKind {
+    fn from(c: ControllerArg) -> Self {
+        match c {
+            ControllerArg::Ftsmc => ControllerKind::Ftsmc,
+            ControllerArg::Ref29 => ControllerKind::Ref29,
+        }
+    }
+}
+impl From<PlantArg> for PlantKind {
+    fn from(p: PlantArg) -> Self {
+        match p {
+            PlantArg::Paper => PlantKind::Paper,
+            PlantArg::Rigid => PlantKind::Rigid,
+        }
+    }
+}
+
+fn emit<T: Serialize>(json: bool, value: &T, human: impl FnOnce(&T) -> String) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(value)?);
+    } else {
+        print!("{}", human(value));
+    }
+    Ok(())
+}
+
+fn fmt_row(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| format!("{x:>9.4}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        None => mrfa::report::default_run(),
+        Some(Command::Check {
+            array,
+            origin,
+            model,
+            json,
+        }) => {
+            let a = files::load_array(&array)?;
+            let r = analysis::check(&a, origin, model.into())?;
+            emit(json, &r, |r| {
+                let mut s = format!(
+                    "array {} ({} modules), origin #{}, model {:?}\n",
+                    r.array,
+                    r.modules.len(),
+                    r.origin,
+                    r.model
+                );
+                s += &format!(
+                    "mass {:.3} kg, rank(B_e1) = {}, cond = {:.2}, ACAI = {}\n",
+                    r.mass_kg,
+                    r.rank,
+                    r.cond,
+                    r.acai.map_or("n/a".into(), |a| format!("{a:.4}"))
+                );
+                s += "inertia about the reference point [kg m²]:\n";
+                for row in &r.inertia_about_origin {
+                    s += &format!("  {}\n", fmt_row(row));
+                }
+                s += &format!(
+                    "modules:  {}\n",
+                    r.modules
+                        .iter()
+                        .map(|m| format!("#{} {} {}", m.id, m.cell, m.hand))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+                s += "B_e1:\n";
+                for row in &r.b_e1 {
+                    s += &format!("  {}\n", fmt_row(row));
+                }
+                s += &format!("hover u:  {}\n", fmt_row(&r.hover_u));
+                s
+            })
+        }
+        Some(Command::Alloc {
+            array,
+            wrench,
+            origin,
+            failed,
+            stuck,
+            bounded,
+            json,
+        }) => {
+            let a = files::load_array(&array)?;
+            let stuck = stuck
+                .iter()
+                .map(|s| {
+                    let (id, u) = s
+                        .split_once('=')
+                        .with_context(|| format!("--stuck {s:?}: expected ID=U"))?;
+                    Ok((
+                        id.trim()
+                            .parse::<ModuleId>()
+                            .with_context(|| format!("--stuck {s:?}: bad module id"))?,
+                        u.trim()
+                            .parse::<f64>()
+                            .with_context(|| format!("--stuck {s:?}: bad value"))?,
+                    ))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let r = analysis::alloc(
+                &a,
+                [wrench[0], wrench[1], wrench[2], wrench[3]],
+                origin,
+                &failed,
+                &stuck,
+                bounded,
+            )?;
+            emit(json, &r, |r| {
+                format!(
+                    "ids:        {}\nu:          {}\nunattained: {}\nmethod {:?}, (12) saturated: {}, ACAI {}\n",
+                    r.ids
+                        .iter()
+                        .map(|i| format!("{i:>9}"))
+                        .collect::<Vec<_>>()
+                        .join(" "),
+                    fmt_row(&r.u),
+                    fmt_row(&r.unattained),
+                    r.method,
+                    r.saturated,
+                    r.acai.map_or("n/a".into(), |a| format!("{a:.4}"))
+                )
+            })
+        }
+        Some(Command::ReachingLaw {
+            k1,
+            k2,
+            k3,
+            p,
+            lambda,
+            mu,
+            dbar,
+            delta,
+            json,
+        }) => {
+            for (name, v) in [
+                ("k1", k1),
+                ("k2", k2),
+                ("k3", k3),
+                ("p", p),
+                ("lambda", lambda),
+                ("mu", mu),
+                ("dbar", dbar),
+            ] {
+                if !v.is_finite() || v < 0.0 {
+                    bail!("--{name} {v} must be finite and >= 0");
+                }
+            }
+            if p <= 1.0 || !(0.0..1.0).contains(&lambda) || !(mu > 0.0 && mu <= 1.0) || k1 <= 0.0 {
+                bail!(
+                    "need --p > 1, --lambda in (0,1), --mu in (0,1], --k1 > 0 (got p {p}, lambda {lambda}, mu {mu}, k1 {k1})"
+                );
+            }
+            let g = ReachingGains {
+                k1,
+                k2,
+                k3,
+                p,
+                lambda,
+                mu,
+                q_kind: QKind::Switching,
+                r_kind: RKind::Exponential,
+            };
+            let r = analysis::reaching_law(&g, dbar, delta)?;
+            emit(json, &r, |r| {
+                let mut s = format!(
+                    "T_max (22) = {:.5} s (dbar {}, delta {})\n",
+                    r.tmax_s, r.dbar, r.delta
+                );
+                for run in &r.runs {
+                    s += &format!(
+                        "  x0 = {:>5}: reaches 0 at {}\n",
+                        run.x0,
+                        run.t_reach_s
+                            .map_or("never".into(), |t| format!("{t:.4} s"))
+                    );
+                }
+                s
+            })
+        }
+        Some(Command::Sim {
+            array,
+            scenario,
+            controller,
+            seed,
+            plant,
+            model,
+            out,
+            json,
+        }) => {
+            let sc = files::load_scenario(&scenario)?;
+            let a = files::load_array(array.as_deref().unwrap_or(&sc.array))?;
+            let gains = files::load_gains(&sc.control.gains)?;
+            let mut setup = sim::SimSetup::new(a, sc, gains);
+            if let Some(c) = controller {
+                setup.controller = c.into();
+            }
+            if let Some(s) = seed {
+                setup.seed = s;
+            }
+            if let Some(p) = plant {
+                setup.plant = p.into();
+            }
+            if let Some(m) = model {
+                setup.model = m.into();
+            }
+            let run =
+                mrfa::report::run_with_progress(&setup, !json && std::io::stderr().is_terminal())?;
+            if let Some(dir) = &out {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("failed to create {}", dir.display()))?;
+                sim::write_csv(&run, &dir.join("trajectory.csv"))?;
+                plots::sim_plots(&run, dir, setup.array.params.gravity_m_s2)?;
+                std::fs::write(
+                    dir.join("summary.json"),
+                    serde_json::to_string_pretty(&run.summary)?,
+                )?;
+            }
+            emit(json, &run.summary, |s| {
+                mrfa::report::describe(s, out.as_deref())
+            })
+        }
+        Some(Command::Plant {
+            array,
+            commands,
+            duration,
+            height,
+            motor_tau,
+            json,
+        }) => {
+            let a = files::load_array(&array)?;
+            let file = commands.display().to_string();
+            let text = std::fs::read_to_string(&commands)
+                .with_context(|| format!("failed to read {file}"))?;
+            let rows = analysis::parse_commands(&text, &file, a.modules.len())?;
+            if !(motor_tau.is_finite() && motor_tau >= 0.0) {
+                bail!("--motor-tau {motor_tau} must be finite and >= 0");
+            }
+            let env = Environment {
+                motor_tau_s: motor_tau,
+                ..Environment::default()
+            };
+            let r = analysis::plant(&a, &rows, duration, height, env)?;
+            emit(json, &r, |r| {
+                let last = r.samples.last().expect("at least one sample");
+                format!(
+                    "CoM in the array frame: ({:.4}, {:.4}) m\nafter {:.3} s: CoM at ({:.4}, {:.4}, {:.4}) m, q = [{:.5}, {:.5}, {:.5}, {:.5}], rates ({:.4}, {:.4}, {:.4}) rad/s\n",
+                    r.com_in_array_m[0],
+                    r.com_in_array_m[1],
+                    last.t,
+                    last.com_pos_m[0],
+                    last.com_pos_m[1],
+                    last.com_pos_m[2],
+                    last.quat_wxyz[0],
+                    last.quat_wxyz[1],
+                    last.quat_wxyz[2],
+                    last.quat_wxyz[3],
+                    last.rate_rad_s[0],
+                    last.rate_rad_s[1],
+                    last.rate_rad_s[2]
+                )
+            })
+        }
+        Some(Command::Report { out, json }) => {
+            let r = mrfa::report::paper_report(&out, !json && std::io::stderr().is_terminal())?;
+            emit(json, &r, mrfa::report::describe_report)
+        }
+    }
+}

@@ -1,0 +1,393 @@
+//! The in-process simulator: plant, sensors and coordinator in one loop, no transport.
+//! It is the reproduction of the paper and the reference a lockstep distributed run must match.
+
+use anyhow::{Context, Result};
+use array_coordinator::{
+    alloc::MotorHealth,
+    control::{ftsmc::Controller, ftsmc::wrap_angle, gains::GainSet},
+    coordinator::{Coordinator, Measurement},
+};
+use mrfa_shared::{
+    array::ArrayConfig,
+    model::ModelKind,
+    scenario::{ControllerKind, PlantKind, Scenario},
+};
+use nalgebra::Vector3;
+use plant_sim::{World, paper::PaperPlant, rigid::RigidPlant};
+use serde::Serialize;
+
+/// Everything a run needs.
+#[derive(Debug, Clone)]
+pub struct SimSetup {
+    /// Array.
+    pub array: ArrayConfig,
+    /// Scenario.
+    pub scenario: Scenario,
+    /// Gains.
+    pub gains: GainSet,
+    /// Control law (overrides the scenario's).
+    pub controller: ControllerKind,
+    /// Plant (overrides the scenario's).
+    pub plant: PlantKind,
+    /// Model reference point (overrides the scenario's).
+    pub model: ModelKind,
+    /// Seed (overrides the scenario's).
+    pub seed: u64,
+}
+
+/// One logged control tick (state at the end of the tick).
+#[derive(Debug, Clone, Serialize)]
+pub struct Sample {
+    /// Time [s].
+    pub t_s: f64,
+    /// References [z, φ, θ, ψ].
+    pub reference: [f64; 4],
+    /// True [z of the reference point, φ, θ, ψ].
+    pub actual: [f64; 4],
+    /// Virtual input [T_z, τ_x, τ_y, τ_z] (total thrust) commanded this tick.
+    pub tau: [f64; 4],
+    /// Motor commands, ascending id.
+    pub u: Vec<f64>,
+    /// Σ K_f u_i [N].
+    pub thrust_sum_n: f64,
+    /// Motors armed.
+    pub armed: bool,
+    /// (12) left the box this tick.
+    pub saturated: bool,
+    /// Some of the wrench was not attained.
+    pub unattained: bool,
+    /// Resting on the ground.
+    pub grounded: bool,
+}
+
+/// Per-channel numbers.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Channels {
+    /// Height [m].
+    pub z: f64,
+    /// Roll [rad].
+    pub phi: f64,
+    /// Pitch [rad].
+    pub theta: f64,
+    /// Yaw [rad].
+    pub psi: f64,
+}
+
+impl Channels {
+    fn from(a: [f64; 4]) -> Self {
+        Self {
+            z: a[0],
+            phi: a[1],
+            theta: a[2],
+            psi: a[3],
+        }
+    }
+}
+
+/// Final state.
+#[derive(Debug, Clone, Serialize)]
+pub struct FinalState {
+    /// Time [s].
+    pub t_s: f64,
+    /// [z, φ, θ, ψ] (z of the reference point).
+    pub z_m: f64,
+    /// Roll [rad].
+    pub phi_rad: f64,
+    /// Pitch [rad].
+    pub theta_rad: f64,
+    /// Yaw [rad].
+    pub psi_rad: f64,
+    /// CoM position, earth frame [m].
+    pub com_pos_m: [f64; 3],
+    /// CoM velocity [m/s].
+    pub com_vel_m_s: [f64; 3],
+    /// On the ground.
+    pub grounded: bool,
+}
+
+/// Summary of a run (the `--json` output of `mrfa sim`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Array name.
+    pub array: String,
+    /// Scenario name.
+    pub scenario: String,
+    /// Control law.
+    pub controller: ControllerKind,
+    /// Plant.
+    pub plant: PlantKind,
+    /// Model reference point.
+    pub model: ModelKind,
+    /// Seed.
+    pub seed: u64,
+    /// Control period [s] (the accumulated error is a sum over these samples).
+    pub dt_s: f64,
+    /// Control ticks.
+    pub ticks: u64,
+    /// Σ |x_d(t_k) − x(t_k)| over all ticks (MATH.md §11).
+    pub accumulated_error: Channels,
+    /// max |x_d − x| in flight: airborne with the motors armed (the free drop after the
+    /// touchdown disarm is not tracking).
+    pub max_abs_error: Channels,
+    /// State at the end.
+    pub final_state: FinalState,
+    /// Smallest motor command.
+    pub u_min: f64,
+    /// Largest motor command.
+    pub u_max: f64,
+    /// Armed ticks where (12) left [0, 1]ⁿ.
+    pub saturated_fraction: f64,
+    /// Armed ticks where the wrench was not attained.
+    pub unattained_fraction: f64,
+    /// True when the plant logged a crash.
+    pub crashed: bool,
+    /// Why.
+    pub crash_reason: Option<String>,
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct SimRun {
+    /// Summary.
+    pub summary: Summary,
+    /// Every tick.
+    pub samples: Vec<Sample>,
+    /// Module ids, ascending (column order of `u`).
+    pub ids: Vec<u16>,
+    /// Total mass [kg].
+    pub mass_kg: f64,
+}
+
+impl SimSetup {
+    /// A setup with the scenario's own choices.
+    pub fn new(array: ArrayConfig, scenario: Scenario, gains: GainSet) -> Self {
+        Self {
+            controller: scenario.control.controller,
+            plant: scenario.plant,
+            model: scenario.control.model,
+            seed: scenario.seed,
+            array,
+            scenario,
+            gains,
+        }
+    }
+}
+
+/// Runs the scenario; `progress` is called with the tick count every 100 ticks.
+pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
+    let sc = &setup.scenario;
+    let array = &setup.array;
+    let model = array.model(setup.model);
+    let n = model.len();
+    let initial_euler = Vector3::new(
+        sc.initial.roll_deg.to_radians(),
+        sc.initial.pitch_deg.to_radians(),
+        sc.initial.yaw_deg.to_radians(),
+    );
+    let mut world: Box<dyn World> = match setup.plant {
+        PlantKind::Paper => {
+            let paper_model = array.model(ModelKind::Origin);
+            Box::new(PaperPlant::new(
+                paper_model,
+                sc.disturbance.clone(),
+                setup.seed,
+                sc.initial.z_m,
+                initial_euler,
+            ))
+        }
+        PlantKind::Rigid => {
+            let mut p = RigidPlant::new(
+                &array.modules,
+                &array.params,
+                sc.environment.clone(),
+                setup.seed,
+                sc.initial.z_m,
+                sc.initial.on_ground,
+            );
+            p.set_euler(initial_euler);
+            Box::new(p)
+        }
+    };
+    let controller = Controller::new(setup.gains.clone(), setup.controller);
+    let mut options = sc.control.clone();
+    options.model = setup.model;
+    let own = array.origin;
+    let own_index = model.index_of(own).context("origin not in model")?;
+    let reference_point = model.reference_in_lattice_m;
+    let mut coordinator = Coordinator::new(
+        model.clone(),
+        vec![MotorHealth::Healthy; n],
+        controller,
+        sc.profile.clone(),
+        options,
+        own,
+    )
+    .context("failed to prepare the coordinator")?;
+    let dt = sc.control_dt_s();
+    let physics_dt = if setup.plant == PlantKind::Paper {
+        sc.environment.physics_dt_s.min(dt)
+    } else {
+        sc.environment.physics_dt_s
+    };
+    let substeps = (dt / physics_dt).round().max(1.0) as usize;
+    let ticks = sc.ticks();
+    let mut samples = Vec::with_capacity(ticks as usize);
+    let (mut acc, mut max_err) = ([0.0; 4], [0.0f64; 4]);
+    let (mut u_min, mut u_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut armed_ticks, mut saturated, mut unattained) = (0u64, 0u64, 0u64);
+    for k in 0..ticks {
+        let t = k as f64 * dt;
+        let sensors = world.sense();
+        let s = &sensors[own_index];
+        let meas = Measurement {
+            z_m: s.z_m,
+            vz_m_s: s.vz_m_s,
+            euler_rad: Vector3::from(s.euler_rad),
+            body_rate_rad_s: Vector3::from(s.body_rate_rad_s),
+        };
+        let out = coordinator.tick(t, &meas);
+        let u: Vec<f64> = out.u.iter().copied().collect();
+        world.set_commands(t, &u);
+        for _ in 0..substeps {
+            world.step(physics_dt / 1.0);
+        }
+        let truth = world.truth();
+        let t_next = (k + 1) as f64 * dt;
+        let refs = sc.profile.at(t_next);
+        let euler = truth.euler_rad();
+        let actual = [
+            truth.point_m(&reference_point).z,
+            euler[0],
+            euler[1],
+            euler[2],
+        ];
+        let reference = [refs[0].value, refs[1].value, refs[2].value, refs[3].value];
+        for c in 0..4 {
+            let e = if c == 3 {
+                wrap_angle(actual[c] - reference[c])
+            } else {
+                actual[c] - reference[c]
+            };
+            acc[c] += e.abs();
+            if !truth.grounded && out.armed {
+                max_err[c] = max_err[c].max(e.abs());
+            }
+        }
+        let (sat, unatt) = match &out.allocation {
+            Some(a) => (
+                a.saturated,
+                a.unattained.norm() > 1e-6 * (1.0 + out.control.tau.norm()),
+            ),
+            None => (false, false),
+        };
+        if out.armed {
+            armed_ticks += 1;
+            saturated += sat as u64;
+            unattained += unatt as u64;
+            for &x in &u {
+                u_min = u_min.min(x);
+                u_max = u_max.max(x);
+            }
+        }
+        samples.push(Sample {
+            t_s: t_next,
+            reference,
+            actual,
+            tau: [
+                out.control.tau[0],
+                out.control.tau[1],
+                out.control.tau[2],
+                out.control.tau[3],
+            ],
+            thrust_sum_n: u.iter().sum::<f64>() * array.params.kf_n,
+            u,
+            armed: out.armed,
+            saturated: sat,
+            unattained: unatt,
+            grounded: truth.grounded,
+        });
+        if k % 100 == 0 {
+            progress(k);
+        }
+    }
+    let truth = world.truth();
+    let euler = truth.euler_rad();
+    let frac = |x: u64| {
+        if armed_ticks == 0 {
+            0.0
+        } else {
+            x as f64 / armed_ticks as f64
+        }
+    };
+    let summary = Summary {
+        array: array.name.clone(),
+        scenario: sc.name.clone(),
+        controller: setup.controller,
+        plant: setup.plant,
+        model: setup.model,
+        seed: setup.seed,
+        dt_s: dt,
+        ticks,
+        accumulated_error: Channels::from(acc),
+        max_abs_error: Channels::from(max_err),
+        final_state: FinalState {
+            t_s: truth.t_s,
+            z_m: truth.point_m(&reference_point).z,
+            phi_rad: euler[0],
+            theta_rad: euler[1],
+            psi_rad: euler[2],
+            com_pos_m: truth.com_pos_m.into(),
+            com_vel_m_s: truth.com_vel_m_s.into(),
+            grounded: truth.grounded,
+        },
+        u_min: if u_min.is_finite() { u_min } else { 0.0 },
+        u_max: if u_max.is_finite() { u_max } else { 0.0 },
+        saturated_fraction: frac(saturated),
+        unattained_fraction: frac(unattained),
+        crashed: truth.crash.is_some(),
+        crash_reason: truth.crash.map(|(t, why)| format!("t = {t:.3} s: {why}")),
+    };
+    Ok(SimRun {
+        summary,
+        samples,
+        ids: model.ids.clone(),
+        mass_kg: model.mass_kg,
+    })
+}
+
+/// Writes `trajectory.csv`.
+pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
+    use std::io::Write;
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(path)
+            .with_context(|| format!("failed to create {}", path.display()))?,
+    );
+    write!(
+        f,
+        "t_s,z_d_m,z_m,phi_d_rad,phi_rad,theta_d_rad,theta_rad,psi_d_rad,psi_rad,tz_n,tau_x_nm,tau_y_nm,tau_z_nm,thrust_sum_n"
+    )?;
+    for id in &run.ids {
+        write!(f, ",u_{id}")?;
+    }
+    writeln!(f, ",armed,saturated,grounded")?;
+    for s in &run.samples {
+        write!(f, "{:.4}", s.t_s)?;
+        for c in 0..4 {
+            write!(f, ",{:.9},{:.9}", s.reference[c], s.actual[c])?;
+        }
+        for v in s.tau {
+            write!(f, ",{v:.9}")?;
+        }
+        write!(f, ",{:.9}", s.thrust_sum_n)?;
+        for v in &s.u {
+            write!(f, ",{v:.9}")?;
+        }
+        writeln!(
+            f,
+            ",{},{},{}",
+            s.armed as u8, s.saturated as u8, s.grounded as u8
+        )?;
+    }
+    f.flush()?;
+    Ok(())
+}

@@ -1,0 +1,488 @@
+//! The true rigid body of the docked modules (MATH.md §14).
+//!
+//! State: CoM position and velocity (earth frame, z up), attitude q = world_from_body, body
+//! rates, and every motor's actual output w. Fixed-step RK4 with the motor commands held over
+//! the step; the quaternion is renormalised after each step.
+
+use crate::{ModuleSensors, Truth, World};
+use mrfa_shared::{
+    Cell, ModuleId, ModuleSpec,
+    model::inertia_about,
+    params::ModuleParams,
+    rng::{HeldNoise, Rng},
+    scenario::Environment,
+};
+use nalgebra::{DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
+
+/// A fault injected into one motor.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum MotorFault {
+    /// No fault.
+    #[default]
+    None,
+    /// Output forced to 0.
+    Off,
+    /// Output frozen at the value it had when the fault struck.
+    Stuck,
+    /// Thrust and torque scaled by η.
+    Degraded(f64),
+}
+
+/// Impact speed above which a touchdown is a crash (MATH.md §14).
+pub const CRASH_IMPACT_M_S: f64 = 2.0;
+/// Tilt beyond which the array counts as crashed (MATH.md §14).
+pub const CRASH_TILT_RAD: f64 = 60.0 * std::f64::consts::PI / 180.0;
+
+#[derive(Debug, Clone)]
+struct Motor {
+    spec: ModuleSpec,
+    centre_lattice_m: Vector3<f64>,
+    command: f64,
+    command_t_s: Option<f64>,
+    output: f64,
+    fault: MotorFault,
+}
+
+/// Why an attach or detach is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DockError {
+    /// Id already docked.
+    #[error("module id {0} is already part of the array")]
+    DuplicateId(ModuleId),
+    /// Cell taken.
+    #[error("cell {0} is already taken")]
+    CellTaken(Cell),
+    /// Cell not adjacent to the array.
+    #[error("cell {0} is not edge-adjacent to the array")]
+    NotAdjacent(Cell),
+    /// Unknown module.
+    #[error("module {0} is not part of the array")]
+    UnknownModule(ModuleId),
+    /// Detaching would split the array or leave nothing.
+    #[error("detaching module {0} would split the array")]
+    WouldSplit(ModuleId),
+}
+
+/// The rigid plant.
+#[derive(Debug, Clone)]
+pub struct RigidPlant {
+    params: ModuleParams,
+    env: Environment,
+    motors: Vec<Motor>,
+    mass_kg: f64,
+    com_lattice_m: Vector3<f64>,
+    inertia: Matrix3<f64>,
+    inertia_inv: Matrix3<f64>,
+    pos_m: Vector3<f64>,
+    vel_m_s: Vector3<f64>,
+    att: UnitQuaternion<f64>,
+    rate_rad_s: Vector3<f64>,
+    grounded: bool,
+    crash: Option<(f64, String)>,
+    t_s: f64,
+    gusts: [HeldNoise; 6],
+    sensor_rng: Rng,
+}
+
+#[derive(Clone, Copy)]
+struct Deriv {
+    dp: Vector3<f64>,
+    dv: Vector3<f64>,
+    dq: Quaternion<f64>,
+    dw: Vector3<f64>,
+}
+
+impl RigidPlant {
+    /// A plant of `modules` with its CoM at height `height_m`, level, at rest, motors off.
+    /// `on_ground` puts it resting on the ground instead (height 0).
+    pub fn new(
+        modules: &[ModuleSpec],
+        params: &ModuleParams,
+        env: Environment,
+        seed: u64,
+        height_m: f64,
+        on_ground: bool,
+    ) -> Self {
+        let mut sorted = modules.to_vec();
+        sorted.sort_by_key(|m| m.id);
+        let motors = sorted
+            .iter()
+            .map(|&spec| Motor {
+                spec,
+                centre_lattice_m: spec.cell.centre_m(params.side_m),
+                command: 0.0,
+                command_t_s: None,
+                output: 0.0,
+                fault: MotorFault::None,
+            })
+            .collect();
+        let gust_sigma = |i: usize| {
+            if i < 3 {
+                env.gust_force_sigma_n
+            } else {
+                env.gust_torque_sigma_nm
+            }
+        };
+        let gusts = std::array::from_fn(|i| {
+            HeldNoise::new(seed, 200 + i as u64, gust_sigma(i), env.gust_period_s)
+        });
+        let mut plant = Self {
+            params: *params,
+            env,
+            motors,
+            mass_kg: 0.0,
+            com_lattice_m: Vector3::zeros(),
+            inertia: Matrix3::identity(),
+            inertia_inv: Matrix3::identity(),
+            pos_m: Vector3::new(0.0, 0.0, if on_ground { 0.0 } else { height_m }),
+            vel_m_s: Vector3::zeros(),
+            att: UnitQuaternion::identity(),
+            rate_rad_s: Vector3::zeros(),
+            grounded: on_ground,
+            crash: None,
+            t_s: 0.0,
+            gusts,
+            sensor_rng: Rng::new(seed, 300),
+        };
+        plant.rebuild_mass_properties();
+        plant
+    }
+
+    /// Sets the attitude from ZYX Euler angles (keeps the CoM where it is).
+    pub fn set_euler(&mut self, euler_rad: Vector3<f64>) {
+        self.att = UnitQuaternion::from_euler_angles(euler_rad[0], euler_rad[1], euler_rad[2]);
+    }
+
+    /// Mission time [s].
+    pub fn time_s(&self) -> f64 {
+        self.t_s
+    }
+
+    /// The docked modules, ascending id.
+    pub fn modules(&self) -> Vec<ModuleSpec> {
+        self.motors.iter().map(|m| m.spec).collect()
+    }
+
+    /// Mass [kg], CoM in the lattice frame, inertia about the CoM.
+    pub fn mass_properties(&self) -> (f64, Vector3<f64>, Matrix3<f64>) {
+        (self.mass_kg, self.com_lattice_m, self.inertia)
+    }
+
+    fn rebuild_mass_properties(&mut self) {
+        let centres: Vec<Vector3<f64>> = self.motors.iter().map(|m| m.centre_lattice_m).collect();
+        let old_com = self.com_lattice_m;
+        self.mass_kg = self.params.mass_kg * centres.len() as f64;
+        self.com_lattice_m = centres.iter().sum::<Vector3<f64>>() / centres.len() as f64;
+        self.inertia = inertia_about(&centres, &self.com_lattice_m, &self.params);
+        self.inertia_inv = self.inertia.try_inverse().expect("positive definite");
+        // Keep every material point where it is: the CoM moves in the earth frame, and the new
+        // CoM moves with the rigid body's velocity field.
+        let shift = self.com_lattice_m - old_com;
+        self.pos_m += self.att * shift;
+        self.vel_m_s += self.att * self.rate_rad_s.cross(&shift);
+    }
+
+    /// Injects a motor fault.
+    pub fn set_fault(&mut self, id: ModuleId, fault: MotorFault) -> Result<(), DockError> {
+        let m = self
+            .motors
+            .iter_mut()
+            .find(|m| m.spec.id == id)
+            .ok_or(DockError::UnknownModule(id))?;
+        m.fault = fault;
+        if fault == MotorFault::Off {
+            m.output = 0.0;
+        }
+        Ok(())
+    }
+
+    /// Docks a module at a free cell adjacent to the array; it moves with the array.
+    pub fn attach(&mut self, spec: ModuleSpec) -> Result<(), DockError> {
+        if self.motors.iter().any(|m| m.spec.id == spec.id) {
+            return Err(DockError::DuplicateId(spec.id));
+        }
+        if self.motors.iter().any(|m| m.spec.cell == spec.cell) {
+            return Err(DockError::CellTaken(spec.cell));
+        }
+        if !self
+            .motors
+            .iter()
+            .any(|m| m.spec.cell.is_adjacent(spec.cell))
+        {
+            return Err(DockError::NotAdjacent(spec.cell));
+        }
+        let motor = Motor {
+            spec,
+            centre_lattice_m: spec.cell.centre_m(self.params.side_m),
+            command: 0.0,
+            command_t_s: None,
+            output: 0.0,
+            fault: MotorFault::None,
+        };
+        let at = self.motors.partition_point(|m| m.spec.id < spec.id);
+        self.motors.insert(at, motor);
+        self.rebuild_mass_properties();
+        Ok(())
+    }
+
+    /// Releases a module; it leaves with its share of momentum, the rest keeps its motion.
+    pub fn detach(&mut self, id: ModuleId) -> Result<(), DockError> {
+        let idx = self
+            .motors
+            .iter()
+            .position(|m| m.spec.id == id)
+            .ok_or(DockError::UnknownModule(id))?;
+        let rest: Vec<Cell> = self
+            .motors
+            .iter()
+            .filter(|m| m.spec.id != id)
+            .map(|m| m.spec.cell)
+            .collect();
+        if rest.is_empty() || !mrfa_shared::lattice::disconnected_cells(&rest).is_empty() {
+            return Err(DockError::WouldSplit(id));
+        }
+        self.motors.remove(idx);
+        self.rebuild_mass_properties();
+        Ok(())
+    }
+
+    /// What each motor is driven towards this step (ESC timeout and faults applied).
+    fn targets(&self) -> Vec<f64> {
+        self.motors
+            .iter()
+            .map(|m| {
+                let fresh = m
+                    .command_t_s
+                    .is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
+                if fresh {
+                    m.command.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+
+    fn deriv(
+        &self,
+        vel: &Vector3<f64>,
+        att: &Quaternion<f64>,
+        rate: &Vector3<f64>,
+        w: &DVector<f64>,
+        f_ext: &Vector3<f64>,
+        tau_ext: &Vector3<f64>,
+    ) -> Deriv {
+        let p = &self.params;
+        let mut thrust = 0.0;
+        let mut torque = Vector3::zeros();
+        for (i, m) in self.motors.iter().enumerate() {
+            let eta = if let MotorFault::Degraded(eta) = m.fault {
+                eta
+            } else {
+                1.0
+            };
+            let f = p.kf_n * eta * w[i];
+            let r = m.centre_lattice_m - self.com_lattice_m;
+            torque += r.cross(&Vector3::new(0.0, 0.0, f));
+            torque.z += m.spec.hand.yaw_sign() * p.ktau_nm * eta * w[i];
+            thrust += f;
+        }
+        let q = UnitQuaternion::new_unchecked(*att);
+        let acc = (q * Vector3::new(0.0, 0.0, thrust) + f_ext) / self.mass_kg
+            - Vector3::new(0.0, 0.0, p.gravity_m_s2);
+        let dw = self.inertia_inv * (torque + tau_ext - rate.cross(&(self.inertia * rate)));
+        let dq = att * Quaternion::from_parts(0.0, *rate) * 0.5;
+        Deriv {
+            dp: *vel,
+            dv: acc,
+            dq,
+            dw,
+        }
+    }
+
+    fn lowest_point_m(&self) -> f64 {
+        self.motors
+            .iter()
+            .map(|m| (self.pos_m + self.att * (m.centre_lattice_m - self.com_lattice_m)).z)
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn yaw_only(&self) -> UnitQuaternion<f64> {
+        let (_, _, yaw) = self.att.euler_angles();
+        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+    }
+}
+
+impl World for RigidPlant {
+    fn set_commands(&mut self, t_s: f64, u: &[f64]) {
+        for (m, &v) in self.motors.iter_mut().zip(u) {
+            m.command = v;
+            m.command_t_s = Some(t_s);
+        }
+    }
+
+    fn step(&mut self, dt: f64) {
+        let targets = self.targets();
+        let n = self.motors.len();
+        let tau_m = self.env.motor_tau_s;
+        let f_ext = Vector3::new(
+            self.gusts[0].at(self.t_s),
+            self.gusts[1].at(self.t_s),
+            self.gusts[2].at(self.t_s),
+        );
+        let tau_ext = Vector3::new(
+            self.gusts[3].at(self.t_s),
+            self.gusts[4].at(self.t_s),
+            self.gusts[5].at(self.t_s),
+        );
+        let w0 = DVector::from_iterator(n, self.motors.iter().map(|m| m.output));
+        let frozen: Vec<bool> = self
+            .motors
+            .iter()
+            .map(|m| matches!(m.fault, MotorFault::Stuck | MotorFault::Off))
+            .collect();
+        let motor_rate = |w: &DVector<f64>| -> DVector<f64> {
+            DVector::from_fn(n, |i, _| {
+                if frozen[i] || tau_m <= 0.0 {
+                    0.0
+                } else {
+                    (targets[i] - w[i]) / tau_m
+                }
+            })
+        };
+        let w_start = if tau_m <= 0.0 {
+            DVector::from_fn(n, |i, _| if frozen[i] { w0[i] } else { targets[i] })
+        } else {
+            w0.clone()
+        };
+        // RK4 over (p, v, q, ω, w).
+        let (p0, v0, q0, r0) = (
+            self.pos_m,
+            self.vel_m_s,
+            *self.att.quaternion(),
+            self.rate_rad_s,
+        );
+        let k1 = self.deriv(&v0, &q0, &r0, &w_start, &f_ext, &tau_ext);
+        let m1 = motor_rate(&w_start);
+        let (v1, q1, r1, w1) = (
+            v0 + k1.dv * (dt / 2.0),
+            q0 + k1.dq * (dt / 2.0),
+            r0 + k1.dw * (dt / 2.0),
+            &w_start + &m1 * (dt / 2.0),
+        );
+        let k2 = self.deriv(&v1, &q1, &r1, &w1, &f_ext, &tau_ext);
+        let m2 = motor_rate(&w1);
+        let (v2, q2, r2, w2) = (
+            v0 + k2.dv * (dt / 2.0),
+            q0 + k2.dq * (dt / 2.0),
+            r0 + k2.dw * (dt / 2.0),
+            &w_start + &m2 * (dt / 2.0),
+        );
+        let k3 = self.deriv(&v2, &q2, &r2, &w2, &f_ext, &tau_ext);
+        let m3 = motor_rate(&w2);
+        let (v3, q3, r3, w3) = (
+            v0 + k3.dv * dt,
+            q0 + k3.dq * dt,
+            r0 + k3.dw * dt,
+            &w_start + &m3 * dt,
+        );
+        let k4 = self.deriv(&v3, &q3, &r3, &w3, &f_ext, &tau_ext);
+        let m4 = motor_rate(&w3);
+        let h = dt / 6.0;
+        let w_new = &w_start + (&m1 + &m2 * 2.0 + &m3 * 2.0 + &m4) * h;
+        for (m, w) in self.motors.iter_mut().zip(w_new.iter()) {
+            m.output = w.clamp(0.0, 1.0);
+        }
+        self.t_s += dt;
+        if self.grounded {
+            // Resting: the ground carries the weight until the thrust exceeds it.
+            let thrust: f64 = self
+                .motors
+                .iter()
+                .map(|m| m.output * self.params.kf_n)
+                .sum();
+            if thrust > self.mass_kg * self.params.gravity_m_s2 {
+                self.grounded = false;
+            } else {
+                return;
+            }
+        }
+        self.pos_m = p0 + (k1.dp + k2.dp * 2.0 + k3.dp * 2.0 + k4.dp) * h;
+        self.vel_m_s = v0 + (k1.dv + k2.dv * 2.0 + k3.dv * 2.0 + k4.dv) * h;
+        self.att =
+            UnitQuaternion::from_quaternion(q0 + (k1.dq + k2.dq * 2.0 + k3.dq * 2.0 + k4.dq) * h);
+        self.rate_rad_s = r0 + (k1.dw + k2.dw * 2.0 + k3.dw * 2.0 + k4.dw) * h;
+        let tilt = (self.att * Vector3::z()).z.clamp(-1.0, 1.0).acos();
+        if tilt > CRASH_TILT_RAD && self.crash.is_none() {
+            self.crash = Some((
+                self.t_s,
+                format!("tilt {:.1} deg beyond 60 deg", tilt.to_degrees()),
+            ));
+        }
+        if self.lowest_point_m() < 0.0 {
+            let speed = -self.vel_m_s.z;
+            if speed > CRASH_IMPACT_M_S && self.crash.is_none() {
+                self.crash = Some((self.t_s, format!("ground impact at {speed:.2} m/s")));
+            }
+            // A flat, rigid, inelastic ground: the array comes to rest level on it.
+            self.att = self.yaw_only();
+            self.pos_m.z = 0.0;
+            self.vel_m_s = Vector3::zeros();
+            self.rate_rad_s = Vector3::zeros();
+            self.grounded = true;
+        }
+    }
+
+    fn sense(&mut self) -> Vec<ModuleSensors> {
+        let noise = self.env.sensor_noise.clone();
+        let (roll, pitch, yaw) = self.att.euler_angles();
+        let mut out = Vec::with_capacity(self.motors.len());
+        for m in &self.motors {
+            let r = m.centre_lattice_m - self.com_lattice_m;
+            let pos = self.pos_m + self.att * r;
+            let vel = self.vel_m_s + self.att * self.rate_rad_s.cross(&r);
+            let mut n = |sigma: f64| {
+                if sigma > 0.0 {
+                    sigma * self.sensor_rng.normal()
+                } else {
+                    0.0
+                }
+            };
+            let fresh = m
+                .command_t_s
+                .is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
+            out.push(ModuleSensors {
+                id: m.spec.id,
+                z_m: pos.z + n(noise.height_m),
+                vz_m_s: vel.z + n(noise.vertical_speed_m_s),
+                euler_rad: [
+                    roll + n(noise.angle_rad),
+                    pitch + n(noise.angle_rad),
+                    yaw + n(noise.angle_rad),
+                ],
+                body_rate_rad_s: [
+                    self.rate_rad_s.x + n(noise.rate_rad_s),
+                    self.rate_rad_s.y + n(noise.rate_rad_s),
+                    self.rate_rad_s.z + n(noise.rate_rad_s),
+                ],
+                esc_output: m.output,
+                esc_failsafe: !fresh,
+            });
+        }
+        out
+    }
+
+    fn truth(&self) -> Truth {
+        Truth {
+            t_s: self.t_s,
+            com_pos_m: self.pos_m,
+            com_vel_m_s: self.vel_m_s,
+            world_from_body: self.att,
+            body_rate_rad_s: self.rate_rad_s,
+            com_in_lattice_m: self.com_lattice_m,
+            motor_output: self.motors.iter().map(|m| m.output).collect(),
+            grounded: self.grounded,
+            crash: self.crash.clone(),
+        }
+    }
+}
