@@ -15,11 +15,7 @@ use nalgebra::{Matrix3, Vector4};
 /// when no three columns are independent (nothing can be controlled).
 pub fn acai_of(columns: &[Vector4<f64>], w_h: &Vector4<f64>) -> Option<f64> {
     let m = columns.len();
-    let scale = columns
-        .iter()
-        .map(|c| c.norm())
-        .fold(0.0, f64::max)
-        .max(1e-300);
+    let scale = columns.iter().map(|c| c.norm()).fold(0.0, f64::max).max(1e-300);
     let mut best: Option<f64> = None;
     for i in 0..m {
         for j in (i + 1)..m {
@@ -46,23 +42,14 @@ pub fn acai_of(columns: &[Vector4<f64>], w_h: &Vector4<f64>) -> Option<f64> {
 }
 
 /// Unit vector orthogonal to three 4-vectors (generalised cross product), None if dependent.
-fn normal_to(
-    a: &Vector4<f64>,
-    b: &Vector4<f64>,
-    c: &Vector4<f64>,
-    scale: f64,
-) -> Option<Vector4<f64>> {
+fn normal_to(a: &Vector4<f64>, b: &Vector4<f64>, c: &Vector4<f64>, scale: f64) -> Option<Vector4<f64>> {
     let minor = |skip: usize| {
         let rows: Vec<usize> = (0..4).filter(|&r| r != skip).collect();
         Matrix3::from_fn(|r, col| [a, b, c][col][rows[r]]).determinant()
     };
     let n = Vector4::new(minor(0), -minor(1), minor(2), -minor(3));
     let norm = n.norm();
-    if norm <= 1e-9 * scale.powi(3) {
-        None
-    } else {
-        Some(n / norm)
-    }
+    if norm <= 1e-9 * scale.powi(3) { None } else { Some(n / norm) }
 }
 
 /// ACAI of `model` with the motors' `health` (model order): dead motors drop out, degraded

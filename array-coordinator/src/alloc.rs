@@ -121,16 +121,10 @@ impl Allocator {
     }
 
     /// Prepares the allocator from an effectiveness matrix P B_e1 (4×n).
-    pub fn from_effectiveness(
-        eff: &DMatrix<f64>,
-        health: &[MotorHealth],
-    ) -> Result<Self, AllocError> {
+    pub fn from_effectiveness(eff: &DMatrix<f64>, health: &[MotorHealth]) -> Result<Self, AllocError> {
         let n = eff.ncols();
         if health.len() != n {
-            return Err(AllocError::LengthMismatch {
-                expected: n,
-                got: health.len(),
-            });
+            return Err(AllocError::LengthMismatch { expected: n, got: health.len() });
         }
         let mut live = Vec::with_capacity(n);
         let mut scale = Vec::with_capacity(n);
@@ -144,10 +138,7 @@ impl Allocator {
                 }
                 MotorHealth::Degraded(eta) => {
                     if !(eta.is_finite() && eta > 0.0 && eta <= 1.0) {
-                        return Err(AllocError::BadHealth {
-                            index: i,
-                            what: "degradation factor must be in (0, 1]",
-                        });
+                        return Err(AllocError::BadHealth { index: i, what: "degradation factor must be in (0, 1]" });
                     }
                     live.push(i);
                     scale.push(eta);
@@ -155,10 +146,7 @@ impl Allocator {
                 MotorHealth::Dead => {}
                 MotorHealth::Stuck(u) => {
                     if !(u.is_finite() && (0.0..=1.0).contains(&u)) {
-                        return Err(AllocError::BadHealth {
-                            index: i,
-                            what: "stuck value must be in [0, 1]",
-                        });
+                        return Err(AllocError::BadHealth { index: i, what: "stuck value must be in [0, 1]" });
                     }
                     fixed_u[i] = u;
                     stuck_wrench += Vector4::from_iterator(eff.column(i).iter().copied()) * u;
@@ -166,26 +154,14 @@ impl Allocator {
             }
         }
         let b_live = DMatrix::from_fn(4, live.len(), |r, j| eff[(r, live[j])] * scale[j]);
-        let (rank, lost_axis) = if live.len() < 4 {
-            (live.len(), AXIS_NAMES[3])
-        } else {
-            rank_and_weakest_axis(&b_live)
-        };
+        let (rank, lost_axis) = if live.len() < 4 { (live.len(), AXIS_NAMES[3]) } else { rank_and_weakest_axis(&b_live) };
         if rank < 4 {
             return Err(AllocError::RankDeficient { rank, lost_axis });
         }
         let gram = &b_live * b_live.transpose();
         let gram = Matrix4::from_iterator(gram.iter().copied());
-        let gram_inv = gram
-            .try_inverse()
-            .ok_or(AllocError::RankDeficient { rank: 3, lost_axis })?;
-        Ok(Self {
-            live,
-            b_live,
-            gram_inv,
-            stuck_wrench,
-            fixed_u,
-        })
+        let gram_inv = gram.try_inverse().ok_or(AllocError::RankDeficient { rank: 3, lost_axis })?;
+        Ok(Self { live, b_live, gram_inv, stuck_wrench, fixed_u })
     }
 
     /// Indices (model order) of the motors the allocator drives.
@@ -211,26 +187,14 @@ impl Allocator {
         u
     }
 
-    fn finish(
-        &self,
-        u_live: DVector<f64>,
-        w: &Vector4<f64>,
-        saturated: bool,
-        method: Method,
-    ) -> Allocation {
+    fn finish(&self, u_live: DVector<f64>, w: &Vector4<f64>, saturated: bool, method: Method) -> Allocation {
         let produced = to_v4(&(&self.b_live * &u_live));
-        Allocation {
-            unattained: w - produced,
-            u: self.expand(&u_live),
-            saturated,
-            method,
-        }
+        Allocation { unattained: w - produced, u: self.expand(&u_live), saturated, method }
     }
 
     fn pinv_live(&self, w: &Vector4<f64>) -> DVector<f64> {
         let nu = self.gram_inv * w;
-        self.b_live
-            .tr_mul(&DVector::from_column_slice(nu.as_slice()))
+        self.b_live.tr_mul(&DVector::from_column_slice(nu.as_slice()))
     }
 
     /// The paper's (12) for the motor wrench `motor_wrench` = τ + B_e2 G. Unbounded.
@@ -245,9 +209,7 @@ impl Allocator {
     pub fn bounded(&self, motor_wrench: &Vector4<f64>) -> Allocation {
         let w = motor_wrench - self.stuck_wrench;
         let nu0 = self.gram_inv * w;
-        let u0 = self
-            .b_live
-            .tr_mul(&DVector::from_column_slice(nu0.as_slice()));
+        let u0 = self.b_live.tr_mul(&DVector::from_column_slice(nu0.as_slice()));
         if u0.iter().all(|&x| (0.0..=1.0).contains(&x)) {
             return self.finish(u0, &w, false, Method::PseudoInverse);
         }
@@ -274,12 +236,7 @@ fn phi(t: f64) -> f64 {
 
 /// Semismooth Newton on the concave dual D(ν) = νᵀw − Σ φ(bᵢᵀν) of
 /// min ½‖u‖² s.t. B u = w, 0 ≤ u ≤ 1. Returns u = clamp(Bᵀν) when B u = w to `tol`.
-fn dual_newton(
-    b: &DMatrix<f64>,
-    w: &Vector4<f64>,
-    mut nu: Vector4<f64>,
-    tol: f64,
-) -> Option<DVector<f64>> {
+fn dual_newton(b: &DMatrix<f64>, w: &Vector4<f64>, mut nu: Vector4<f64>, tol: f64) -> Option<DVector<f64>> {
     const MAX_ITERS: usize = 40;
     let m = b.ncols();
     let mut t = DVector::zeros(m);
@@ -346,7 +303,7 @@ fn lexicographic_lp(b: &DMatrix<f64>, w: &Vector4<f64>) -> Achieved {
         } else {
             let r = (j - m) / 2;
             let mut e = Vector4::zeros();
-            e[r] = if (j - m) % 2 == 0 { 1.0 } else { -1.0 };
+            e[r] = if (j - m).is_multiple_of(2) { 1.0 } else { -1.0 };
             e
         }
     };
@@ -356,11 +313,7 @@ fn lexicographic_lp(b: &DMatrix<f64>, w: &Vector4<f64>) -> Achieved {
     let mut x = vec![0.0; nvar];
     let mut basis = [0usize; 4];
     for r in 0..4 {
-        let j = if w[r] >= 0.0 {
-            m + 2 * r
-        } else {
-            m + 2 * r + 1
-        };
+        let j = if w[r] >= 0.0 { m + 2 * r } else { m + 2 * r + 1 };
         basis[r] = j;
         x[j] = w[r].abs();
     }
@@ -400,28 +353,22 @@ fn simplex(
     let tol = 1e-11 * scale;
     let mut degenerate_run = 0usize;
     for _iter in 0..(50 * nvar + 200) {
-        let bmat =
-            Matrix4::from_columns(&[col(basis[0]), col(basis[1]), col(basis[2]), col(basis[3])]);
+        let bmat = Matrix4::from_columns(&[col(basis[0]), col(basis[1]), col(basis[2]), col(basis[3])]);
         let Some(binv) = bmat.try_inverse() else {
             return;
         };
         // Recompute basic values from the nonbasic ones (keeps round-off from accumulating).
         let mut r = *rhs;
-        for j in 0..nvar {
-            if !basis.contains(&j) && x[j] != 0.0 {
-                r -= col(j) * x[j];
+        for (j, &xj) in x.iter().enumerate() {
+            if xj != 0.0 && !basis.contains(&j) {
+                r -= col(j) * xj;
             }
         }
         let xb = binv * r;
         for (k, &j) in basis.iter().enumerate() {
             x[j] = xb[k];
         }
-        let cb = Vector4::new(
-            cost[basis[0]],
-            cost[basis[1]],
-            cost[basis[2]],
-            cost[basis[3]],
-        );
+        let cb = Vector4::new(cost[basis[0]], cost[basis[1]], cost[basis[2]], cost[basis[3]]);
         let y = binv.transpose() * cb;
         // Pricing: Dantzig, or Bland (lowest index) after a run of degenerate pivots.
         let bland = degenerate_run > 20;
@@ -485,11 +432,7 @@ fn simplex(
 /// solution of the remaining equality, found with a pseudo-inverse so rank-deficient free sets
 /// are fine). Always returns a feasible point; it is optimal unless the iteration cap hits a
 /// degenerate cycle.
-fn min_norm_active_set(
-    b: &DMatrix<f64>,
-    target: &Vector4<f64>,
-    mut u: DVector<f64>,
-) -> DVector<f64> {
+fn min_norm_active_set(b: &DMatrix<f64>, target: &Vector4<f64>, mut u: DVector<f64>) -> DVector<f64> {
     let m = b.ncols();
     let at_bound = |v: f64| v <= 1e-12 || v >= 1.0 - 1e-12;
     let mut fixed: Vec<bool> = u.iter().map(|&v| at_bound(v)).collect();
@@ -505,10 +448,7 @@ fn min_norm_active_set(
             gram += c * c.transpose();
         }
         let lambda = pinv_sym4(&gram) * r;
-        let step: Vec<f64> = free
-            .iter()
-            .map(|&i| b.fixed_view::<4, 1>(0, i).dot(&lambda) - u[i])
-            .collect();
+        let step: Vec<f64> = free.iter().map(|&i| b.fixed_view::<4, 1>(0, i).dot(&lambda) - u[i]).collect();
         let step_norm = step.iter().map(|s| s * s).sum::<f64>().sqrt();
         if step_norm <= 1e-13 {
             // Multipliers of the fixed variables: at 0 need bᵀλ ≤ 0, at 1 need bᵀλ ≥ 1.
@@ -547,11 +487,7 @@ fn min_norm_active_set(
             u[i] = (u[i] + alpha * step[k]).clamp(0.0, 1.0);
         }
         if let Some(i) = blocking {
-            u[i] = if step[free.iter().position(|&f| f == i).unwrap()] < 0.0 {
-                0.0
-            } else {
-                1.0
-            };
+            u[i] = if step[free.iter().position(|&f| f == i).unwrap()] < 0.0 { 0.0 } else { 1.0 };
             fixed[i] = true;
         }
     }

@@ -58,11 +58,7 @@ pub fn euler_rates(euler: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
     let (sphi, cphi) = euler[0].sin_cos();
     let cth = euler[1].cos().max(1e-6);
     let tth = euler[1].sin() / cth;
-    Vector3::new(
-        w[0] + (w[1] * sphi + w[2] * cphi) * tth,
-        w[1] * cphi - w[2] * sphi,
-        (w[1] * sphi + w[2] * cphi) / cth,
-    )
+    Vector3::new(w[0] + (w[1] * sphi + w[2] * cphi) * tth, w[1] * cphi - w[2] * sphi, (w[1] * sphi + w[2] * cphi) / cth)
 }
 
 /// Third row of world_from_body for ZYX Euler angles: how a body vector projects on z.
@@ -84,16 +80,7 @@ impl Coordinator {
     ) -> Result<Self, AllocError> {
         let allocator = Allocator::new(&model, &health)?;
         let own_index = model.index_of(own_id).unwrap_or(0);
-        Ok(Self {
-            model,
-            allocator,
-            health,
-            controller,
-            profile,
-            options,
-            own_index,
-            landed: false,
-        })
+        Ok(Self { model, allocator, health, controller, profile, options, own_index, landed: false })
     }
 
     /// The model in use.
@@ -138,37 +125,16 @@ impl Coordinator {
             self.landed = true;
         }
         let p = &self.model.params;
-        let control = self.controller.step(
-            self.model.mass_kg,
-            p.gravity_m_s2,
-            &self.model.inertia_kg_m2,
-            &state,
-            &refs,
-        );
+        let control = self.controller.step(self.model.mass_kg, p.gravity_m_s2, &self.model.inertia_kg_m2, &state, &refs);
         let armed = t_s >= self.options.arm_s && !self.landed;
         if !armed {
-            return TickOutput {
-                u: DVector::zeros(self.model.len()),
-                control,
-                allocation: None,
-                armed,
-                state,
-            };
+            return TickOutput { u: DVector::zeros(self.model.len()), control, allocation: None, armed, state };
         }
         let mut tau: Vector4<f64> = control.tau;
         tau[0] -= self.model.b_e2[(0, 0)] * self.model.mass_kg * p.gravity_m_s2; // net convention
         let wrench = self.model.motor_wrench(&tau);
-        let allocation = if self.options.saturation {
-            self.allocator.bounded(&wrench)
-        } else {
-            self.allocator.unbounded(&wrench)
-        };
-        TickOutput {
-            u: allocation.u.clone(),
-            control,
-            allocation: Some(allocation),
-            armed,
-            state,
-        }
+        let allocation = if self.options.saturation { self.allocator.bounded(&wrench) } else { self.allocator.unbounded(&wrench) };
+        let u = allocation.u.clone();
+        TickOutput { u, control, allocation: Some(allocation), armed, state }
     }
 }

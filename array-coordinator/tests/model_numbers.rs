@@ -11,10 +11,7 @@ use mrfa_shared::{
 use nalgebra::Vector4;
 
 fn load(name: &str) -> ArrayConfig {
-    let path = format!(
-        "{}/../deploy/arrays/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let path = format!("{}/../deploy/arrays/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     ArrayConfig::from_file(std::path::Path::new(&path)).unwrap()
 }
 
@@ -22,11 +19,7 @@ fn load(name: &str) -> ArrayConfig {
 fn mrfa1_inertia_about_module_4_is_diag_0_09635_0_18095_0_27730() {
     let m = load("mrfa-1").model(ModelKind::Origin);
     let j = m.inertia_kg_m2;
-    for (got, want) in [
-        (j[(0, 0)], 0.09635),
-        (j[(1, 1)], 0.18095),
-        (j[(2, 2)], 0.27730),
-    ] {
+    for (got, want) in [(j[(0, 0)], 0.09635), (j[(1, 1)], 0.18095), (j[(2, 2)], 0.27730)] {
         assert!((got - want).abs() < 5e-6, "{got} vs {want}");
     }
     assert!(j[(0, 1)].abs() < 1e-12 && j[(0, 2)].abs() < 1e-12 && j[(1, 2)].abs() < 1e-12);
@@ -41,12 +34,7 @@ fn mrfa2_and_mrfa3_inertia_keep_the_product_term() {
     for (j, w, jzz) in [(j2, want2, 0.22090), (j3, want3, 0.22090)] {
         for r in 0..2 {
             for c in 0..2 {
-                assert!(
-                    (j[(r, c)] - w[r][c]).abs() < 5e-6,
-                    "J[{r}{c}] = {} vs {}",
-                    j[(r, c)],
-                    w[r][c]
-                );
+                assert!((j[(r, c)] - w[r][c]).abs() < 5e-6, "J[{r}{c}] = {} vs {}", j[(r, c)], w[r][c]);
             }
         }
         assert!((j[(2, 2)] - jzz).abs() < 5e-6);
@@ -58,23 +46,13 @@ fn hover_allocation_is_0_2882_for_every_module_of_the_three_paper_layouts() {
     for name in ["mrfa-1", "mrfa-2", "mrfa-3"] {
         let a = load(name);
         for conv in [ThrustConvention::Total, ThrustConvention::Net] {
-            let m = ArrayModel::with_convention(
-                &a.modules,
-                &a.params,
-                a.origin,
-                ModelKind::Origin,
-                conv,
-            )
-            .unwrap();
+            let m = ArrayModel::with_convention(&a.modules, &a.params, a.origin, ModelKind::Origin, conv).unwrap();
             let alloc = Allocator::healthy(&m).unwrap();
             let out = alloc.unbounded(&m.motor_wrench(&m.hover_virtual_input()));
             for u in out.u.iter() {
                 assert!((u - 0.235 * 9.81 / 8.0).abs() < 1e-12, "{name}: {u}");
             }
-            assert!(
-                (u_sum(&out.u) * 8.0 - m.mass_kg * 9.81).abs() < 1e-9,
-                "sum of thrusts = required lift"
-            );
+            assert!((u_sum(&out.u) * 8.0 - m.mass_kg * 9.81).abs() < 1e-9, "sum of thrusts = required lift");
         }
     }
 }
@@ -83,17 +61,9 @@ fn hover_allocation_is_0_2882_for_every_module_of_the_three_paper_layouts() {
 fn hex19_hover_balances_its_ten_cw_against_nine_ccw_rotors() {
     // 10 CW + 9 CCW: a uniform 0.2882 would yaw, so (12) trades a little thrust between spins.
     let a = load("hex-19");
-    assert_eq!(
-        a.modules
-            .iter()
-            .filter(|m| m.hand == mrfa_shared::Hand::Cw)
-            .count(),
-        10
-    );
+    assert_eq!(a.modules.iter().filter(|m| m.hand == mrfa_shared::Hand::Cw).count(), 10);
     let m = a.model(ModelKind::Origin);
-    let out = Allocator::healthy(&m)
-        .unwrap()
-        .unbounded(&m.hover_motor_wrench());
+    let out = Allocator::healthy(&m).unwrap().unbounded(&m.hover_motor_wrench());
     assert!(out.unattained.norm() < 1e-9);
     assert!((u_sum(&out.u) * 8.0 - m.mass_kg * 9.81).abs() < 1e-9);
     assert!(out.u.iter().all(|u| (u - 0.2882).abs() < 0.02));
@@ -108,9 +78,7 @@ fn mrfa1_climb_increment_goes_2x_to_modules_3_and_4_and_half_to_the_rest() {
     let m = load("mrfa-1").model(ModelKind::Origin);
     let alloc = Allocator::healthy(&m).unwrap();
     let hover = alloc.unbounded(&m.hover_motor_wrench()).u;
-    let climb = alloc
-        .unbounded(&(m.hover_motor_wrench() + Vector4::new(1.0, 0.0, 0.0, 0.0)))
-        .u;
+    let climb = alloc.unbounded(&(m.hover_motor_wrench() + Vector4::new(1.0, 0.0, 0.0, 0.0))).u;
     let du = climb - hover;
     let mean = du.mean();
     let ratio: Vec<f64> = du.iter().map(|d| d / mean).collect();
@@ -159,10 +127,7 @@ fn mrfa1_double_losses_split_six_full_control_and_the_rest_not() {
             }
         }
     }
-    assert_eq!(
-        positive,
-        vec![(1, 4), (1, 6), (2, 3), (2, 5), (3, 6), (4, 5)]
-    );
+    assert_eq!(positive, vec![(1, 4), (1, 6), (2, 3), (2, 5), (3, 6), (4, 5)]);
 }
 
 #[test]
@@ -175,24 +140,10 @@ fn bounded_allocator_finds_the_mrfa1_corner_hover_without_2_and_6() {
     let out = alloc.bounded(&m.hover_motor_wrench());
     assert_eq!(out.method, Method::ExactFallback);
     // Thrust, roll and pitch are attained exactly; only yaw is given up.
-    assert!(
-        out.unattained[0].abs() < 1e-9
-            && out.unattained[1].abs() < 1e-9
-            && out.unattained[2].abs() < 1e-9,
-        "{:?}",
-        out.unattained
-    );
-    assert!(
-        out.unattained[3].abs() > 1e-3,
-        "yaw cannot be attained: {:?}",
-        out.unattained
-    );
+    assert!(out.unattained[0].abs() < 1e-9 && out.unattained[1].abs() < 1e-9 && out.unattained[2].abs() < 1e-9, "{:?}", out.unattained);
+    assert!(out.unattained[3].abs() > 1e-3, "yaw cannot be attained: {:?}", out.unattained);
     assert!(out.u.iter().all(|&u| (0.0..=1.0).contains(&u)));
-    assert!(
-        (out.u[0] - 0.86).abs() < 0.01 && (out.u[4] - 0.86).abs() < 0.01,
-        "#1 and #5 carry everything: {:?}",
-        out.u
-    );
+    assert!((out.u[0] - 0.86).abs() < 0.01 && (out.u[4] - 0.86).abs() < 0.01, "#1 and #5 carry everything: {:?}", out.u);
     assert_eq!((out.u[1], out.u[5]), (0.0, 0.0));
 }
 
@@ -212,10 +163,7 @@ fn stuck_and_degraded_motors_are_accounted_for() {
         let eta = if i == 2 { 0.7 } else { 1.0 };
         produced += Vector4::from_iterator(eff.column(i).iter().copied()) * out.u[i] * eta;
     }
-    assert!(
-        (produced - w).norm() < 1e-9,
-        "produced {produced:?} vs {w:?}"
-    );
+    assert!((produced - w).norm() < 1e-9, "produced {produced:?} vs {w:?}");
 }
 
 #[test]

@@ -10,17 +10,13 @@ use array_coordinator::{
         laws::ReachingGains,
     },
 };
-use mrfa_shared::{
-    ModuleId, ModuleSpec, array::ArrayConfig, model::ModelKind, scenario::Environment,
-};
+use mrfa_shared::{ModuleId, ModuleSpec, array::ArrayConfig, model::ModelKind, scenario::Environment};
 use nalgebra::{DMatrix, Vector4};
 use plant_sim::{World, rigid::RigidPlant};
 use serde::Serialize;
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows())
-        .map(|r| m.row(r).iter().copied().collect())
-        .collect()
+    (0..m.nrows()).map(|r| m.row(r).iter().copied().collect()).collect()
 }
 
 /// `mrfa check` output.
@@ -53,18 +49,10 @@ pub struct CheckReport {
 }
 
 /// Builds the check report of `array` about `origin` (default: the array's origin).
-pub fn check(
-    array: &ArrayConfig,
-    origin: Option<ModuleId>,
-    kind: ModelKind,
-) -> Result<CheckReport> {
+pub fn check(array: &ArrayConfig, origin: Option<ModuleId>, kind: ModelKind) -> Result<CheckReport> {
     let origin = origin.unwrap_or(array.origin);
-    let model = array.model_about(origin, kind).with_context(|| {
-        format!(
-            "{}: cannot build the model about module {origin}",
-            array.source
-        )
-    })?;
+    let model =
+        array.model_about(origin, kind).with_context(|| format!("{}: cannot build the model about module {origin}", array.source))?;
     let alloc = Allocator::healthy(&model)?;
     let hover = alloc.unbounded(&model.hover_motor_wrench());
     let svd = model.b_e1.clone().svd(false, false);
@@ -74,9 +62,7 @@ pub fn check(
         origin,
         model: kind,
         mass_kg: model.mass_kg,
-        inertia_about_origin: (0..3)
-            .map(|r| (0..3).map(|c| model.inertia_kg_m2[(r, c)]).collect())
-            .collect(),
+        inertia_about_origin: (0..3).map(|r| (0..3).map(|c| model.inertia_kg_m2[(r, c)]).collect()).collect(),
         b_e1: rows(&model.b_e1),
         b_e2: rows(&model.b_e2),
         hover_u: hover.u.iter().copied().collect(),
@@ -116,15 +102,11 @@ pub fn alloc(
     let model = array.model_about(origin, ModelKind::Origin)?;
     let mut health = vec![MotorHealth::Healthy; model.len()];
     for &id in failed {
-        let i = model
-            .index_of(id)
-            .with_context(|| format!("--failed: module {id} is not in array {}", array.name))?;
+        let i = model.index_of(id).with_context(|| format!("--failed: module {id} is not in array {}", array.name))?;
         health[i] = MotorHealth::Dead;
     }
     for &(id, u) in stuck {
-        let i = model
-            .index_of(id)
-            .with_context(|| format!("--stuck: module {id} is not in array {}", array.name))?;
+        let i = model.index_of(id).with_context(|| format!("--stuck: module {id} is not in array {}", array.name))?;
         if !(0.0..=1.0).contains(&u) {
             bail!("--stuck: module {id} value {u} must be in [0, 1]");
         }
@@ -135,11 +117,7 @@ pub fn alloc(
     }
     let allocator = Allocator::new(&model, &health).context("cannot allocate with these motors")?;
     let wrench = model.motor_wrench(&Vector4::from(tau));
-    let a = if bounded {
-        allocator.bounded(&wrench)
-    } else {
-        allocator.unbounded(&wrench)
-    };
+    let a = if bounded { allocator.bounded(&wrench) } else { allocator.unbounded(&wrench) };
     Ok(AllocReport {
         u: a.u.iter().copied().collect(),
         unattained: a.unattained.into(),
@@ -180,11 +158,8 @@ pub const FIG5_X0: [f64; 6] = [8.0, 10.0, -5.0, -14.0, 16.0, 20.0];
 
 /// Simulates ẋ = (21) + sin(10 t) from the Fig.-5 initial states (RK4, dt = 1e-5 s).
 pub fn reaching_law(g: &ReachingGains, dbar: f64, delta: f64) -> Result<ReachReport> {
-    if !(g.k3 > dbar) {
-        bail!(
-            "k3 = {} must exceed dbar = {dbar} (Lemma 2 needs k3 - dbar > 0)",
-            g.k3
-        );
+    if g.k3.is_nan() || g.k3 <= dbar {
+        bail!("k3 = {} must exceed dbar = {dbar} (Lemma 2 needs k3 - dbar > 0)", g.k3);
     }
     if !(delta > 0.0 && delta <= 1.0) {
         bail!("delta = {delta} must be in (0, 1]");
@@ -206,29 +181,21 @@ pub fn reaching_law(g: &ReachingGains, dbar: f64, delta: f64) -> Result<ReachRep
                 let k3 = f(t + dt / 2.0, x + dt / 2.0 * k2);
                 let k4 = f(t + dt, x + dt * k3);
                 let nx = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-                if reach.is_none() && (nx == 0.0 || nx.signum() != x0.signum()) {
-                    reach = Some(t + dt * x / (x - nx));
+                // RK4 on the discontinuous sign term can park a hair above 0: |x| <= 1e-4 counts as reached.
+                if reach.is_none() && (nx.abs() <= 1e-4 || nx.signum() != x0.signum()) {
+                    reach = Some(if nx.signum() != x0.signum() { t + dt * x / (x - nx) } else { t + dt });
                 }
                 x = nx;
                 t += dt;
                 k += 1;
-                if k % 100 == 0 {
+                if k.is_multiple_of(100) {
                     trace.push((t, x));
                 }
             }
-            ReachRun {
-                x0,
-                t_reach_s: reach,
-                trace,
-            }
+            ReachRun { x0, t_reach_s: reach, trace }
         })
         .collect();
-    Ok(ReachReport {
-        tmax_s: tmax,
-        dbar,
-        delta,
-        runs,
-    })
+    Ok(ReachReport { tmax_s: tmax, dbar, delta, runs })
 }
 
 /// One sample of `mrfa plant`.
@@ -264,20 +231,12 @@ pub fn parse_commands(text: &str, file: &str, n: usize) -> Result<Vec<(f64, Vec<
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if rows.is_empty() && fields[0].parse::<f64>().is_err() {
             if fields.len() != n + 1 {
-                bail!(
-                    "{file}:{}: header has {} columns, expected t and {n} motor columns",
-                    lineno + 1,
-                    fields.len()
-                );
+                bail!("{file}:{}: header has {} columns, expected t and {n} motor columns", lineno + 1, fields.len());
             }
             continue; // header
         }
         if fields.len() != n + 1 {
-            bail!(
-                "{file}:{}: {} columns, expected t and {n} motor columns",
-                lineno + 1,
-                fields.len()
-            );
+            bail!("{file}:{}: {} columns, expected t and {n} motor columns", lineno + 1, fields.len());
         }
         let nums: Vec<f64> = fields
             .iter()
@@ -286,23 +245,13 @@ pub fn parse_commands(text: &str, file: &str, n: usize) -> Result<Vec<(f64, Vec<
                 s.parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
-                    .with_context(|| {
-                        format!(
-                            "{file}:{}: column {}: {s:?} is not a finite number",
-                            lineno + 1,
-                            c + 1
-                        )
-                    })
+                    .with_context(|| format!("{file}:{}: column {}: {s:?} is not a finite number", lineno + 1, c + 1))
             })
             .collect::<Result<_>>()?;
         if let Some((t_prev, _)) = rows.last()
             && nums[0] <= *t_prev
         {
-            bail!(
-                "{file}:{}: t = {} is not after the previous row's t = {t_prev}",
-                lineno + 1,
-                nums[0]
-            );
+            bail!("{file}:{}: t = {} is not after the previous row's t = {t_prev}", lineno + 1, nums[0]);
         }
         rows.push((nums[0], nums[1..].to_vec()));
     }
@@ -313,33 +262,16 @@ pub fn parse_commands(text: &str, file: &str, n: usize) -> Result<Vec<(f64, Vec<
 }
 
 /// Open-loop run of the rigid plant from rest at `height_m` with zero-order-held commands.
-pub fn plant(
-    array: &ArrayConfig,
-    commands: &[(f64, Vec<f64>)],
-    duration_s: f64,
-    height_m: f64,
-    env: Environment,
-) -> Result<PlantReport> {
+pub fn plant(array: &ArrayConfig, commands: &[(f64, Vec<f64>)], duration_s: f64, height_m: f64, env: Environment) -> Result<PlantReport> {
     if !(duration_s.is_finite() && duration_s > 0.0) {
         bail!("--duration {duration_s} must be finite and > 0");
     }
     if !height_m.is_finite() {
         bail!("--height {height_m} must be finite");
     }
-    let mut plant = RigidPlant::new(
-        &array.modules,
-        &array.params,
-        env.clone(),
-        0,
-        height_m,
-        false,
-    );
+    let mut plant = RigidPlant::new(&array.modules, &array.params, env.clone(), 0, height_m, false);
     let (_, com, _) = plant.mass_properties();
-    let origin = array
-        .module(array.origin)
-        .expect("origin")
-        .cell
-        .centre_m(array.params.side_m);
+    let origin = array.module(array.origin).expect("origin").cell.centre_m(array.params.side_m);
     let dt = env.physics_dt_s;
     let steps = (duration_s / dt).round() as u64;
     let per_sample = (0.01 / dt).round().max(1.0) as u64;
@@ -362,19 +294,12 @@ pub fn plant(
         while row + 1 < commands.len() && commands[row + 1].0 <= t + 1e-12 {
             row += 1;
         }
-        let u = if commands[0].0 <= t + 1e-12 {
-            &commands[row].1
-        } else {
-            &zero
-        };
+        let u = if commands[0].0 <= t + 1e-12 { &commands[row].1 } else { &zero };
         plant.set_commands(t, u);
         plant.step(dt);
         if (k + 1) % per_sample == 0 {
             record(&plant, &mut samples);
         }
     }
-    Ok(PlantReport {
-        com_in_array_m: [com.x - origin.x, com.y - origin.y],
-        samples,
-    })
+    Ok(PlantReport { com_in_array_m: [com.x - origin.x, com.y - origin.y], samples })
 }

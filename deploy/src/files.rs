@@ -15,30 +15,21 @@ macro_rules! shipped {
 /// Array files shipped in `deploy/arrays/`.
 pub const ARRAYS: &[(&str, &str)] = shipped!("arrays": "mrfa-1", "mrfa-2", "mrfa-3", "hex-19");
 /// Scenario files shipped in `deploy/scenarios/`.
-pub const SCENARIOS: &[(&str, &str)] =
-    shipped!("scenarios": "paper-a1", "paper-a2", "paper-a3", "flyable");
+pub const SCENARIOS: &[(&str, &str)] = shipped!("scenarios": "paper-a1", "paper-a2", "paper-a3", "flyable");
 /// Gain sets shipped in `deploy/params/`.
 pub const GAINS: &[(&str, &str)] = shipped!("params": "table-iii", "table-v", "fly");
 
-fn resolve<'a>(
-    what: &str,
-    arg: &str,
-    shipped: &'a [(&'a str, &'a str)],
-) -> Result<(String, String)> {
+fn resolve<'a>(what: &str, arg: &str, shipped: &'a [(&'a str, &'a str)]) -> Result<(String, String)> {
     let path = Path::new(arg);
     if path.exists() {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("failed to read {what} file {arg}"))?;
+        let text = std::fs::read_to_string(path).with_context(|| format!("failed to read {what} file {arg}"))?;
         return Ok((text, arg.to_string()));
     }
     if let Some((name, text)) = shipped.iter().find(|(n, _)| *n == arg) {
         return Ok((text.to_string(), format!("deploy/{what}s/{name}.toml")));
     }
     let names: Vec<&str> = shipped.iter().map(|(n, _)| *n).collect();
-    bail!(
-        "no {what} file {arg:?}: not a path, and not a shipped name ({})",
-        names.join(", ")
-    )
+    bail!("no {what} file {arg:?}: not a path, and not a shipped name ({})", names.join(", "))
 }
 
 /// Loads an array by path or shipped name.

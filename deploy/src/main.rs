@@ -55,13 +55,7 @@ enum Command {
         /// Array file or shipped name.
         array: String,
         /// Virtual input TZ,TX,TY,TZ (e.g. 13.8321,0,0,0 hovers MRFA-1).
-        #[arg(
-            long,
-            value_delimiter = ',',
-            num_args = 4,
-            allow_negative_numbers = true,
-            required = true
-        )]
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, required = true)]
         wrench: Vec<f64>,
         /// Origin module.
         #[arg(long)]
@@ -212,10 +206,7 @@ fn emit<T: Serialize>(json: bool, value: &T, human: impl FnOnce(&T) -> String) -
 }
 
 fn fmt_row(v: &[f64]) -> String {
-    v.iter()
-        .map(|x| format!("{x:>9.4}"))
-        .collect::<Vec<_>>()
-        .join(" ")
+    v.iter().map(|x| format!("{x:>9.4}")).collect::<Vec<_>>().join(" ")
 }
 
 fn main() {
@@ -228,22 +219,11 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::report::default_run(),
-        Some(Command::Check {
-            array,
-            origin,
-            model,
-            json,
-        }) => {
+        Some(Command::Check { array, origin, model, json }) => {
             let a = files::load_array(&array)?;
             let r = analysis::check(&a, origin, model.into())?;
             emit(json, &r, |r| {
-                let mut s = format!(
-                    "array {} ({} modules), origin #{}, model {:?}\n",
-                    r.array,
-                    r.modules.len(),
-                    r.origin,
-                    r.model
-                );
+                let mut s = format!("array {} ({} modules), origin #{}, model {:?}\n", r.array, r.modules.len(), r.origin, r.model);
                 s += &format!(
                     "mass {:.3} kg, rank(B_e1) = {}, cond = {:.2}, ACAI = {}\n",
                     r.mass_kg,
@@ -257,11 +237,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 s += &format!(
                     "modules:  {}\n",
-                    r.modules
-                        .iter()
-                        .map(|m| format!("#{} {} {}", m.id, m.cell, m.hand))
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    r.modules.iter().map(|m| format!("#{} {} {}", m.id, m.cell, m.hand)).collect::<Vec<_>>().join(", ")
                 );
                 s += "B_e1:\n";
                 for row in &r.b_e1 {
@@ -271,48 +247,26 @@ fn run(cli: Cli) -> Result<()> {
                 s
             })
         }
-        Some(Command::Alloc {
-            array,
-            wrench,
-            origin,
-            failed,
-            stuck,
-            bounded,
-            json,
-        }) => {
+        Some(Command::Alloc { array, wrench, origin, failed, stuck, bounded, json }) => {
+            if wrench.len() != 4 {
+                bail!("--wrench takes 4 comma-separated values TZ,TX,TY,TZ; got {}", wrench.len());
+            }
             let a = files::load_array(&array)?;
             let stuck = stuck
                 .iter()
                 .map(|s| {
-                    let (id, u) = s
-                        .split_once('=')
-                        .with_context(|| format!("--stuck {s:?}: expected ID=U"))?;
+                    let (id, u) = s.split_once('=').with_context(|| format!("--stuck {s:?}: expected ID=U"))?;
                     Ok((
-                        id.trim()
-                            .parse::<ModuleId>()
-                            .with_context(|| format!("--stuck {s:?}: bad module id"))?,
-                        u.trim()
-                            .parse::<f64>()
-                            .with_context(|| format!("--stuck {s:?}: bad value"))?,
+                        id.trim().parse::<ModuleId>().with_context(|| format!("--stuck {s:?}: bad module id"))?,
+                        u.trim().parse::<f64>().with_context(|| format!("--stuck {s:?}: bad value"))?,
                     ))
                 })
                 .collect::<Result<Vec<_>>>()?;
-            let r = analysis::alloc(
-                &a,
-                [wrench[0], wrench[1], wrench[2], wrench[3]],
-                origin,
-                &failed,
-                &stuck,
-                bounded,
-            )?;
+            let r = analysis::alloc(&a, [wrench[0], wrench[1], wrench[2], wrench[3]], origin, &failed, &stuck, bounded)?;
             emit(json, &r, |r| {
                 format!(
                     "ids:        {}\nu:          {}\nunattained: {}\nmethod {:?}, (12) saturated: {}, ACAI {}\n",
-                    r.ids
-                        .iter()
-                        .map(|i| format!("{i:>9}"))
-                        .collect::<Vec<_>>()
-                        .join(" "),
+                    r.ids.iter().map(|i| format!("{i:>9}")).collect::<Vec<_>>().join(" "),
                     fmt_row(&r.u),
                     fmt_row(&r.unattained),
                     r.method,
@@ -321,72 +275,26 @@ fn run(cli: Cli) -> Result<()> {
                 )
             })
         }
-        Some(Command::ReachingLaw {
-            k1,
-            k2,
-            k3,
-            p,
-            lambda,
-            mu,
-            dbar,
-            delta,
-            json,
-        }) => {
-            for (name, v) in [
-                ("k1", k1),
-                ("k2", k2),
-                ("k3", k3),
-                ("p", p),
-                ("lambda", lambda),
-                ("mu", mu),
-                ("dbar", dbar),
-            ] {
+        Some(Command::ReachingLaw { k1, k2, k3, p, lambda, mu, dbar, delta, json }) => {
+            for (name, v) in [("k1", k1), ("k2", k2), ("k3", k3), ("p", p), ("lambda", lambda), ("mu", mu), ("dbar", dbar)] {
                 if !v.is_finite() || v < 0.0 {
                     bail!("--{name} {v} must be finite and >= 0");
                 }
             }
             if p <= 1.0 || !(0.0..1.0).contains(&lambda) || !(mu > 0.0 && mu <= 1.0) || k1 <= 0.0 {
-                bail!(
-                    "need --p > 1, --lambda in (0,1), --mu in (0,1], --k1 > 0 (got p {p}, lambda {lambda}, mu {mu}, k1 {k1})"
-                );
+                bail!("need --p > 1, --lambda in (0,1), --mu in (0,1], --k1 > 0 (got p {p}, lambda {lambda}, mu {mu}, k1 {k1})");
             }
-            let g = ReachingGains {
-                k1,
-                k2,
-                k3,
-                p,
-                lambda,
-                mu,
-                q_kind: QKind::Switching,
-                r_kind: RKind::Exponential,
-            };
+            let g = ReachingGains { k1, k2, k3, p, lambda, mu, q_kind: QKind::Switching, r_kind: RKind::Exponential };
             let r = analysis::reaching_law(&g, dbar, delta)?;
             emit(json, &r, |r| {
-                let mut s = format!(
-                    "T_max (22) = {:.5} s (dbar {}, delta {})\n",
-                    r.tmax_s, r.dbar, r.delta
-                );
+                let mut s = format!("T_max (22) = {:.5} s (dbar {}, delta {})\n", r.tmax_s, r.dbar, r.delta);
                 for run in &r.runs {
-                    s += &format!(
-                        "  x0 = {:>5}: reaches 0 at {}\n",
-                        run.x0,
-                        run.t_reach_s
-                            .map_or("never".into(), |t| format!("{t:.4} s"))
-                    );
+                    s += &format!("  x0 = {:>5}: reaches 0 at {}\n", run.x0, run.t_reach_s.map_or("never".into(), |t| format!("{t:.4} s")));
                 }
                 s
             })
         }
-        Some(Command::Sim {
-            array,
-            scenario,
-            controller,
-            seed,
-            plant,
-            model,
-            out,
-            json,
-        }) => {
+        Some(Command::Sim { array, scenario, controller, seed, plant, model, out, json }) => {
             let sc = files::load_scenario(&scenario)?;
             let a = files::load_array(array.as_deref().unwrap_or(&sc.array))?;
             let gains = files::load_gains(&sc.control.gains)?;
@@ -403,42 +311,24 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(m) = model {
                 setup.model = m.into();
             }
-            let run =
-                mrfa::report::run_with_progress(&setup, !json && std::io::stderr().is_terminal())?;
+            let run = mrfa::report::run_with_progress(&setup, !json && std::io::stderr().is_terminal())?;
             if let Some(dir) = &out {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("failed to create {}", dir.display()))?;
+                std::fs::create_dir_all(dir).with_context(|| format!("failed to create {}", dir.display()))?;
                 sim::write_csv(&run, &dir.join("trajectory.csv"))?;
                 plots::sim_plots(&run, dir, setup.array.params.gravity_m_s2)?;
-                std::fs::write(
-                    dir.join("summary.json"),
-                    serde_json::to_string_pretty(&run.summary)?,
-                )?;
+                std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&run.summary)?)?;
             }
-            emit(json, &run.summary, |s| {
-                mrfa::report::describe(s, out.as_deref())
-            })
+            emit(json, &run.summary, |s| mrfa::report::describe(s, out.as_deref()))
         }
-        Some(Command::Plant {
-            array,
-            commands,
-            duration,
-            height,
-            motor_tau,
-            json,
-        }) => {
+        Some(Command::Plant { array, commands, duration, height, motor_tau, json }) => {
             let a = files::load_array(&array)?;
             let file = commands.display().to_string();
-            let text = std::fs::read_to_string(&commands)
-                .with_context(|| format!("failed to read {file}"))?;
+            let text = std::fs::read_to_string(&commands).with_context(|| format!("failed to read {file}"))?;
             let rows = analysis::parse_commands(&text, &file, a.modules.len())?;
             if !(motor_tau.is_finite() && motor_tau >= 0.0) {
                 bail!("--motor-tau {motor_tau} must be finite and >= 0");
             }
-            let env = Environment {
-                motor_tau_s: motor_tau,
-                ..Environment::default()
-            };
+            let env = Environment { motor_tau_s: motor_tau, ..Environment::default() };
             let r = analysis::plant(&a, &rows, duration, height, env)?;
             emit(json, &r, |r| {
                 let last = r.samples.last().expect("at least one sample");

@@ -47,11 +47,7 @@ pub fn color(i: usize) -> RGBColor {
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
     });
 }
 
@@ -66,17 +62,10 @@ pub fn draw(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result
     let height = 260 * panels.len() as u32 + 60;
     let root = BitMapBackend::new(path, (1000, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let root = root
-        .titled(title, ("sans-serif", 24))
-        .map_err(|e| anyhow!("{e}"))?;
+    let root = root.titled(title, ("sans-serif", 24)).map_err(|e| anyhow!("{e}"))?;
     for (area, panel) in root.split_evenly((panels.len(), 1)).iter().zip(panels) {
         let pts: Vec<&(f64, f64)> = panel.series.iter().flat_map(|s| s.points.iter()).collect();
-        let (mut x0, mut x1, mut y0, mut y1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         for &&(x, y) in &pts {
             if x.is_finite() && y.is_finite() {
                 x0 = x0.min(x);
@@ -96,13 +85,7 @@ pub fn draw(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
             .map_err(|e| anyhow!("{e}"))?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(&panel.y_label)
-            .label_style(("sans-serif", 13))
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+        chart.configure_mesh().x_desc(x_label).y_desc(&panel.y_label).label_style(("sans-serif", 13)).draw().map_err(|e| anyhow!("{e}"))?;
         for s in &panel.series {
             let c = s.color;
             let data = thin(&s.points, 2000);
@@ -113,9 +96,7 @@ pub fn draw(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result
                 chart.draw_series(LineSeries::new(data, style))
             }
             .map_err(|e| anyhow!("{e}"))?;
-            drawn
-                .label(&s.label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+            drawn.label(&s.label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
         }
         chart
             .configure_series_labels()
@@ -126,8 +107,7 @@ pub fn draw(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
     }
-    root.present()
-        .map_err(|e| anyhow!("failed to write {}: {e}", path.display()))?;
+    root.present().map_err(|e| anyhow!("failed to write {}: {e}", path.display()))?;
     Ok(())
 }
 
@@ -155,20 +135,11 @@ pub fn tracking_panels(runs: &[(&str, &SimRun)]) -> Vec<Panel> {
                 .collect();
             series.push(Series {
                 label: "reference".into(),
-                points: runs[0]
-                    .1
-                    .samples
-                    .iter()
-                    .map(|s| (s.t_s, s.reference[c] * k))
-                    .collect(),
+                points: runs[0].1.samples.iter().map(|s| (s.t_s, s.reference[c] * k)).collect(),
                 color: BLACK,
                 dashed: true,
             });
-            Panel {
-                title: title.into(),
-                y_label: unit.into(),
-                series,
-            }
+            Panel { title: title.into(), y_label: unit.into(), series }
         })
         .collect()
 }
@@ -183,32 +154,19 @@ pub fn error_panels(runs: &[(&str, &SimRun)]) -> Vec<Panel> {
                 .enumerate()
                 .map(|(i, (name, r))| Series {
                     label: name.to_string(),
-                    points: r
-                        .samples
-                        .iter()
-                        .map(|s| (s.t_s, (s.actual[c] - s.reference[c]) * k))
-                        .collect(),
+                    points: r.samples.iter().map(|s| (s.t_s, (s.actual[c] - s.reference[c]) * k)).collect(),
                     color: color(i),
                     dashed: false,
                 })
                 .collect();
-            Panel {
-                title: format!("{title} error"),
-                y_label: unit.into(),
-                series,
-            }
+            Panel { title: format!("{title} error"), y_label: unit.into(), series }
         })
         .collect()
 }
 
 /// Virtual-input panels [T_z, τ_x, τ_y, τ_z].
 pub fn virtual_input_panels(run: &SimRun) -> Vec<Panel> {
-    let names = [
-        ("thrust Tz", "Tz [N]"),
-        ("roll moment τx", "τx [N m]"),
-        ("pitch moment τy", "τy [N m]"),
-        ("yaw moment τz", "τz [N m]"),
-    ];
+    let names = [("thrust Tz", "Tz [N]"), ("roll moment τx", "τx [N m]"), ("pitch moment τy", "τy [N m]"), ("yaw moment τz", "τz [N m]")];
     (0..4)
         .map(|c| Panel {
             title: names[c].0.into(),
@@ -236,11 +194,7 @@ pub fn motor_panel(run: &SimRun) -> Panel {
             dashed: false,
         })
         .collect();
-    Panel {
-        title: "motor inputs".into(),
-        y_label: "u [PWM]".into(),
-        series,
-    }
+    Panel { title: "motor inputs".into(), y_label: "u [PWM]".into(), series }
 }
 
 /// Sum of thrusts against the required lift.
@@ -251,11 +205,7 @@ pub fn thrust_panel(run: &SimRun, gravity: f64) -> Panel {
         series: vec![
             Series {
                 label: "Σ Kf u_i".into(),
-                points: run
-                    .samples
-                    .iter()
-                    .map(|s| (s.t_s, s.thrust_sum_n))
-                    .collect(),
+                points: run.samples.iter().map(|s| (s.t_s, s.thrust_sum_n)).collect(),
                 color: color(0),
                 dashed: false,
             },
@@ -267,13 +217,7 @@ pub fn thrust_panel(run: &SimRun, gravity: f64) -> Panel {
             },
             Series {
                 label: "weight m_A g".into(),
-                points: vec![
-                    (0.0, run.mass_kg * gravity),
-                    (
-                        run.samples.last().map_or(1.0, |s| s.t_s),
-                        run.mass_kg * gravity,
-                    ),
-                ],
+                points: vec![(0.0, run.mass_kg * gravity), (run.samples.last().map_or(1.0, |s| s.t_s), run.mass_kg * gravity)],
                 color: BLACK,
                 dashed: true,
             },
@@ -300,35 +244,16 @@ pub fn reaching_panel(r: &ReachReport) -> Panel {
         color: BLACK,
         dashed: true,
     });
-    Panel {
-        title: "reaching law (21), d(t) = sin(10t)".into(),
-        y_label: "x".into(),
-        series,
-    }
+    Panel { title: "reaching law (21), d(t) = sin(10t)".into(), y_label: "x".into(), series }
 }
 
 /// The plots `mrfa sim --out` writes.
 pub fn sim_plots(run: &SimRun, dir: &Path, gravity: f64) -> Result<Vec<String>> {
-    let name = format!(
-        "{} on {} ({:?})",
-        run.summary.scenario, run.summary.array, run.summary.controller
-    );
+    let name = format!("{} on {} ({:?})", run.summary.scenario, run.summary.array, run.summary.controller);
     let files = [
-        (
-            "tracking.png",
-            format!("tracking: {name}"),
-            tracking_panels(&[(&format!("{:?}", run.summary.controller), run)]),
-        ),
-        (
-            "virtual_inputs.png",
-            format!("virtual inputs: {name}"),
-            virtual_input_panels(run),
-        ),
-        (
-            "motor_inputs.png",
-            format!("motor inputs and thrust: {name}"),
-            vec![motor_panel(run), thrust_panel(run, gravity)],
-        ),
+        ("tracking.png", format!("tracking: {name}"), tracking_panels(&[(&format!("{:?}", run.summary.controller), run)])),
+        ("virtual_inputs.png", format!("virtual inputs: {name}"), virtual_input_panels(run)),
+        ("motor_inputs.png", format!("motor inputs and thrust: {name}"), vec![motor_panel(run), thrust_panel(run, gravity)]),
     ];
     let mut written = Vec::new();
     for (file, title, panels) in files {

@@ -34,13 +34,7 @@ pub fn run_with_progress(setup: &SimSetup, bar: bool) -> Result<SimRun> {
 fn channels(c: &Channels, z_unit: &str, angle_deg: bool) -> String {
     let k = if angle_deg { 57.29577951308232 } else { 1.0 };
     let u = if angle_deg { "deg" } else { "rad" };
-    format!(
-        "z {:.4} {z_unit}, φ {:.4} {u}, θ {:.4} {u}, ψ {:.4} {u}",
-        c.z,
-        c.phi * k,
-        c.theta * k,
-        c.psi * k
-    )
+    format!("z {:.4} {z_unit}, φ {:.4} {u}, θ {:.4} {u}, ψ {:.4} {u}", c.z, c.phi * k, c.theta * k, c.psi * k)
 }
 
 /// Human-readable summary of a run.
@@ -56,25 +50,15 @@ pub fn describe(s: &Summary, out: Option<&Path>) -> String {
         s.ticks,
         s.dt_s * 1e3
     );
-    t += &format!(
-        "  accumulated error Σ|e| (per 1 ms sample): {}\n",
-        channels(&s.accumulated_error, "m", false)
-    );
-    t += &format!(
-        "  max |error| while airborne:               {}\n",
-        channels(&s.max_abs_error, "m", true)
-    );
+    t += &format!("  accumulated error Σ|e| (per 1 ms sample): {}\n", channels(&s.accumulated_error, "m", false));
+    t += &format!("  max |error| while airborne:               {}\n", channels(&s.max_abs_error, "m", true));
     t += &format!(
         "  final: z {:.4} m, φ {:.3}°, θ {:.3}°, ψ {:.3}°{}\n",
         s.final_state.z_m,
         s.final_state.phi_rad.to_degrees(),
         s.final_state.theta_rad.to_degrees(),
         s.final_state.psi_rad.to_degrees(),
-        if s.final_state.grounded {
-            " (on the ground)"
-        } else {
-            ""
-        }
+        if s.final_state.grounded { " (on the ground)" } else { "" }
     );
     t += &format!(
         "  u in [{:.3}, {:.3}], (12) saturated on {:.2}% of armed ticks, wrench unattained on {:.2}%\n",
@@ -88,10 +72,7 @@ pub fn describe(s: &Summary, out: Option<&Path>) -> String {
         None => "  no crash\n".into(),
     };
     if let Some(dir) = out {
-        t += &format!(
-            "  wrote {}/trajectory.csv, summary.json, tracking.png, virtual_inputs.png, motor_inputs.png\n",
-            dir.display()
-        );
+        t += &format!("  wrote {}/trajectory.csv, summary.json, tracking.png, virtual_inputs.png, motor_inputs.png\n", dir.display());
     }
     t
 }
@@ -146,22 +127,14 @@ pub fn paper_report(out: &Path, bar: bool) -> Result<PaperReport> {
         figures.push(file.to_string());
         Ok(())
     };
-    fig(
-        "fig05_reaching_law.png",
-        "Fig. 5: reaching law (21) from six initial states",
-        "t [s]",
-        &[plots::reaching_panel(&reach)],
-    )?;
+    fig("fig05_reaching_law.png", "Fig. 5: reaching law (21) from six initial states", "t [s]", &[plots::reaching_panel(&reach)])?;
     let mut table = Vec::new();
     let mut runs = Vec::new();
     for scenario in ["paper-a1", "paper-a2", "paper-a3"] {
         let f = paper_run(scenario, ControllerKind::Ftsmc, bar)?;
         let r = paper_run(scenario, ControllerKind::Ref29, bar)?;
         for run in [&f, &r] {
-            sim::write_csv(
-                run,
-                &out.join(format!("{scenario}-{:?}.csv", run.summary.controller).to_lowercase()),
-            )?;
+            sim::write_csv(run, &out.join(format!("{scenario}-{:?}.csv", run.summary.controller).to_lowercase()))?;
             table.push(TableRow {
                 array: run.summary.array.clone(),
                 scenario: scenario.into(),
@@ -175,36 +148,16 @@ pub fn paper_report(out: &Path, bar: bool) -> Result<PaperReport> {
     }
     let (f1, r1) = &runs[0];
     let pair = [("FTSMC (proposed)", f1), ("[29]", r1)];
-    fig(
-        "fig06_tracking_mrfa1.png",
-        "Fig. 6: MRFA-1 height and attitude tracking",
-        "t [s]",
-        &plots::tracking_panels(&pair),
-    )?;
+    fig("fig06_tracking_mrfa1.png", "Fig. 6: MRFA-1 height and attitude tracking", "t [s]", &plots::tracking_panels(&pair))?;
     fig(
         "fig07_virtual_inputs_ftsmc.png",
         "Fig. 7: virtual inputs of the proposed FTSMC (MRFA-1)",
         "t [s]",
         &plots::virtual_input_panels(f1),
     )?;
-    fig(
-        "fig08_virtual_inputs_ref29.png",
-        "Fig. 8: virtual inputs of [29] (MRFA-1)",
-        "t [s]",
-        &plots::virtual_input_panels(r1),
-    )?;
-    fig(
-        "fig09_motor_inputs.png",
-        "Fig. 9: per-motor inputs, MRFA-1 (FTSMC)",
-        "t [s]",
-        &[plots::motor_panel(f1)],
-    )?;
-    fig(
-        "fig10_thrust_vs_lift.png",
-        "Fig. 10: sum of thrusts vs required lift, MRFA-1",
-        "t [s]",
-        &[plots::thrust_panel(f1, 9.81)],
-    )?;
+    fig("fig08_virtual_inputs_ref29.png", "Fig. 8: virtual inputs of [29] (MRFA-1)", "t [s]", &plots::virtual_input_panels(r1))?;
+    fig("fig09_motor_inputs.png", "Fig. 9: per-motor inputs, MRFA-1 (FTSMC)", "t [s]", &[plots::motor_panel(f1)])?;
+    fig("fig10_thrust_vs_lift.png", "Fig. 10: sum of thrusts vs required lift, MRFA-1", "t [s]", &[plots::thrust_panel(f1, 9.81)])?;
     for (i, (f, r)) in runs.iter().enumerate().skip(1) {
         let name = format!("MRFA-{}", i + 1);
         let pair = [("FTSMC (proposed)", f), ("[29]", r)];
@@ -217,37 +170,19 @@ pub fn paper_report(out: &Path, bar: bool) -> Result<PaperReport> {
             &panels,
         )?;
     }
-    let report = PaperReport {
-        out: out.to_path_buf(),
-        reaching_law: reach,
-        table,
-        figures,
-    };
-    std::fs::write(
-        out.join("report.json"),
-        serde_json::to_string_pretty(&report)?,
-    )?;
+    let report = PaperReport { out: out.to_path_buf(), reaching_law: reach, table, figures };
+    std::fs::write(out.join("report.json"), serde_json::to_string_pretty(&report)?)?;
     Ok(report)
 }
 
 /// Human-readable paper report.
 pub fn describe_report(r: &PaperReport) -> String {
-    let mut s = format!(
-        "Fig. 5: T_max (22) = {:.5} s; reach times:",
-        r.reaching_law.tmax_s
-    );
+    let mut s = format!("Fig. 5: T_max (22) = {:.5} s; reach times:", r.reaching_law.tmax_s);
     for run in &r.reaching_law.runs {
-        s += &format!(
-            " {}→{}",
-            run.x0,
-            run.t_reach_s.map_or("never".into(), |t| format!("{t:.3}s"))
-        );
+        s += &format!(" {}→{}", run.x0, run.t_reach_s.map_or("never".into(), |t| format!("{t:.3}s")));
     }
     s += "\n\nAccumulated error Σ|e_k| over 10 s at 1 ms (Table IV analogue):\n";
-    s += &format!(
-        "  {:<8} {:<10} {:>10} {:>9} {:>9} {:>9}   final z, ψ\n",
-        "array", "controller", "E_z", "E_φ", "E_θ", "E_ψ"
-    );
+    s += &format!("  {:<8} {:<10} {:>10} {:>9} {:>9} {:>9}   final z, ψ\n", "array", "controller", "E_z", "E_φ", "E_θ", "E_ψ");
     for row in &r.table {
         let e = &row.accumulated_error;
         s += &format!(
@@ -262,11 +197,7 @@ pub fn describe_report(r: &PaperReport) -> String {
             row.final_psi_rad
         );
     }
-    s += &format!(
-        "\nwrote {} figures and report.json to {}\n",
-        r.figures.len(),
-        r.out.display()
-    );
+    s += &format!("\nwrote {} figures and report.json to {}\n", r.figures.len(), r.out.display());
     s
 }
 
@@ -274,9 +205,7 @@ pub fn describe_report(r: &PaperReport) -> String {
 pub fn default_run() -> Result<()> {
     let out = PathBuf::from("runs/mrfa-1-paper");
     std::fs::create_dir_all(&out).with_context(|| format!("failed to create {}", out.display()))?;
-    println!(
-        "MRFA-1 paper reproduction (scenario paper-a1: 5 m hover step from yaw 60°, white-noise disturbance)"
-    );
+    println!("MRFA-1 paper reproduction (scenario paper-a1: 5 m hover step from yaw 60°, white-noise disturbance)");
     let bar = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let f = paper_run("paper-a1", ControllerKind::Ftsmc, bar)?;
     let r = paper_run("paper-a1", ControllerKind::Ref29, bar)?;
@@ -285,10 +214,7 @@ pub fn default_run() -> Result<()> {
         std::fs::create_dir_all(&dir)?;
         sim::write_csv(run, &dir.join("trajectory.csv"))?;
         plots::sim_plots(run, &dir, 9.81)?;
-        std::fs::write(
-            dir.join("summary.json"),
-            serde_json::to_string_pretty(&run.summary)?,
-        )?;
+        std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&run.summary)?)?;
         print!("{}", describe(&run.summary, Some(&dir)));
     }
     let (ef, er) = (&f.summary.accumulated_error, &r.summary.accumulated_error);

@@ -75,12 +75,7 @@ pub struct Channels {
 
 impl Channels {
     fn from(a: [f64; 4]) -> Self {
-        Self {
-            z: a[0],
-            phi: a[1],
-            theta: a[2],
-            psi: a[3],
-        }
+        Self { z: a[0], phi: a[1], theta: a[2], psi: a[3] }
     }
 }
 
@@ -179,31 +174,15 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let array = &setup.array;
     let model = array.model(setup.model);
     let n = model.len();
-    let initial_euler = Vector3::new(
-        sc.initial.roll_deg.to_radians(),
-        sc.initial.pitch_deg.to_radians(),
-        sc.initial.yaw_deg.to_radians(),
-    );
+    let initial_euler = Vector3::new(sc.initial.roll_deg.to_radians(), sc.initial.pitch_deg.to_radians(), sc.initial.yaw_deg.to_radians());
     let mut world: Box<dyn World> = match setup.plant {
         PlantKind::Paper => {
             let paper_model = array.model(ModelKind::Origin);
-            Box::new(PaperPlant::new(
-                paper_model,
-                sc.disturbance.clone(),
-                setup.seed,
-                sc.initial.z_m,
-                initial_euler,
-            ))
+            Box::new(PaperPlant::new(paper_model, sc.disturbance.clone(), setup.seed, sc.initial.z_m, initial_euler))
         }
         PlantKind::Rigid => {
-            let mut p = RigidPlant::new(
-                &array.modules,
-                &array.params,
-                sc.environment.clone(),
-                setup.seed,
-                sc.initial.z_m,
-                sc.initial.on_ground,
-            );
+            let mut p =
+                RigidPlant::new(&array.modules, &array.params, sc.environment.clone(), setup.seed, sc.initial.z_m, sc.initial.on_ground);
             p.set_euler(initial_euler);
             Box::new(p)
         }
@@ -214,21 +193,10 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let own = array.origin;
     let own_index = model.index_of(own).context("origin not in model")?;
     let reference_point = model.reference_in_lattice_m;
-    let mut coordinator = Coordinator::new(
-        model.clone(),
-        vec![MotorHealth::Healthy; n],
-        controller,
-        sc.profile.clone(),
-        options,
-        own,
-    )
-    .context("failed to prepare the coordinator")?;
+    let mut coordinator = Coordinator::new(model.clone(), vec![MotorHealth::Healthy; n], controller, sc.profile.clone(), options, own)
+        .context("failed to prepare the coordinator")?;
     let dt = sc.control_dt_s();
-    let physics_dt = if setup.plant == PlantKind::Paper {
-        sc.environment.physics_dt_s.min(dt)
-    } else {
-        sc.environment.physics_dt_s
-    };
+    let physics_dt = if setup.plant == PlantKind::Paper { sc.environment.physics_dt_s.min(dt) } else { sc.environment.physics_dt_s };
     let substeps = (dt / physics_dt).round().max(1.0) as usize;
     let ticks = sc.ticks();
     let mut samples = Vec::with_capacity(ticks as usize);
@@ -237,8 +205,7 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let (mut armed_ticks, mut saturated, mut unattained) = (0u64, 0u64, 0u64);
     for k in 0..ticks {
         let t = k as f64 * dt;
-        let sensors = world.sense();
-        let s = &sensors[own_index];
+        let s = world.sense_module(own_index);
         let meas = Measurement {
             z_m: s.z_m,
             vz_m_s: s.vz_m_s,
@@ -255,29 +222,17 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         let t_next = (k + 1) as f64 * dt;
         let refs = sc.profile.at(t_next);
         let euler = truth.euler_rad();
-        let actual = [
-            truth.point_m(&reference_point).z,
-            euler[0],
-            euler[1],
-            euler[2],
-        ];
+        let actual = [truth.point_m(&reference_point).z, euler[0], euler[1], euler[2]];
         let reference = [refs[0].value, refs[1].value, refs[2].value, refs[3].value];
         for c in 0..4 {
-            let e = if c == 3 {
-                wrap_angle(actual[c] - reference[c])
-            } else {
-                actual[c] - reference[c]
-            };
+            let e = if c == 3 { wrap_angle(actual[c] - reference[c]) } else { actual[c] - reference[c] };
             acc[c] += e.abs();
             if !truth.grounded && out.armed {
                 max_err[c] = max_err[c].max(e.abs());
             }
         }
         let (sat, unatt) = match &out.allocation {
-            Some(a) => (
-                a.saturated,
-                a.unattained.norm() > 1e-6 * (1.0 + out.control.tau.norm()),
-            ),
+            Some(a) => (a.saturated, a.unattained.norm() > 1e-6 * (1.0 + out.control.tau.norm())),
             None => (false, false),
         };
         if out.armed {
@@ -293,12 +248,7 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             t_s: t_next,
             reference,
             actual,
-            tau: [
-                out.control.tau[0],
-                out.control.tau[1],
-                out.control.tau[2],
-                out.control.tau[3],
-            ],
+            tau: [out.control.tau[0], out.control.tau[1], out.control.tau[2], out.control.tau[3]],
             thrust_sum_n: u.iter().sum::<f64>() * array.params.kf_n,
             u,
             armed: out.armed,
@@ -306,18 +256,14 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             unattained: unatt,
             grounded: truth.grounded,
         });
-        if k % 100 == 0 {
+        if k.is_multiple_of(100) {
             progress(k);
         }
     }
     let truth = world.truth();
     let euler = truth.euler_rad();
     let frac = |x: u64| {
-        if armed_ticks == 0 {
-            0.0
-        } else {
-            x as f64 / armed_ticks as f64
-        }
+        if armed_ticks == 0 { 0.0 } else { x as f64 / armed_ticks as f64 }
     };
     let summary = Summary {
         array: array.name.clone(),
@@ -347,25 +293,14 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         crashed: truth.crash.is_some(),
         crash_reason: truth.crash.map(|(t, why)| format!("t = {t:.3} s: {why}")),
     };
-    Ok(SimRun {
-        summary,
-        samples,
-        ids: model.ids.clone(),
-        mass_kg: model.mass_kg,
-    })
+    Ok(SimRun { summary, samples, ids: model.ids.clone(), mass_kg: model.mass_kg })
 }
 
 /// Writes `trajectory.csv`.
 pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
     use std::io::Write;
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(path)
-            .with_context(|| format!("failed to create {}", path.display()))?,
-    );
-    write!(
-        f,
-        "t_s,z_d_m,z_m,phi_d_rad,phi_rad,theta_d_rad,theta_rad,psi_d_rad,psi_rad,tz_n,tau_x_nm,tau_y_nm,tau_z_nm,thrust_sum_n"
-    )?;
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("failed to create {}", path.display()))?);
+    write!(f, "t_s,z_d_m,z_m,phi_d_rad,phi_rad,theta_d_rad,theta_rad,psi_d_rad,psi_rad,tz_n,tau_x_nm,tau_y_nm,tau_z_nm,thrust_sum_n")?;
     for id in &run.ids {
         write!(f, ",u_{id}")?;
     }
@@ -382,11 +317,7 @@ pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
         for v in &s.u {
             write!(f, ",{v:.9}")?;
         }
-        writeln!(
-            f,
-            ",{},{},{}",
-            s.armed as u8, s.saturated as u8, s.grounded as u8
-        )?;
+        writeln!(f, ",{},{},{}", s.armed as u8, s.saturated as u8, s.grounded as u8)?;
     }
     f.flush()?;
     Ok(())

@@ -86,8 +86,14 @@ pub trait World {
     fn set_commands(&mut self, t_s: f64, u: &[f64]);
     /// Advances the world by `dt_s`.
     fn step(&mut self, dt_s: f64);
-    /// Every module's sensors now (draws sensor noise).
-    fn sense(&mut self) -> Vec<ModuleSensors>;
+    /// Number of docked modules.
+    fn module_count(&self) -> usize;
+    /// Sensors of the module at `index` (ascending id order) now; draws that module's noise.
+    fn sense_module(&mut self, index: usize) -> ModuleSensors;
+    /// Every module's sensors now.
+    fn sense(&mut self) -> Vec<ModuleSensors> {
+        (0..self.module_count()).map(|i| self.sense_module(i)).collect()
+    }
     /// Ground truth now.
     fn truth(&self) -> Truth;
 }

@@ -25,46 +25,21 @@ pub struct PaperPlant {
 impl PaperPlant {
     /// Starts at height `z_m` with Euler angles `euler_rad`, at rest. `model` must be about the
     /// origin module in the total-thrust convention (the paper's).
-    pub fn new(
-        model: ArrayModel,
-        disturbance: Disturbance,
-        seed: u64,
-        z_m: f64,
-        euler_rad: Vector3<f64>,
-    ) -> Self {
+    pub fn new(model: ArrayModel, disturbance: Disturbance, seed: u64, z_m: f64, euler_rad: Vector3<f64>) -> Self {
         let mut x = State::zeros();
         x[2] = z_m;
         x.fixed_rows_mut::<3>(6).copy_from(&euler_rad);
-        let noise = std::array::from_fn(|ch| {
-            HeldNoise::band_limited(
-                seed,
-                100 + ch as u64,
-                disturbance.noise_power,
-                disturbance.noise_sample_s,
-            )
-        });
+        let noise =
+            std::array::from_fn(|ch| HeldNoise::band_limited(seed, 100 + ch as u64, disturbance.noise_power, disturbance.noise_sample_s));
         let n = model.len();
-        let mut plant = Self {
-            model,
-            x,
-            u: DVector::zeros(n),
-            tau: Vector4::zeros(),
-            t_s: 0.0,
-            noise,
-            disturbance,
-        };
+        let mut plant = Self { model, x, u: DVector::zeros(n), tau: Vector4::zeros(), t_s: 0.0, noise, disturbance };
         plant.set_commands(0.0, &vec![0.0; n]);
         plant
     }
 
     /// The disturbance h(t) = W(t) + Σ a sin(2πft) on each channel [z, φ, θ, ψ].
     pub fn disturbance_at(&mut self, t_s: f64) -> Vector4<f64> {
-        let sines: f64 = self
-            .disturbance
-            .sines
-            .iter()
-            .map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin())
-            .sum();
+        let sines: f64 = self.disturbance.sines.iter().map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin()).sum();
         Vector4::from_fn(|ch, _| self.noise[ch].at(t_s) + sines)
     }
 
@@ -73,12 +48,7 @@ impl PaperPlant {
         let p = &m.params;
         let tau = &self.tau;
         let thrust = tau[0];
-        let sines: f64 = self
-            .disturbance
-            .sines
-            .iter()
-            .map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin())
-            .sum();
+        let sines: f64 = self.disturbance.sines.iter().map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin()).sum();
         let h = noise.add_scalar(sines);
         let (sphi, cphi) = x[6].sin_cos();
         let (sth, cth) = x[7].sin_cos();
@@ -111,12 +81,7 @@ impl World for PaperPlant {
         let wrench = m.effectiveness() * &self.u;
         let moments = &m.b_e2 * &m.gravity_n;
         // Total thrust in row 0 whatever the convention: gravity enters (4) through −g.
-        self.tau = Vector4::new(
-            wrench[0],
-            wrench[1] - moments[1],
-            wrench[2] - moments[2],
-            wrench[3],
-        );
+        self.tau = Vector4::new(wrench[0], wrench[1] - moments[1], wrench[2] - moments[2], wrench[3]);
     }
 
     fn step(&mut self, dt: f64) {
@@ -131,29 +96,27 @@ impl World for PaperPlant {
         self.t_s += dt;
     }
 
-    fn sense(&mut self) -> Vec<ModuleSensors> {
+    fn module_count(&self) -> usize {
+        self.model.len()
+    }
+
+    fn sense_module(&mut self, index: usize) -> ModuleSensors {
         let x = &self.x;
-        self.model
-            .ids
-            .iter()
-            .zip(&self.model.pos_in_array_m)
-            .map(|(&id, r)| {
-                let (sphi, cphi) = x[6].sin_cos();
-                let (sth, cth) = x[7].sin_cos();
-                let row = Vector3::new(-sth, cth * sphi, cth * cphi);
-                let rate = Vector3::new(x[9], x[10], x[11]);
-                ModuleSensors {
-                    id,
-                    z_m: x[2] + row.dot(r),
-                    vz_m_s: x[5] + row.dot(&rate.cross(r)),
-                    euler_rad: [x[6], x[7], x[8]],
-                    // The paper's kinematics identify body rates with Euler rates (ω ≈ Θ̇).
-                    body_rate_rad_s: [x[9], x[10], x[11]],
-                    esc_output: 0.0,
-                    esc_failsafe: false,
-                }
-            })
-            .collect()
+        let r = &self.model.pos_in_array_m[index];
+        let (sphi, cphi) = x[6].sin_cos();
+        let (sth, cth) = x[7].sin_cos();
+        let row = Vector3::new(-sth, cth * sphi, cth * cphi);
+        let rate = Vector3::new(x[9], x[10], x[11]);
+        ModuleSensors {
+            id: self.model.ids[index],
+            z_m: x[2] + row.dot(r),
+            vz_m_s: x[5] + row.dot(&rate.cross(r)),
+            euler_rad: [x[6], x[7], x[8]],
+            // The paper's kinematics identify body rates with Euler rates (ω ≈ Θ̇).
+            body_rate_rad_s: [x[9], x[10], x[11]],
+            esc_output: self.u[index],
+            esc_failsafe: false,
+        }
     }
 
     fn truth(&self) -> Truth {

@@ -12,7 +12,7 @@ use mrfa_shared::{
     rng::{HeldNoise, Rng},
     scenario::Environment,
 };
-use nalgebra::{DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 /// A fault injected into one motor.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -41,6 +41,9 @@ struct Motor {
     command_t_s: Option<f64>,
     output: f64,
     fault: MotorFault,
+    /// This module's own sensor-noise stream, so that reading one module's sensors never
+    /// shifts another's noise (the in-process simulator reads only the coordinator's module).
+    sensor_rng: Rng,
 }
 
 /// Why an attach or detach is refused.
@@ -81,7 +84,31 @@ pub struct RigidPlant {
     crash: Option<(f64, String)>,
     t_s: f64,
     gusts: [HeldNoise; 6],
-    sensor_rng: Rng,
+    seed: u64,
+}
+
+/// Thrust along body z and torque about the CoM (body frame).
+#[derive(Clone, Copy, Default)]
+struct Effect {
+    thrust_n: f64,
+    torque_nm: Vector3<f64>,
+}
+
+impl Effect {
+    fn add(&mut self, e: &Effect, w: f64) {
+        self.thrust_n += e.thrust_n * w;
+        self.torque_nm += e.torque_nm * w;
+    }
+    fn plus(&self, o: &Effect) -> Effect {
+        Effect { thrust_n: self.thrust_n + o.thrust_n, torque_nm: self.torque_nm + o.torque_nm }
+    }
+    /// self + (other − self)·g.
+    fn lerp(&self, other: &Effect, g: f64) -> Effect {
+        Effect {
+            thrust_n: self.thrust_n + (other.thrust_n - self.thrust_n) * g,
+            torque_nm: self.torque_nm + (other.torque_nm - self.torque_nm) * g,
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -95,14 +122,7 @@ struct Deriv {
 impl RigidPlant {
     /// A plant of `modules` with its CoM at height `height_m`, level, at rest, motors off.
     /// `on_ground` puts it resting on the ground instead (height 0).
-    pub fn new(
-        modules: &[ModuleSpec],
-        params: &ModuleParams,
-        env: Environment,
-        seed: u64,
-        height_m: f64,
-        on_ground: bool,
-    ) -> Self {
+    pub fn new(modules: &[ModuleSpec], params: &ModuleParams, env: Environment, seed: u64, height_m: f64, on_ground: bool) -> Self {
         let mut sorted = modules.to_vec();
         sorted.sort_by_key(|m| m.id);
         let motors = sorted
@@ -114,18 +134,13 @@ impl RigidPlant {
                 command_t_s: None,
                 output: 0.0,
                 fault: MotorFault::None,
+                sensor_rng: Rng::new(seed, 1000 + spec.id as u64),
             })
             .collect();
         let gust_sigma = |i: usize| {
-            if i < 3 {
-                env.gust_force_sigma_n
-            } else {
-                env.gust_torque_sigma_nm
-            }
+            if i < 3 { env.gust_force_sigma_n } else { env.gust_torque_sigma_nm }
         };
-        let gusts = std::array::from_fn(|i| {
-            HeldNoise::new(seed, 200 + i as u64, gust_sigma(i), env.gust_period_s)
-        });
+        let gusts = std::array::from_fn(|i| HeldNoise::new(seed, 200 + i as u64, gust_sigma(i), env.gust_period_s));
         let mut plant = Self {
             params: *params,
             env,
@@ -142,9 +157,11 @@ impl RigidPlant {
             crash: None,
             t_s: 0.0,
             gusts,
-            sensor_rng: Rng::new(seed, 300),
+            seed,
         };
         plant.rebuild_mass_properties();
+        // Start with the CoM over the earth origin, whatever the lattice offset.
+        plant.pos_m = Vector3::new(0.0, 0.0, if on_ground { 0.0 } else { height_m });
         plant
     }
 
@@ -184,11 +201,7 @@ impl RigidPlant {
 
     /// Injects a motor fault.
     pub fn set_fault(&mut self, id: ModuleId, fault: MotorFault) -> Result<(), DockError> {
-        let m = self
-            .motors
-            .iter_mut()
-            .find(|m| m.spec.id == id)
-            .ok_or(DockError::UnknownModule(id))?;
+        let m = self.motors.iter_mut().find(|m| m.spec.id == id).ok_or(DockError::UnknownModule(id))?;
         m.fault = fault;
         if fault == MotorFault::Off {
             m.output = 0.0;
@@ -204,11 +217,7 @@ impl RigidPlant {
         if self.motors.iter().any(|m| m.spec.cell == spec.cell) {
             return Err(DockError::CellTaken(spec.cell));
         }
-        if !self
-            .motors
-            .iter()
-            .any(|m| m.spec.cell.is_adjacent(spec.cell))
-        {
+        if !self.motors.iter().any(|m| m.spec.cell.is_adjacent(spec.cell)) {
             return Err(DockError::NotAdjacent(spec.cell));
         }
         let motor = Motor {
@@ -218,6 +227,7 @@ impl RigidPlant {
             command_t_s: None,
             output: 0.0,
             fault: MotorFault::None,
+            sensor_rng: Rng::new(self.seed, 1000 + spec.id as u64),
         };
         let at = self.motors.partition_point(|m| m.spec.id < spec.id);
         self.motors.insert(at, motor);
@@ -227,17 +237,8 @@ impl RigidPlant {
 
     /// Releases a module; it leaves with its share of momentum, the rest keeps its motion.
     pub fn detach(&mut self, id: ModuleId) -> Result<(), DockError> {
-        let idx = self
-            .motors
-            .iter()
-            .position(|m| m.spec.id == id)
-            .ok_or(DockError::UnknownModule(id))?;
-        let rest: Vec<Cell> = self
-            .motors
-            .iter()
-            .filter(|m| m.spec.id != id)
-            .map(|m| m.spec.cell)
-            .collect();
+        let idx = self.motors.iter().position(|m| m.spec.id == id).ok_or(DockError::UnknownModule(id))?;
+        let rest: Vec<Cell> = self.motors.iter().filter(|m| m.spec.id != id).map(|m| m.spec.cell).collect();
         if rest.is_empty() || !mrfa_shared::lattice::disconnected_cells(&rest).is_empty() {
             return Err(DockError::WouldSplit(id));
         }
@@ -247,20 +248,19 @@ impl RigidPlant {
     }
 
     /// What each motor is driven towards this step (ESC timeout and faults applied).
-    fn targets(&self) -> Vec<f64> {
-        self.motors
-            .iter()
-            .map(|m| {
-                let fresh = m
-                    .command_t_s
-                    .is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
-                if fresh {
-                    m.command.clamp(0.0, 1.0)
-                } else {
-                    0.0
-                }
-            })
-            .collect()
+    fn target(&self, m: &Motor) -> f64 {
+        let fresh = m.command_t_s.is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
+        if fresh { m.command.clamp(0.0, 1.0) } else { 0.0 }
+    }
+
+    /// Thrust and body torque about the CoM produced by motor `i` per unit output.
+    fn per_unit_effect(&self, i: usize) -> Effect {
+        let m = &self.motors[i];
+        let eta = if let MotorFault::Degraded(eta) = m.fault { eta } else { 1.0 };
+        let f = self.params.kf_n * eta;
+        let r = m.centre_lattice_m - self.com_lattice_m;
+        // r × (0, 0, f) plus the propeller's reaction torque about z.
+        Effect { thrust_n: f, torque_nm: Vector3::new(r.y * f, -r.x * f, m.spec.hand.yaw_sign() * self.params.ktau_nm * eta) }
     }
 
     fn deriv(
@@ -268,43 +268,19 @@ impl RigidPlant {
         vel: &Vector3<f64>,
         att: &Quaternion<f64>,
         rate: &Vector3<f64>,
-        w: &DVector<f64>,
+        e: &Effect,
         f_ext: &Vector3<f64>,
         tau_ext: &Vector3<f64>,
     ) -> Deriv {
-        let p = &self.params;
-        let mut thrust = 0.0;
-        let mut torque = Vector3::zeros();
-        for (i, m) in self.motors.iter().enumerate() {
-            let eta = if let MotorFault::Degraded(eta) = m.fault {
-                eta
-            } else {
-                1.0
-            };
-            let f = p.kf_n * eta * w[i];
-            let r = m.centre_lattice_m - self.com_lattice_m;
-            torque += r.cross(&Vector3::new(0.0, 0.0, f));
-            torque.z += m.spec.hand.yaw_sign() * p.ktau_nm * eta * w[i];
-            thrust += f;
-        }
         let q = UnitQuaternion::new_unchecked(*att);
-        let acc = (q * Vector3::new(0.0, 0.0, thrust) + f_ext) / self.mass_kg
-            - Vector3::new(0.0, 0.0, p.gravity_m_s2);
-        let dw = self.inertia_inv * (torque + tau_ext - rate.cross(&(self.inertia * rate)));
+        let acc = (q * Vector3::new(0.0, 0.0, e.thrust_n) + f_ext) / self.mass_kg - Vector3::new(0.0, 0.0, self.params.gravity_m_s2);
+        let dw = self.inertia_inv * (e.torque_nm + tau_ext - rate.cross(&(self.inertia * rate)));
         let dq = att * Quaternion::from_parts(0.0, *rate) * 0.5;
-        Deriv {
-            dp: *vel,
-            dv: acc,
-            dq,
-            dw,
-        }
+        Deriv { dp: *vel, dv: acc, dq, dw }
     }
 
     fn lowest_point_m(&self) -> f64 {
-        self.motors
-            .iter()
-            .map(|m| (self.pos_m + self.att * (m.centre_lattice_m - self.com_lattice_m)).z)
-            .fold(f64::INFINITY, f64::min)
+        self.motors.iter().map(|m| (self.pos_m + self.att * (m.centre_lattice_m - self.com_lattice_m)).z).fold(f64::INFINITY, f64::min)
     }
 
     fn yaw_only(&self) -> UnitQuaternion<f64> {
@@ -322,85 +298,53 @@ impl World for RigidPlant {
     }
 
     fn step(&mut self, dt: f64) {
-        let targets = self.targets();
-        let n = self.motors.len();
         let tau_m = self.env.motor_tau_s;
-        let f_ext = Vector3::new(
-            self.gusts[0].at(self.t_s),
-            self.gusts[1].at(self.t_s),
-            self.gusts[2].at(self.t_s),
-        );
-        let tau_ext = Vector3::new(
-            self.gusts[3].at(self.t_s),
-            self.gusts[4].at(self.t_s),
-            self.gusts[5].at(self.t_s),
-        );
-        let w0 = DVector::from_iterator(n, self.motors.iter().map(|m| m.output));
-        let frozen: Vec<bool> = self
-            .motors
-            .iter()
-            .map(|m| matches!(m.fault, MotorFault::Stuck | MotorFault::Off))
-            .collect();
-        let motor_rate = |w: &DVector<f64>| -> DVector<f64> {
-            DVector::from_fn(n, |i, _| {
-                if frozen[i] || tau_m <= 0.0 {
-                    0.0
-                } else {
-                    (targets[i] - w[i]) / tau_m
-                }
-            })
-        };
-        let w_start = if tau_m <= 0.0 {
-            DVector::from_fn(n, |i, _| if frozen[i] { w0[i] } else { targets[i] })
+        let f_ext = Vector3::new(self.gusts[0].at(self.t_s), self.gusts[1].at(self.t_s), self.gusts[2].at(self.t_s));
+        let tau_ext = Vector3::new(self.gusts[3].at(self.t_s), self.gusts[4].at(self.t_s), self.gusts[5].at(self.t_s));
+        // Forces are linear in the motor outputs, and each lagging motor follows the linear ODE
+        // ẇ = (target − w)/τ_m with the target held over the step. RK4's stage values are then
+        // w_k = target + (w₀ − target)·g_k with the scalars below, so the stages only need three
+        // aggregated effects: frozen motors, lagging motors at w₀, and lagging motors at target.
+        let x = if tau_m > 0.0 { dt / tau_m } else { f64::INFINITY };
+        let (g, decay) = if x.is_finite() {
+            (
+                [1.0, 1.0 - x / 2.0, 1.0 - x / 2.0 + x * x / 4.0, 1.0 - x + x * x / 2.0 - x * x * x / 4.0],
+                1.0 - x + x * x / 2.0 - x.powi(3) / 6.0 + x.powi(4) / 24.0,
+            )
         } else {
-            w0.clone()
+            ([0.0; 4], 0.0)
         };
-        // RK4 over (p, v, q, ω, w).
-        let (p0, v0, q0, r0) = (
-            self.pos_m,
-            self.vel_m_s,
-            *self.att.quaternion(),
-            self.rate_rad_s,
-        );
-        let k1 = self.deriv(&v0, &q0, &r0, &w_start, &f_ext, &tau_ext);
-        let m1 = motor_rate(&w_start);
-        let (v1, q1, r1, w1) = (
-            v0 + k1.dv * (dt / 2.0),
-            q0 + k1.dq * (dt / 2.0),
-            r0 + k1.dw * (dt / 2.0),
-            &w_start + &m1 * (dt / 2.0),
-        );
-        let k2 = self.deriv(&v1, &q1, &r1, &w1, &f_ext, &tau_ext);
-        let m2 = motor_rate(&w1);
-        let (v2, q2, r2, w2) = (
-            v0 + k2.dv * (dt / 2.0),
-            q0 + k2.dq * (dt / 2.0),
-            r0 + k2.dw * (dt / 2.0),
-            &w_start + &m2 * (dt / 2.0),
-        );
-        let k3 = self.deriv(&v2, &q2, &r2, &w2, &f_ext, &tau_ext);
-        let m3 = motor_rate(&w2);
-        let (v3, q3, r3, w3) = (
-            v0 + k3.dv * dt,
-            q0 + k3.dq * dt,
-            r0 + k3.dw * dt,
-            &w_start + &m3 * dt,
-        );
-        let k4 = self.deriv(&v3, &q3, &r3, &w3, &f_ext, &tau_ext);
-        let m4 = motor_rate(&w3);
+        let (mut frozen, mut at_start, mut at_target) = (Effect::default(), Effect::default(), Effect::default());
+        for (i, m) in self.motors.iter().enumerate() {
+            let e = self.per_unit_effect(i);
+            if matches!(m.fault, MotorFault::Stuck | MotorFault::Off) {
+                frozen.add(&e, m.output);
+            } else {
+                at_start.add(&e, m.output);
+                at_target.add(&e, self.target(m));
+            }
+        }
+        let stage = |k: usize| frozen.plus(&at_target.lerp(&at_start, g[k]));
+        let (p0, v0, q0, r0) = (self.pos_m, self.vel_m_s, *self.att.quaternion(), self.rate_rad_s);
+        let k1 = self.deriv(&v0, &q0, &r0, &stage(0), &f_ext, &tau_ext);
+        let (v1, q1, r1) = (v0 + k1.dv * (dt / 2.0), q0 + k1.dq * (dt / 2.0), r0 + k1.dw * (dt / 2.0));
+        let k2 = self.deriv(&v1, &q1, &r1, &stage(1), &f_ext, &tau_ext);
+        let (v2, q2, r2) = (v0 + k2.dv * (dt / 2.0), q0 + k2.dq * (dt / 2.0), r0 + k2.dw * (dt / 2.0));
+        let k3 = self.deriv(&v2, &q2, &r2, &stage(2), &f_ext, &tau_ext);
+        let (v3, q3, r3) = (v0 + k3.dv * dt, q0 + k3.dq * dt, r0 + k3.dw * dt);
+        let k4 = self.deriv(&v3, &q3, &r3, &stage(3), &f_ext, &tau_ext);
         let h = dt / 6.0;
-        let w_new = &w_start + (&m1 + &m2 * 2.0 + &m3 * 2.0 + &m4) * h;
-        for (m, w) in self.motors.iter_mut().zip(w_new.iter()) {
-            m.output = w.clamp(0.0, 1.0);
+        for i in 0..self.motors.len() {
+            let target = self.target(&self.motors[i]);
+            let m = &mut self.motors[i];
+            if !matches!(m.fault, MotorFault::Stuck | MotorFault::Off) {
+                m.output = (target + (m.output - target) * decay).clamp(0.0, 1.0);
+            }
         }
         self.t_s += dt;
         if self.grounded {
             // Resting: the ground carries the weight until the thrust exceeds it.
-            let thrust: f64 = self
-                .motors
-                .iter()
-                .map(|m| m.output * self.params.kf_n)
-                .sum();
+            let thrust: f64 = self.motors.iter().map(|m| m.output * self.params.kf_n).sum();
             if thrust > self.mass_kg * self.params.gravity_m_s2 {
                 self.grounded = false;
             } else {
@@ -409,15 +353,11 @@ impl World for RigidPlant {
         }
         self.pos_m = p0 + (k1.dp + k2.dp * 2.0 + k3.dp * 2.0 + k4.dp) * h;
         self.vel_m_s = v0 + (k1.dv + k2.dv * 2.0 + k3.dv * 2.0 + k4.dv) * h;
-        self.att =
-            UnitQuaternion::from_quaternion(q0 + (k1.dq + k2.dq * 2.0 + k3.dq * 2.0 + k4.dq) * h);
+        self.att = UnitQuaternion::from_quaternion(q0 + (k1.dq + k2.dq * 2.0 + k3.dq * 2.0 + k4.dq) * h);
         self.rate_rad_s = r0 + (k1.dw + k2.dw * 2.0 + k3.dw * 2.0 + k4.dw) * h;
         let tilt = (self.att * Vector3::z()).z.clamp(-1.0, 1.0).acos();
         if tilt > CRASH_TILT_RAD && self.crash.is_none() {
-            self.crash = Some((
-                self.t_s,
-                format!("tilt {:.1} deg beyond 60 deg", tilt.to_degrees()),
-            ));
+            self.crash = Some((self.t_s, format!("tilt {:.1} deg beyond 60 deg", tilt.to_degrees())));
         }
         if self.lowest_point_m() < 0.0 {
             let speed = -self.vel_m_s.z;
@@ -433,43 +373,33 @@ impl World for RigidPlant {
         }
     }
 
-    fn sense(&mut self) -> Vec<ModuleSensors> {
-        let noise = self.env.sensor_noise.clone();
+    fn module_count(&self) -> usize {
+        self.motors.len()
+    }
+
+    fn sense_module(&mut self, index: usize) -> ModuleSensors {
+        let noise = &self.env.sensor_noise;
         let (roll, pitch, yaw) = self.att.euler_angles();
-        let mut out = Vec::with_capacity(self.motors.len());
-        for m in &self.motors {
-            let r = m.centre_lattice_m - self.com_lattice_m;
-            let pos = self.pos_m + self.att * r;
-            let vel = self.vel_m_s + self.att * self.rate_rad_s.cross(&r);
-            let mut n = |sigma: f64| {
-                if sigma > 0.0 {
-                    sigma * self.sensor_rng.normal()
-                } else {
-                    0.0
-                }
-            };
-            let fresh = m
-                .command_t_s
-                .is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
-            out.push(ModuleSensors {
-                id: m.spec.id,
-                z_m: pos.z + n(noise.height_m),
-                vz_m_s: vel.z + n(noise.vertical_speed_m_s),
-                euler_rad: [
-                    roll + n(noise.angle_rad),
-                    pitch + n(noise.angle_rad),
-                    yaw + n(noise.angle_rad),
-                ],
-                body_rate_rad_s: [
-                    self.rate_rad_s.x + n(noise.rate_rad_s),
-                    self.rate_rad_s.y + n(noise.rate_rad_s),
-                    self.rate_rad_s.z + n(noise.rate_rad_s),
-                ],
-                esc_output: m.output,
-                esc_failsafe: !fresh,
-            });
+        let m = &mut self.motors[index];
+        let r = m.centre_lattice_m - self.com_lattice_m;
+        let pos = self.pos_m + self.att * r;
+        let vel = self.vel_m_s + self.att * self.rate_rad_s.cross(&r);
+        let fresh = m.command_t_s.is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
+        let rng = &mut m.sensor_rng;
+        let mut n = |sigma: f64| if sigma > 0.0 { sigma * rng.normal() } else { 0.0 };
+        ModuleSensors {
+            id: m.spec.id,
+            z_m: pos.z + n(noise.height_m),
+            vz_m_s: vel.z + n(noise.vertical_speed_m_s),
+            euler_rad: [roll + n(noise.angle_rad), pitch + n(noise.angle_rad), yaw + n(noise.angle_rad)],
+            body_rate_rad_s: [
+                self.rate_rad_s.x + n(noise.rate_rad_s),
+                self.rate_rad_s.y + n(noise.rate_rad_s),
+                self.rate_rad_s.z + n(noise.rate_rad_s),
+            ],
+            esc_output: m.output,
+            esc_failsafe: !fresh,
         }
-        out
     }
 
     fn truth(&self) -> Truth {

@@ -84,50 +84,32 @@ pub struct ArrayConfig {
 pub fn validate_name(name: &str) -> Result<(), String> {
     let ok = !name.is_empty()
         && name.len() <= 48
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_');
-    if ok {
-        Ok(())
-    } else {
-        Err(format!(
-            "{name:?} must be 1-48 characters of a-z, 0-9, '-' or '_'"
-        ))
-    }
+        && name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_');
+    if ok { Ok(()) } else { Err(format!("{name:?} must be 1-48 characters of a-z, 0-9, '-' or '_'")) }
 }
 
 impl ArrayConfig {
     /// Loads and validates an array file.
     pub fn from_file(path: &Path) -> Result<Self, ArrayError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ArrayError::Io {
-            file: file.clone(),
-            reason: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ArrayError::Io { file: file.clone(), reason: e.to_string() })?;
         Self::from_str(&text, &file)
     }
 
     /// Parses and validates array TOML; `file` names the source in errors.
     #[allow(clippy::should_implement_trait)]
     pub fn from_str(text: &str, file: &str) -> Result<Self, ArrayError> {
-        let raw: RawArray = toml::from_str(text).map_err(|e| ArrayError::Syntax {
+        let raw: RawArray = toml::from_str(text)
+            .map_err(|e| ArrayError::Syntax { file: file.to_string(), reason: e.to_string().trim_end().to_string() })?;
+        let invalid = |module: Option<ModuleId>, field: &'static str, problem: String| ArrayError::Invalid {
             file: file.to_string(),
-            reason: e.to_string().trim_end().to_string(),
-        })?;
-        let invalid =
-            |module: Option<ModuleId>, field: &'static str, problem: String| ArrayError::Invalid {
-                file: file.to_string(),
-                module,
-                field,
-                problem,
-            };
+            module,
+            field,
+            problem,
+        };
         validate_name(&raw.name).map_err(|p| invalid(None, "name", p))?;
         if let Some((field, value)) = raw.module.first_invalid() {
-            return Err(invalid(
-                None,
-                field,
-                format!("[module] {field} = {value} must be finite and > 0"),
-            ));
+            return Err(invalid(None, field, format!("[module] {field} = {value} must be finite and > 0")));
         }
         let mut modules = Vec::with_capacity(raw.modules.len());
         let mut ids: HashMap<ModuleId, usize> = HashMap::new();
@@ -136,42 +118,20 @@ impl ArrayConfig {
             let id = ModuleId::try_from(m.id)
                 .ok()
                 .filter(|&id| id > 0)
-                .ok_or_else(|| {
-                    invalid(
-                        None,
-                        "id",
-                        format!("module id {} must be in 1..=65535", m.id),
-                    )
-                })?;
+                .ok_or_else(|| invalid(None, "id", format!("module id {} must be in 1..=65535", m.id)))?;
             if ids.insert(id, modules.len()).is_some() {
                 return Err(invalid(Some(id), "id", format!("duplicate module id {id}")));
             }
             let coord = |v: i64| i32::try_from(v).ok().filter(|v| v.abs() <= 1 << 20);
             let (Some(q), Some(r)) = (coord(m.cell[0]), coord(m.cell[1])) else {
-                return Err(invalid(
-                    Some(id),
-                    "cell",
-                    format!("cell {:?} is out of range", m.cell),
-                ));
+                return Err(invalid(Some(id), "cell", format!("cell {:?} is out of range", m.cell)));
             };
             let cell = Cell::new(q, r);
             if let Some(other) = cells.insert(cell, id) {
-                return Err(invalid(
-                    Some(id),
-                    "cell",
-                    format!("cell {cell} is already taken by module {other}"),
-                ));
+                return Err(invalid(Some(id), "cell", format!("cell {cell} is already taken by module {other}")));
             }
-            let hand = Hand::parse(&m.hand).ok_or_else(|| {
-                invalid(
-                    Some(id),
-                    "hand",
-                    format!(
-                        "unknown handedness {:?}: expected \"cw\" or \"ccw\"",
-                        m.hand
-                    ),
-                )
-            })?;
+            let hand = Hand::parse(&m.hand)
+                .ok_or_else(|| invalid(Some(id), "hand", format!("unknown handedness {:?}: expected \"cw\" or \"ccw\"", m.hand)))?;
             modules.push(ModuleSpec { id, cell, hand });
         }
         modules.sort_by_key(|m| m.id);
@@ -179,50 +139,29 @@ impl ArrayConfig {
             return Err(invalid(
                 None,
                 "modules",
-                format!(
-                    "{} modules: at least 4 are needed to control thrust, roll, pitch and yaw",
-                    modules.len()
-                ),
+                format!("{} modules: at least 4 are needed to control thrust, roll, pitch and yaw", modules.len()),
             ));
         }
         let all_cells: Vec<Cell> = modules.iter().map(|m| m.cell).collect();
         if let Some(&lost) = disconnected_cells(&all_cells).first() {
             let id = cells[&lost];
-            return Err(invalid(
-                Some(id),
-                "cell",
-                format!("cell {lost} is not edge-adjacent to the rest of the array (disconnected)"),
-            ));
+            return Err(invalid(Some(id), "cell", format!("cell {lost} is not edge-adjacent to the rest of the array (disconnected)")));
         }
         let origin = match raw.origin {
             Some(o) => ModuleId::try_from(o)
                 .ok()
                 .filter(|o| ids.contains_key(o))
-                .ok_or_else(|| {
-                    invalid(
-                        None,
-                        "origin",
-                        format!("origin {o} is not a module of this array"),
-                    )
-                })?,
+                .ok_or_else(|| invalid(None, "origin", format!("origin {o} is not a module of this array")))?,
             None => {
                 let id_list: Vec<ModuleId> = modules.iter().map(|m| m.id).collect();
                 modules[most_central(&all_cells, &id_list).expect("non-empty")].id
             }
         };
         ArrayModel::new(&modules, &raw.module, origin, ModelKind::Origin).map_err(|e| match e {
-            ModelError::RankDeficient { .. } => {
-                invalid(None, "modules", format!("layout rejected: {e}"))
-            }
+            ModelError::RankDeficient { .. } => invalid(None, "modules", format!("layout rejected: {e}")),
             other => invalid(None, "modules", other.to_string()),
         })?;
-        Ok(Self {
-            name: raw.name,
-            origin,
-            params: raw.module,
-            modules,
-            source: file.to_string(),
-        })
+        Ok(Self { name: raw.name, origin, params: raw.module, modules, source: file.to_string() })
     }
 
     /// The module with `id`.

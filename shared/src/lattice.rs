@@ -26,17 +26,11 @@ impl Cell {
     /// Centre of this cell in the lattice frame [m] (z = 0), for hexagon side `side_m`.
     pub fn centre_m(self, side_m: f64) -> Vector3<f64> {
         let d = 3f64.sqrt() * side_m;
-        Vector3::new(
-            d * (self.q as f64 + self.r as f64 / 2.0),
-            1.5 * side_m * self.r as f64,
-            0.0,
-        )
+        Vector3::new(d * (self.q as f64 + self.r as f64 / 2.0), 1.5 * side_m * self.r as f64, 0.0)
     }
     /// The six edge-adjacent cells.
     pub fn neighbours(self) -> impl Iterator<Item = Cell> {
-        NEIGHBOUR_OFFSETS
-            .into_iter()
-            .map(move |(dq, dr)| Cell::new(self.q + dq, self.r + dr))
+        NEIGHBOUR_OFFSETS.into_iter().map(move |(dq, dr)| Cell::new(self.q + dq, self.r + dr))
     }
     /// True when the two cells share an edge.
     pub fn is_adjacent(self, other: Cell) -> bool {
@@ -71,31 +65,18 @@ pub fn disconnected_cells(cells: &[Cell]) -> Vec<Cell> {
             }
         }
     }
-    cells
-        .iter()
-        .copied()
-        .filter(|c| !seen.contains(c))
-        .collect()
+    cells.iter().copied().filter(|c| !seen.contains(c)).collect()
 }
 
 /// Index (into `cells`) of the most central cell: the one minimising the sum of squared
 /// centre distances to all others (ARCHITECTURE.md §3). Ties go to the lowest `ids` entry.
 pub fn most_central<I: Copy + Ord>(cells: &[Cell], ids: &[I]) -> Option<usize> {
     let centres: Vec<Vector3<f64>> = cells.iter().map(|c| c.centre_m(1.0)).collect();
-    let cost = |i: usize| {
-        centres
-            .iter()
-            .map(|c| (c - centres[i]).norm_squared())
-            .sum::<f64>()
-    };
+    let cost = |i: usize| centres.iter().map(|c| (c - centres[i]).norm_squared()).sum::<f64>();
     (0..cells.len()).min_by(|&a, &b| {
         let (ca, cb) = (cost(a), cost(b));
         // Costs are sums of squares of lattice vectors: equal costs are equal to round-off.
-        if (ca - cb).abs() <= 1e-9 * (1.0 + ca.abs()) {
-            ids[a].cmp(&ids[b])
-        } else {
-            ca.total_cmp(&cb)
-        }
+        if (ca - cb).abs() <= 1e-9 * (1.0 + ca.abs()) { ids[a].cmp(&ids[b]) } else { ca.total_cmp(&cb) }
     })
 }
 

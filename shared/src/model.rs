@@ -32,12 +32,7 @@ pub enum ThrustConvention {
 }
 
 /// The four virtual-input axes, in the order of the wrench [T_z, τ_x, τ_y, τ_z].
-pub const AXIS_NAMES: [&str; 4] = [
-    "thrust Tz",
-    "roll moment tau_x",
-    "pitch moment tau_y",
-    "yaw moment tau_z",
-];
+pub const AXIS_NAMES: [&str; 4] = ["thrust Tz", "roll moment tau_x", "pitch moment tau_y", "yaw moment tau_z"];
 
 /// Why a model cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,9 +44,7 @@ pub enum ModelError {
     #[error("origin module {0} is not in the array")]
     UnknownOrigin(ModuleId),
     /// B_e1 has rank < 4.
-    #[error(
-        "effectiveness matrix B_e1 has rank {rank} < 4: the {lost_axis} is lost (it is a combination of the other axes)"
-    )]
+    #[error("effectiveness matrix B_e1 has rank {rank} < 4: the {lost_axis} is lost (it is a combination of the other axes)")]
     RankDeficient {
         /// Numerical rank found.
         rank: usize,
@@ -89,59 +82,47 @@ pub struct ArrayModel {
     pub gravity_n: DVector<f64>,
     /// diag(P).
     pub p_diag: Vector4<f64>,
+    /// B_e2 G, computed once.
+    gravity_wrench: Vector4<f64>,
 }
 
 /// J about `point`: Σ [J_module + m ((r·r) I − r rᵀ)] with r = centre − point (MATH.md (1)).
-pub fn inertia_about(
-    centres_m: &[Vector3<f64>],
-    point_m: &Vector3<f64>,
-    params: &ModuleParams,
-) -> Matrix3<f64> {
-    let j_module = Matrix3::from_diagonal(&Vector3::new(
-        params.jxx_kg_m2(),
-        params.jxx_kg_m2(),
-        params.jzz_kg_m2(),
-    ));
+pub fn inertia_about(centres_m: &[Vector3<f64>], point_m: &Vector3<f64>, params: &ModuleParams) -> Matrix3<f64> {
+    let j_module = Matrix3::from_diagonal(&Vector3::new(params.jxx_kg_m2(), params.jxx_kg_m2(), params.jzz_kg_m2()));
     centres_m.iter().fold(Matrix3::zeros(), |acc, c| {
         let r = c - point_m;
-        acc + j_module
-            + params.mass_kg * (Matrix3::identity() * r.norm_squared() - r * r.transpose())
+        acc + j_module + params.mass_kg * (Matrix3::identity() * r.norm_squared() - r * r.transpose())
     })
 }
 
-/// Numerical rank of a 4×n matrix and the axis that dominates its weakest left singular vector.
-pub fn rank_and_weakest_axis(m: &DMatrix<f64>) -> (usize, &'static str) {
-    // Rank of M equals rank of the 4x4 Gram matrix M Mᵀ; its eigenvectors are the left singular vectors.
+fn numerical_rank(m: &DMatrix<f64>) -> usize {
+    // Rank of M equals rank of the Gram matrix M Mᵀ (at most 4×4).
     let gram = m * m.transpose();
     let eig = nalgebra::SymmetricEigen::new(gram);
     let max_ev = eig.eigenvalues.iter().cloned().fold(0.0_f64, f64::max);
-    let tol = max_ev * 1e-20_f64.max(f64::EPSILON * 64.0 * m.ncols() as f64);
-    let rank = eig
-        .eigenvalues
-        .iter()
-        .filter(|&&e| e > tol.max(1e-300))
-        .count();
-    let (weak, _) = eig
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))
-        .unwrap();
-    let v = eig.eigenvectors.column(weak);
-    let axis = (0..v.nrows())
-        .max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs()))
+    let tol = (max_ev * f64::EPSILON * 64.0 * m.ncols().max(1) as f64).max(1e-300);
+    eig.eigenvalues.iter().filter(|&&e| e > tol).count()
+}
+
+/// Numerical rank of a 4×n effectiveness matrix and, when it is below 4, the axis that is
+/// lost: the first of yaw, pitch, roll, thrust whose row is a combination of the other rows
+/// (removing it does not lower the rank). Yaw is checked first: a CW/CCW imbalance is by far
+/// the most common cause.
+pub fn rank_and_weakest_axis(m: &DMatrix<f64>) -> (usize, &'static str) {
+    let rank = numerical_rank(m);
+    let lost = [3usize, 2, 1, 0]
+        .into_iter()
+        .find(|&axis| {
+            let rows: Vec<usize> = (0..m.nrows()).filter(|&r| r != axis).collect();
+            numerical_rank(&m.select_rows(rows.iter())) == rank
+        })
         .unwrap_or(3);
-    (rank, AXIS_NAMES[axis.min(3)])
+    (rank, AXIS_NAMES[lost])
 }
 
 impl ArrayModel {
     /// Builds the model of `modules` about the reference point `kind` selects.
-    pub fn new(
-        modules: &[ModuleSpec],
-        params: &ModuleParams,
-        origin: ModuleId,
-        kind: ModelKind,
-    ) -> Result<Self, ModelError> {
+    pub fn new(modules: &[ModuleSpec], params: &ModuleParams, origin: ModuleId, kind: ModelKind) -> Result<Self, ModelError> {
         Self::with_convention(modules, params, origin, kind, ThrustConvention::Total)
     }
 
@@ -158,14 +139,8 @@ impl ArrayModel {
         }
         let mut sorted = modules.to_vec();
         sorted.sort_by_key(|m| m.id);
-        let origin_spec = sorted
-            .iter()
-            .find(|m| m.id == origin)
-            .ok_or(ModelError::UnknownOrigin(origin))?;
-        let centres: Vec<Vector3<f64>> = sorted
-            .iter()
-            .map(|m| m.cell.centre_m(params.side_m))
-            .collect();
+        let origin_spec = sorted.iter().find(|m| m.id == origin).ok_or(ModelError::UnknownOrigin(origin))?;
+        let centres: Vec<Vector3<f64>> = sorted.iter().map(|m| m.cell.centre_m(params.side_m)).collect();
         let reference = match kind {
             ModelKind::Origin => origin_spec.cell.centre_m(params.side_m),
             ModelKind::Com => centres.iter().sum::<Vector3<f64>>() / centres.len() as f64,
@@ -173,9 +148,7 @@ impl ArrayModel {
         let n = sorted.len();
         let pos: Vec<Vector3<f64>> = centres.iter().map(|c| c - reference).collect();
         let inertia = inertia_about(&centres, &reference, params);
-        let inertia_inv = inertia
-            .try_inverse()
-            .expect("planar array inertia is positive definite");
+        let inertia_inv = inertia.try_inverse().expect("planar array inertia is positive definite");
         let thrust_row_e2 = match convention {
             ThrustConvention::Total => 0.0,
             ThrustConvention::Net => 1.0,
@@ -196,7 +169,10 @@ impl ArrayModel {
         if rank < 4 {
             return Err(ModelError::RankDeficient { rank, lost_axis });
         }
+        let gravity_n = DVector::from_element(n, params.mass_kg * params.gravity_m_s2);
+        let gw = &b_e2 * &gravity_n;
         Ok(Self {
+            gravity_wrench: Vector4::new(gw[0], gw[1], gw[2], gw[3]),
             ids: sorted.iter().map(|m| m.id).collect(),
             pos_in_array_m: pos,
             reference_in_lattice_m: reference,
@@ -208,7 +184,7 @@ impl ArrayModel {
             inertia_inv,
             b_e1,
             b_e2,
-            gravity_n: DVector::from_element(n, params.mass_kg * params.gravity_m_s2),
+            gravity_n,
             p_diag: Vector4::new(params.kf_n, params.kf_n, params.kf_n, params.ktau_nm),
         })
     }
@@ -235,8 +211,7 @@ impl ArrayModel {
     }
     /// B_e2 G: the gravity moments about the reference point (and the weight in the net convention).
     pub fn gravity_wrench(&self) -> Vector4<f64> {
-        let w = &self.b_e2 * &self.gravity_n;
-        Vector4::new(w[0], w[1], w[2], w[3])
+        self.gravity_wrench
     }
     /// The wrench the motors must produce to hover: B_e2 G + [m_A g, 0, 0, 0] in the total
     /// convention (in the net convention the weight is already in B_e2 G).
@@ -245,11 +220,7 @@ impl ArrayModel {
     }
     /// The virtual input τ that hovers: [m_A g, 0, 0, 0] (total) or zero (net).
     pub fn hover_virtual_input(&self) -> Vector4<f64> {
-        if self.b_e2[(0, 0)] == 0.0 {
-            Vector4::new(self.mass_kg * self.params.gravity_m_s2, 0.0, 0.0, 0.0)
-        } else {
-            Vector4::zeros()
-        }
+        if self.b_e2[(0, 0)] == 0.0 { Vector4::new(self.mass_kg * self.params.gravity_m_s2, 0.0, 0.0, 0.0) } else { Vector4::zeros() }
     }
     /// Required motor effort (10): τ + B_e2 G.
     pub fn motor_wrench(&self, tau: &Vector4<f64>) -> Vector4<f64> {

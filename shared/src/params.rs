@@ -22,14 +22,7 @@ pub struct ModuleParams {
 
 impl Default for ModuleParams {
     fn default() -> Self {
-        Self {
-            mass_kg: 0.235,
-            side_m: 0.2,
-            thickness_m: 0.006,
-            kf_n: 8.0,
-            ktau_nm: 0.128,
-            gravity_m_s2: 9.81,
-        }
+        Self { mass_kg: 0.235, side_m: 0.2, thickness_m: 0.006, kf_n: 8.0, ktau_nm: 0.128, gravity_m_s2: 9.81 }
     }
 }
 
@@ -37,8 +30,7 @@ impl ModuleParams {
     /// J_xx = J_yy of one module about its own centre: a uniform regular-hexagon lamina,
     /// (5/24) m a² + m t²/12 (MATH.md Table I, proposed).
     pub fn jxx_kg_m2(&self) -> f64 {
-        5.0 / 24.0 * self.mass_kg * self.side_m.powi(2)
-            + self.mass_kg * self.thickness_m.powi(2) / 12.0
+        5.0 / 24.0 * self.mass_kg * self.side_m.powi(2) + self.mass_kg * self.thickness_m.powi(2) / 12.0
     }
     /// J_zz of one module about its own centre, (5/12) m a².
     pub fn jzz_kg_m2(&self) -> f64 {

@@ -24,9 +24,7 @@ pub struct Channel {
 impl Channel {
     /// A constant reference.
     pub fn constant(v: f64) -> Self {
-        Self {
-            knots: vec![(0.0, v)],
-        }
+        Self { knots: vec![(0.0, v)] }
     }
     /// The reference at time `t_s`.
     pub fn at(&self, t_s: f64) -> RefPoint {
@@ -34,10 +32,7 @@ impl Channel {
         match k.len() {
             0 => return RefPoint::default(),
             _ if t_s <= k[0].0 => {
-                return RefPoint {
-                    value: k[0].1,
-                    ..Default::default()
-                };
+                return RefPoint { value: k[0].1, ..Default::default() };
             }
             _ => {}
         }
@@ -50,17 +45,10 @@ impl Channel {
                 let s = tau.powi(3) * (10.0 - 15.0 * tau + 6.0 * tau * tau);
                 let ds = 30.0 * tau * tau * (1.0 - tau).powi(2) / dur;
                 let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau * tau) / (dur * dur);
-                return RefPoint {
-                    value: v0 + dv * s,
-                    d1: dv * ds,
-                    d2: dv * dds,
-                };
+                return RefPoint { value: v0 + dv * s, d1: dv * ds, d2: dv * dds };
             }
         }
-        RefPoint {
-            value: k[k.len() - 1].1,
-            ..Default::default()
-        }
+        RefPoint { value: k[k.len() - 1].1, ..Default::default() }
     }
     /// Checks knot times are finite and strictly increasing; names the first bad index.
     pub fn validate(&self) -> Result<(), String> {
@@ -69,11 +57,7 @@ impl Channel {
                 return Err(format!("knot {i} ({t}, {v}) is not finite"));
             }
             if i > 0 && *t <= self.knots[i - 1].0 {
-                return Err(format!(
-                    "knot {i} at t = {t} s is not after knot {} at t = {} s",
-                    i - 1,
-                    self.knots[i - 1].0
-                ));
+                return Err(format!("knot {i} at t = {t} s is not after knot {} at t = {} s", i - 1, self.knots[i - 1].0));
             }
         }
         Ok(())
@@ -96,12 +80,7 @@ pub struct Profile {
 impl Profile {
     /// [z, φ, θ, ψ] references at `t_s`.
     pub fn at(&self, t_s: f64) -> [RefPoint; 4] {
-        [
-            self.z_m.at(t_s),
-            self.roll_rad.at(t_s),
-            self.pitch_rad.at(t_s),
-            self.yaw_rad.at(t_s),
-        ]
+        [self.z_m.at(t_s), self.roll_rad.at(t_s), self.pitch_rad.at(t_s), self.yaw_rad.at(t_s)]
     }
 }
 
@@ -111,9 +90,7 @@ mod tests {
 
     #[test]
     fn minimum_jerk_segment_has_matching_derivatives() {
-        let c = Channel {
-            knots: vec![(1.0, 0.0), (4.0, 2.0)],
-        };
+        let c = Channel { knots: vec![(1.0, 0.0), (4.0, 2.0)] };
         assert_eq!(c.at(0.0).value, 0.0);
         assert!((c.at(2.5).value - 1.0).abs() < 1e-12);
         assert_eq!(c.at(5.0).value, 2.0);

@@ -23,16 +23,8 @@ impl Rng {
     /// A generator for `seed` and an independent `stream` (e.g. one per disturbance channel).
     pub fn new(seed: u64, stream: u64) -> Self {
         let mut x = seed ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93);
-        let s = [
-            splitmix64(&mut x),
-            splitmix64(&mut x),
-            splitmix64(&mut x),
-            splitmix64(&mut x),
-        ];
-        Self {
-            s,
-            spare_normal: None,
-        }
+        let s = [splitmix64(&mut x), splitmix64(&mut x), splitmix64(&mut x), splitmix64(&mut x)];
+        Self { s, spare_normal: None }
     }
 
     /// Next 64 random bits.
@@ -81,13 +73,7 @@ pub struct HeldNoise {
 impl HeldNoise {
     /// Noise of standard deviation `sigma`, redrawn every `period_s`.
     pub fn new(seed: u64, stream: u64, sigma: f64, period_s: f64) -> Self {
-        Self {
-            rng: Rng::new(seed, stream),
-            sigma,
-            period_s,
-            index: -1,
-            value: 0.0,
-        }
+        Self { rng: Rng::new(seed, stream), sigma, period_s, index: -1, value: 0.0 }
     }
     /// Band-limited white noise of the given power and sample time.
     pub fn band_limited(seed: u64, stream: u64, power: f64, sample_time_s: f64) -> Self {
@@ -124,6 +110,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::approx_constant)] // 0.7071 is MATH.md §11's printed σ
     fn band_limited_noise_holds_for_one_sample_time_and_has_the_simulink_sigma() {
         let mut w = HeldNoise::band_limited(1, 2, 0.05, 0.1);
         assert_eq!(w.at(0.0), w.at(0.0999));

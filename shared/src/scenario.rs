@@ -94,13 +94,7 @@ pub struct Initial {
 
 impl Default for Initial {
     fn default() -> Self {
-        Self {
-            z_m: 0.0,
-            roll_deg: 0.0,
-            pitch_deg: 0.0,
-            yaw_deg: 0.0,
-            on_ground: false,
-        }
+        Self { z_m: 0.0, roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, on_ground: false }
     }
 }
 
@@ -128,11 +122,7 @@ pub struct Disturbance {
 
 impl Default for Disturbance {
     fn default() -> Self {
-        Self {
-            noise_power: 0.0,
-            noise_sample_s: 0.1,
-            sines: Vec::new(),
-        }
+        Self { noise_power: 0.0, noise_sample_s: 0.1, sines: Vec::new() }
     }
 }
 
@@ -252,37 +242,20 @@ impl Scenario {
     /// Loads a scenario file.
     pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            problem: format!("cannot read: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError { file: file.clone(), problem: format!("cannot read: {e}") })?;
         Self::from_str(&text, &file)
     }
 
     /// Parses and validates scenario TOML.
     #[allow(clippy::should_implement_trait)]
     pub fn from_str(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let err = |problem: String| ScenarioError {
-            file: file.to_string(),
-            problem,
-        };
-        let raw: RawScenario =
-            toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let err = |problem: String| ScenarioError { file: file.to_string(), problem };
+        let raw: RawScenario = toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
         let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(err(format!("field `{field}` = {v} must be finite and > 0")))
-            }
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(format!("field `{field}` = {v} must be finite and > 0"))) }
         };
         let non_negative = |field: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(err(format!(
-                    "field `{field}` = {v} must be finite and >= 0"
-                )))
-            }
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(format!("field `{field}` = {v} must be finite and >= 0"))) }
         };
         positive("duration_s", raw.duration_s)?;
         positive("control.rate_hz", raw.control.rate_hz)?;
@@ -290,14 +263,8 @@ impl Scenario {
         positive("environment.physics_dt_s", raw.environment.physics_dt_s)?;
         non_negative("environment.motor_tau_s", raw.environment.motor_tau_s)?;
         positive("environment.esc_timeout_s", raw.environment.esc_timeout_s)?;
-        non_negative(
-            "environment.gust_force_sigma_n",
-            raw.environment.gust_force_sigma_n,
-        )?;
-        non_negative(
-            "environment.gust_torque_sigma_nm",
-            raw.environment.gust_torque_sigma_nm,
-        )?;
+        non_negative("environment.gust_force_sigma_n", raw.environment.gust_force_sigma_n)?;
+        non_negative("environment.gust_torque_sigma_nm", raw.environment.gust_torque_sigma_nm)?;
         positive("environment.gust_period_s", raw.environment.gust_period_s)?;
         let sn = &raw.environment.sensor_noise;
         for (f, v) in [
@@ -312,9 +279,7 @@ impl Scenario {
         positive("disturbance.noise_sample_s", raw.disturbance.noise_sample_s)?;
         for (i, s) in raw.disturbance.sines.iter().enumerate() {
             if !(s.amplitude.is_finite() && s.freq_hz.is_finite()) {
-                return Err(err(format!(
-                    "field `disturbance.sines[{i}]` = {s:?} must be finite"
-                )));
+                return Err(err(format!("field `disturbance.sines[{i}]` = {s:?} must be finite")));
             }
         }
         let control_dt = 1.0 / raw.control.rate_hz;
@@ -325,18 +290,10 @@ impl Scenario {
                 raw.environment.physics_dt_s
             )));
         }
-        let deg = |knots: &[(f64, f64)]| Channel {
-            knots: knots.iter().map(|&(t, v)| (t, v.to_radians())).collect(),
-        };
+        let deg = |knots: &[(f64, f64)]| Channel { knots: knots.iter().map(|&(t, v)| (t, v.to_radians())).collect() };
         let p = &raw.profile;
         let profile = Profile {
-            z_m: if p.z_m.is_empty() {
-                Channel::constant(raw.initial.z_m)
-            } else {
-                Channel {
-                    knots: p.z_m.clone(),
-                }
-            },
+            z_m: if p.z_m.is_empty() { Channel::constant(raw.initial.z_m) } else { Channel { knots: p.z_m.clone() } },
             roll_rad: deg(&p.roll_deg),
             pitch_rad: deg(&p.pitch_deg),
             yaw_rad: deg(&p.yaw_deg),
@@ -347,8 +304,7 @@ impl Scenario {
             ("profile.pitch_deg", &profile.pitch_rad),
             ("profile.yaw_deg", &profile.yaw_rad),
         ] {
-            ch.validate()
-                .map_err(|e| err(format!("field `{field}`: {e}")))?;
+            ch.validate().map_err(|e| err(format!("field `{field}`: {e}")))?;
         }
         Ok(Self {
             name: raw.name,

@@ -21,25 +21,14 @@ pub fn lemma1_tmax(a: f64, b: f64, alpha: f64, beta: f64, delta: f64) -> f64 {
 }
 
 /// Lemma 2 (18): V̇ ≤ −aV^α − bV^β − cV (+ρ).
-pub fn lemma2_tmax(
-    a: f64,
-    b: f64,
-    c: f64,
-    alpha: f64,
-    beta: f64,
-    delta: f64,
-    split: SplitVariant,
-) -> f64 {
+pub fn lemma2_tmax(a: f64, b: f64, c: f64, alpha: f64, beta: f64, delta: f64, split: SplitVariant) -> f64 {
     match split {
         SplitVariant::Optimal => {
             let rho_star = (b / a).powf(1.0 / (alpha - beta));
             let kappa = c / b * rho_star.powf(1.0 - beta);
             (alpha - beta) / (delta * c * (1.0 - beta) * (alpha - 1.0)) * (1.0 + kappa).ln()
         }
-        SplitVariant::AtOne => {
-            ((1.0 + c / b).ln() / (c * (1.0 - beta)) + (1.0 + c / a).ln() / (c * (alpha - 1.0)))
-                / delta
-        }
+        SplitVariant::AtOne => ((1.0 + c / b).ln() / (c * (1.0 - beta)) + (1.0 + c / a).ln() / (c * (alpha - 1.0))) / delta,
     }
 }
 
@@ -47,13 +36,7 @@ pub fn lemma2_tmax(
 /// a = k1 2^{(p+1)/2}, b = √2 (k3 − d̄), c = 2 k2, α = (p+1)/2, β = 1/2.
 pub fn reaching_coefficients(g: &ReachingGains, d_bar: f64) -> (f64, f64, f64, f64, f64) {
     let alpha = (g.p + 1.0) / 2.0;
-    (
-        g.k1 * 2f64.powf(alpha),
-        2f64.sqrt() * (g.k3 - d_bar),
-        2.0 * g.k2,
-        alpha,
-        0.5,
-    )
+    (g.k1 * 2f64.powf(alpha), 2f64.sqrt() * (g.k3 - d_bar), 2.0 * g.k2, alpha, 0.5)
 }
 
 /// The bound (22) of the reaching law (21) through Lemma 2.
@@ -71,9 +54,7 @@ pub fn reaching_tmax_closed_form(g: &ReachingGains, d_bar: f64, delta: f64) -> f
 /// Lemma 2's residual set (19): V ≤ min{ρ/((1−Δ)c), (ρ/((1−Δ)b))^{1/β}, (ρ/((1−Δ)a))^{1/α}}.
 pub fn lemma2_residual(a: f64, b: f64, c: f64, alpha: f64, beta: f64, rho: f64, delta: f64) -> f64 {
     let k = rho / (1.0 - delta);
-    (k / c)
-        .min((k / b).powf(1.0 / beta))
-        .min((k / a).powf(1.0 / alpha))
+    (k / c).min((k / b).powf(1.0 / beta)).min((k / a).powf(1.0 / alpha))
 }
 
 /// Lemma 3's δ: the root of δ = e^{−(δ+1)} (≈ 0.2785), by Newton's method.

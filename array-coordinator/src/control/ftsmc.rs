@@ -75,23 +75,15 @@ impl Controller {
     }
 
     /// One step: virtual input from the state and the references [z, φ, θ, ψ].
-    pub fn step(
-        &self,
-        mass_kg: f64,
-        gravity_m_s2: f64,
-        inertia: &Matrix3<f64>,
-        x: &ControlState,
-        refs: &[RefPoint; 4],
-    ) -> ControlOutput {
+    pub fn step(&self, mass_kg: f64, gravity_m_s2: f64, inertia: &Matrix3<f64>, x: &ControlState, refs: &[RefPoint; 4]) -> ControlOutput {
         let mut out = ControlOutput::default();
         // Height (30)–(31)/(41).
         let sz = &self.gains.channels[0].surface;
         let e1 = x.z_m - refs[0].value;
         let e1_dot = x.vz_m_s - refs[0].d1;
-        let s1 = sz.s(e1, e1_dot);
+        let (s1, g1) = sz.s_and_g(e1, e1_dot);
         let tilt = (x.euler_rad[0].cos() * x.euler_rad[1].cos()).max(MIN_TILT_COSINE);
-        out.tau[0] =
-            mass_kg / tilt * (gravity_m_s2 + refs[0].d2 - sz.g(e1) * e1_dot + self.rate(0, s1));
+        out.tau[0] = mass_kg / tilt * (gravity_m_s2 + refs[0].d2 - g1 * e1_dot + self.rate(0, s1));
         out.error[0] = e1;
         out.s[0] = s1;
         // Attitude (32)–(33).
@@ -100,14 +92,10 @@ impl Controller {
             let ch = j + 1;
             let surf = &self.gains.channels[ch].surface;
             let r = &refs[ch];
-            let e = if ch == 3 {
-                wrap_angle(x.euler_rad[j] - r.value)
-            } else {
-                x.euler_rad[j] - r.value
-            };
+            let e = if ch == 3 { wrap_angle(x.euler_rad[j] - r.value) } else { x.euler_rad[j] - r.value };
             let e_dot = x.euler_rate_rad_s[j] - r.d1;
-            let s = surf.s(e, e_dot);
-            v[j] = r.d2 - surf.g(e) * e_dot + self.rate(ch, s);
+            let (s, g) = surf.s_and_g(e, e_dot);
+            v[j] = r.d2 - g * e_dot + self.rate(ch, s);
             out.error[ch] = e;
             out.s[ch] = s;
         }

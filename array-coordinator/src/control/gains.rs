@@ -11,9 +11,7 @@
 //! k1 = 0.3
 //! ```
 
-use super::laws::{
-    ChannelGains, ChatteringGains, LawKind, QKind, RKind, ReachingGains, Ref29Gains, SurfaceGains,
-};
+use super::laws::{ChannelGains, ChatteringGains, LawKind, QKind, RKind, ReachingGains, Ref29Gains, SurfaceGains};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -91,13 +89,7 @@ pub struct GainsError {
 /// Table III of MATH.md §10 for one channel.
 pub fn table_iii_channel() -> ChannelGains {
     ChannelGains {
-        surface: SurfaceGains {
-            c1: 2.0,
-            alpha: 1.5,
-            c2: 2.0,
-            beta: 0.6,
-            eps: 0.01,
-        },
+        surface: SurfaceGains { c1: 2.0, alpha: 1.5, c2: 2.0, beta: 0.6, eps: 0.01 },
         reaching: ReachingGains {
             k1: 2.0,
             k2: 6.0,
@@ -108,19 +100,8 @@ pub fn table_iii_channel() -> ChannelGains {
             q_kind: QKind::Switching,
             r_kind: RKind::Exponential,
         },
-        chattering: ChatteringGains {
-            eps1: 0.005,
-            l: 1.5,
-            o: 0.8,
-            n_coef: 1.0,
-            n_exp: 1.0,
-        },
-        ref29: Ref29Gains {
-            k1: 2.0,
-            k3: 2.0,
-            p: 1.2,
-            lambda: 0.2,
-        },
+        chattering: ChatteringGains { eps1: 0.005, l: 1.5, o: 0.8, n_coef: 1.0, n_exp: 1.0 },
+        ref29: Ref29Gains { k1: 2.0, k3: 2.0, p: 1.2, lambda: 0.2 },
     }
 }
 
@@ -128,45 +109,26 @@ impl GainSet {
     /// Loads a gains file.
     pub fn from_file(path: &Path) -> Result<Self, GainsError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| GainsError {
-            file: file.clone(),
-            problem: format!("cannot read: {e}"),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|e| GainsError { file: file.clone(), problem: format!("cannot read: {e}") })?;
         Self::from_str(&text, &file)
     }
 
     /// Parses and validates a gains file.
     #[allow(clippy::should_implement_trait)]
     pub fn from_str(text: &str, file: &str) -> Result<Self, GainsError> {
-        let err = |problem: String| GainsError {
-            file: file.to_string(),
-            problem,
-        };
-        let raw: RawGains =
-            toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let err = |problem: String| GainsError { file: file.to_string(), problem };
+        let raw: RawGains = toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
         let mut channels = [table_iii_channel(); 4];
-        for (i, over) in [&raw.z, &raw.roll, &raw.pitch, &raw.yaw]
-            .into_iter()
-            .enumerate()
-        {
+        for (i, over) in [&raw.z, &raw.roll, &raw.pitch, &raw.yaw].into_iter().enumerate() {
             let ch = &mut channels[i];
             for layer in [&raw.all, over] {
                 apply(ch, layer);
             }
             ch.reaching.q_kind = raw.q;
             ch.reaching.r_kind = raw.r;
-            validate(ch).map_err(|(field, v, why)| {
-                err(format!(
-                    "channel `{}`: field `{field}` = {v}: {why}",
-                    CHANNELS[i]
-                ))
-            })?;
+            validate(ch).map_err(|(field, v, why)| err(format!("channel `{}`: field `{field}` = {v}: {why}", CHANNELS[i])))?;
         }
-        Ok(Self {
-            name: raw.name,
-            law: raw.law,
-            channels,
-        })
+        Ok(Self { name: raw.name, law: raw.law, channels })
     }
 }
 
@@ -202,25 +164,14 @@ type Bad = (&'static str, f64, &'static str);
 
 fn validate(ch: &ChannelGains) -> Result<(), Bad> {
     let pos = |f: &'static str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err((f, v, "must be finite and > 0"))
-        }
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err((f, v, "must be finite and > 0")) }
     };
     let s = &ch.surface;
     let r = &ch.reaching;
     let c = &ch.chattering;
-    for (f, v) in [
-        ("c1", s.c1),
-        ("c2", s.c2),
-        ("eps", s.eps),
-        ("k1", r.k1),
-        ("k3", r.k3),
-        ("eps1", c.eps1),
-        ("n_coef", c.n_coef),
-        ("n_exp", c.n_exp),
-    ] {
+    for (f, v) in
+        [("c1", s.c1), ("c2", s.c2), ("eps", s.eps), ("k1", r.k1), ("k3", r.k3), ("eps1", c.eps1), ("n_coef", c.n_coef), ("n_exp", c.n_exp)]
+    {
         pos(f, v)?;
     }
     for (f, v) in [("ref29_k1", ch.ref29.k1), ("ref29_k3", ch.ref29.k3)] {
@@ -251,11 +202,7 @@ fn validate(ch: &ChannelGains) -> Result<(), Bad> {
         return Err(("o", c.o, "must be in (0, 1)"));
     }
     if !(ch.ref29.p > 1.0 && ch.ref29.lambda > 0.0 && ch.ref29.lambda < 1.0) {
-        return Err((
-            "ref29_p",
-            ch.ref29.p,
-            "needs ref29_p > 1 and ref29_lambda in (0, 1)",
-        ));
+        return Err(("ref29_p", ch.ref29.p, "needs ref29_p > 1 and ref29_lambda in (0, 1)"));
     }
     Ok(())
 }

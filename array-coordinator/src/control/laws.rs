@@ -15,13 +15,23 @@ pub fn sgn(x: f64) -> f64 {
     }
 }
 
+/// |x|^p for x ≥ 0, with exact fast paths for the exponents the shipped gains use most
+/// (1.5 and 0.5: a square root instead of `powf`, the control step's largest cost).
+pub fn pow(x: f64, p: f64) -> f64 {
+    if p == 1.5 {
+        x * x.sqrt()
+    } else if p == 0.5 {
+        x.sqrt()
+    } else if p == 1.0 {
+        x
+    } else {
+        x.powf(p)
+    }
+}
+
 /// sig^a(x) = |x|^a sgn(x) (0 at 0 for a > 0).
 pub fn sig(x: f64, a: f64) -> f64 {
-    if x == 0.0 {
-        0.0
-    } else {
-        x.abs().powf(a) * sgn(x)
-    }
+    if x == 0.0 { 0.0 } else { x.abs().powf(a) * sgn(x) }
 }
 
 /// Surface parameters of one channel: s = ė + c1 sig^α(e) + c2 φ(e).
@@ -48,19 +58,11 @@ impl SurfaceGains {
     }
     /// φ(e) of (26) with l1, l2 of (27).
     pub fn phi(&self, e: f64) -> f64 {
-        if e.abs() >= self.eps {
-            sig(e, self.beta)
-        } else {
-            self.l1() * e + self.l2() * sig(e, 2.0)
-        }
+        if e.abs() >= self.eps { sig(e, self.beta) } else { self.l1() * e + self.l2() * sig(e, 2.0) }
     }
     /// φ'(e): bounded everywhere, so the surface is free of singularity.
     pub fn phi_prime(&self, e: f64) -> f64 {
-        if e.abs() >= self.eps {
-            self.beta * e.abs().powf(self.beta - 1.0)
-        } else {
-            self.l1() + 2.0 * self.l2() * e.abs()
-        }
+        if e.abs() >= self.eps { self.beta * e.abs().powf(self.beta - 1.0) } else { self.l1() + 2.0 * self.l2() * e.abs() }
     }
     /// Sliding variable (28).
     pub fn s(&self, e: f64, e_dot: f64) -> f64 {
@@ -69,6 +71,22 @@ impl SurfaceGains {
     /// g(e) = ∂s/∂e, so that ṡ = ë + g(e) ė.
     pub fn g(&self, e: f64) -> f64 {
         self.c1 * self.alpha * e.abs().powf(self.alpha - 1.0) + self.c2 * self.phi_prime(e)
+    }
+    /// (s, g(e)) together with two `powf` instead of four (the control step's hot path);
+    /// equal to [`Self::s`] and [`Self::g`] up to round-off.
+    pub fn s_and_g(&self, e: f64, e_dot: f64) -> (f64, f64) {
+        let a = e.abs();
+        if a == 0.0 {
+            return (e_dot, self.c2 * self.l1());
+        }
+        let pow_alpha = pow(a, self.alpha);
+        let (phi, phi_prime) = if a >= self.eps {
+            let pow_beta = pow(a, self.beta);
+            (pow_beta * sgn(e), self.beta * pow_beta / a)
+        } else {
+            (self.l1() * e + self.l2() * e * a, self.l1() + 2.0 * self.l2() * a)
+        };
+        (e_dot + self.c1 * pow_alpha * sgn(e) + self.c2 * phi, self.c1 * self.alpha * pow_alpha / a + self.c2 * phi_prime)
     }
 }
 
@@ -118,33 +136,18 @@ pub struct ReachingGains {
 impl ReachingGains {
     /// The paper's Theorem-1 demo: k1=2, k2=6, k3=2, p=1.2, λ=0.2, μ=0.1.
     pub fn theorem1_demo() -> Self {
-        Self {
-            k1: 2.0,
-            k2: 6.0,
-            k3: 2.0,
-            p: 1.2,
-            lambda: 0.2,
-            mu: 0.1,
-            q_kind: QKind::Switching,
-            r_kind: RKind::Exponential,
-        }
+        Self { k1: 2.0, k2: 6.0, k3: 2.0, p: 1.2, lambda: 0.2, mu: 0.1, q_kind: QKind::Switching, r_kind: RKind::Exponential }
     }
     /// γ(x).
     pub fn gamma(&self, x: f64) -> f64 {
         match self.q_kind {
-            QKind::Switching => {
-                (self.p + self.lambda) / 2.0 + (self.p - self.lambda) / 2.0 * sgn(x.abs() - 1.0)
-            }
+            QKind::Switching => (self.p + self.lambda) / 2.0 + (self.p - self.lambda) / 2.0 * sgn(x.abs() - 1.0),
             QKind::Power => self.p,
         }
     }
     /// q(x) = |x|^{γ(x)}, 0 at 0.
     pub fn q(&self, x: f64) -> f64 {
-        if x == 0.0 {
-            0.0
-        } else {
-            x.abs().powf(self.gamma(x))
-        }
+        if x == 0.0 { 0.0 } else { pow(x.abs(), self.gamma(x)) }
     }
     /// r(x).
     pub fn r(&self, x: f64) -> f64 {
@@ -177,7 +180,8 @@ pub struct ChatteringGains {
 impl ChatteringGains {
     /// N1(s) = l + (o − l) exp(−coef |s|^exp).
     pub fn n1(&self, s: f64) -> f64 {
-        self.l + (self.o - self.l) * (-self.n_coef * s.abs().powf(self.n_exp)).exp()
+        let p = pow(s.abs(), self.n_exp);
+        self.l + (self.o - self.l) * (-self.n_coef * p).exp()
     }
 }
 
@@ -197,8 +201,7 @@ pub struct Ref29Gains {
 impl Ref29Gains {
     /// Desired ṡ.
     pub fn rate(&self, s: f64) -> f64 {
-        let gamma =
-            (self.p + self.lambda) / 2.0 + (self.p - self.lambda) / 2.0 * sgn(s.abs() - 1.0);
+        let gamma = (self.p + self.lambda) / 2.0 + (self.p - self.lambda) / 2.0 * sgn(s.abs() - 1.0);
         let q = if s == 0.0 { 0.0 } else { s.abs().powf(gamma) };
         -self.k1 * q * sgn(s) - self.k3 * sgn(s)
     }
@@ -248,13 +251,7 @@ mod tests {
 
     #[test]
     fn surface_is_c1_at_eps() {
-        let g = SurfaceGains {
-            c1: 2.0,
-            alpha: 1.5,
-            c2: 2.0,
-            beta: 0.6,
-            eps: 0.01,
-        };
+        let g = SurfaceGains { c1: 2.0, alpha: 1.5, c2: 2.0, beta: 0.6, eps: 0.01 };
         let h = 1e-9;
         for e in [g.eps, -g.eps] {
             assert!((g.phi(e - h) - g.phi(e + h)).abs() < 1e-6);
@@ -262,6 +259,16 @@ mod tests {
         }
         assert_eq!(g.phi(0.0), 0.0);
         assert!(g.g(0.0).is_finite());
+    }
+
+    #[test]
+    fn the_fused_surface_matches_s_and_g() {
+        let g = SurfaceGains { c1: 2.0, alpha: 1.5, c2: 2.0, beta: 0.6, eps: 0.01 };
+        for e in [-3.0, -0.5, -0.01, -0.004, 0.0, 1e-9, 0.003, 0.01, 0.2, 7.0] {
+            let (s, gg) = g.s_and_g(e, 0.3);
+            assert!((s - g.s(e, 0.3)).abs() < 1e-12 * (1.0 + s.abs()), "s at {e}");
+            assert!((gg - g.g(e)).abs() < 1e-12 * (1.0 + gg.abs()), "g at {e}");
+        }
     }
 
     #[test]
@@ -276,13 +283,7 @@ mod tests {
 
     #[test]
     fn n1_runs_from_o_to_l() {
-        let c = ChatteringGains {
-            eps1: 0.005,
-            l: 1.5,
-            o: 0.8,
-            n_coef: 1.0,
-            n_exp: 1.0,
-        };
+        let c = ChatteringGains { eps1: 0.005, l: 1.5, o: 0.8, n_coef: 1.0, n_exp: 1.0 };
         assert_eq!(c.n1(0.0), 0.8);
         assert!((c.n1(100.0) - 1.5).abs() < 1e-12);
     }

@@ -1,1 +1,0 @@
-//! integration tests live in tests/tests

@@ -1,0 +1,98 @@
+//! Closed-loop flights in process: the paper's scenarios converge and FTSMC beats [29]; the
+//! CoM-free controller flies the flyable profile on the true rigid plant for all four arrays.
+
+use mrfa::{
+    files,
+    sim::{self, SimRun, SimSetup},
+};
+use mrfa_shared::{model::ModelKind, scenario::ControllerKind};
+
+fn fly(scenario: &str, array: Option<&str>, controller: Option<ControllerKind>, model: Option<ModelKind>) -> SimRun {
+    let sc = files::load_scenario(scenario).unwrap();
+    let a = files::load_array(array.unwrap_or(&sc.array)).unwrap();
+    let g = files::load_gains(&sc.control.gains).unwrap();
+    let mut setup = SimSetup::new(a, sc, g);
+    if let Some(c) = controller {
+        setup.controller = c;
+    }
+    if let Some(m) = model {
+        setup.model = m;
+    }
+    sim::run(&setup, &mut |_| {}).unwrap()
+}
+
+#[test]
+fn paper_scenarios_converge_and_ftsmc_accumulates_less_height_and_yaw_error_than_ref29() {
+    for scenario in ["paper-a1", "paper-a2", "paper-a3"] {
+        let f = fly(scenario, None, Some(ControllerKind::Ftsmc), None).summary;
+        let r = fly(scenario, None, Some(ControllerKind::Ref29), None).summary;
+        for s in [&f, &r] {
+            let end = &s.final_state;
+            assert!((end.z_m - 5.0).abs() < 0.01, "{scenario} {:?}: final z {}", s.controller, end.z_m);
+            for (name, a) in [("phi", end.phi_rad), ("theta", end.theta_rad), ("psi", end.psi_rad)] {
+                assert!(a.abs() < 1e-3, "{scenario} {:?}: final {name} {a}", s.controller);
+            }
+            assert!(!s.crashed);
+        }
+        let (ef, er) = (f.accumulated_error, r.accumulated_error);
+        assert!(ef.z < er.z, "{scenario}: E_z FTSMC {} vs [29] {}", ef.z, er.z);
+        assert!(ef.psi < er.psi, "{scenario}: E_psi FTSMC {} vs [29] {}", ef.psi, er.psi);
+        // MATH.md §11 reference (same equations, other noise realisation): E_z ≈ 1400, E_ψ ≈ 315.
+        assert!((ef.z - 1400.0).abs() < 50.0 && (ef.psi - 313.0).abs() < 20.0, "{scenario}: {ef:?}");
+    }
+}
+
+#[test]
+fn the_paper_run_needs_unbounded_inputs_as_math_md_says() {
+    let s = fly("paper-a1", None, None, None).summary;
+    assert!(s.u_min < -10.0 && s.u_max > 35.0, "u in [{}, {}]; MATH.md §11 saw [-14, 40]", s.u_min, s.u_max);
+}
+
+#[test]
+fn flyable_flies_on_all_four_arrays_with_both_models() {
+    let mut table = String::new();
+    for array in ["mrfa-1", "mrfa-2", "mrfa-3", "hex-19"] {
+        for model in [ModelKind::Origin, ModelKind::Com] {
+            let s = fly("flyable", Some(array), None, Some(model)).summary;
+            let e = s.max_abs_error;
+            table += &format!(
+                "{array} {model:?}: z {:.2} cm, roll {:.2} deg, pitch {:.2} deg, yaw {:.2} deg, saturated {:.2} %\n",
+                e.z * 100.0,
+                e.phi.to_degrees(),
+                e.theta.to_degrees(),
+                e.psi.to_degrees(),
+                s.saturated_fraction * 100.0
+            );
+            assert!(!s.crashed, "{array} {model:?}: {:?}", s.crash_reason);
+            assert!(e.z <= 0.01, "{array} {model:?}: altitude error {} m", e.z);
+            assert!(e.psi.to_degrees() <= 1.0, "{array} {model:?}: yaw error {} deg", e.psi.to_degrees());
+            assert!(s.saturated_fraction < 0.01, "{array} {model:?}: saturated {}", s.saturated_fraction);
+            assert_eq!(s.unattained_fraction, 0.0, "{array} {model:?}: wrench not attained");
+            assert!(s.final_state.grounded, "{array} {model:?}: landed and disarmed");
+            // Roll and pitch are worst where the CoM is offset from the origin (MATH.md §16).
+            let attitude_bound = if model == ModelKind::Com { 1.0 } else { 4.0 };
+            assert!(e.phi.to_degrees() < attitude_bound && e.theta.to_degrees() < attitude_bound, "{array} {model:?}: {e:?}");
+        }
+    }
+    println!("{table}");
+}
+
+#[test]
+fn the_com_model_tracks_offset_axes_better_than_the_origin_model() {
+    // MATH.md §16: MRFA-2 roll 2.8° vs 0.3°, MRFA-1 pitch 0.98° vs 0.17°.
+    let o = fly("flyable", Some("mrfa-2"), None, Some(ModelKind::Origin)).summary.max_abs_error;
+    let c = fly("flyable", Some("mrfa-2"), None, Some(ModelKind::Com)).summary.max_abs_error;
+    assert!(c.phi * 3.0 < o.phi, "MRFA-2 roll: com {} vs origin {}", c.phi, o.phi);
+}
+
+#[test]
+fn a_seeded_run_is_reproducible_and_another_seed_differs() {
+    let a = fly("flyable", None, None, None);
+    let b = fly("flyable", None, None, None);
+    assert_eq!(a.summary.accumulated_error.z.to_bits(), b.summary.accumulated_error.z.to_bits());
+    let sc = files::load_scenario("flyable").unwrap();
+    let mut setup = SimSetup::new(files::load_array("mrfa-1").unwrap(), sc.clone(), files::load_gains("fly").unwrap());
+    setup.seed = 7;
+    let c = sim::run(&setup, &mut |_| {}).unwrap();
+    assert_ne!(a.summary.accumulated_error.z, c.summary.accumulated_error.z);
+}
