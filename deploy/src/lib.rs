@@ -3,7 +3,11 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod bench;
+pub mod commands;
 pub mod files;
+pub mod flight;
+pub mod launcher;
 pub mod plots;
 pub mod report;
 pub mod sim;

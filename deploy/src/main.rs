@@ -144,6 +144,69 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fly a scenario as real processes: plant-sim and one module-agent per module over iceoryx2.
+    Fly {
+        /// Scenario file or shipped name.
+        #[arg(default_value = "flyable")]
+        scenario: String,
+        /// Array file or shipped name (default: the scenario's).
+        #[arg(long)]
+        array: Option<String>,
+        /// Instance name: the channel namespace (default: the array's name). Two arrays with different names fly side by side.
+        #[arg(long)]
+        name: Option<String>,
+        /// Transport (iceoryx2: shared memory on this host).
+        #[arg(long, value_enum, default_value = "iceoryx2")]
+        transport: TransportArg,
+        /// Step the plant as soon as every setpoint is in (deterministic, faster than real time).
+        #[arg(long)]
+        lockstep: bool,
+        /// Seed (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Run folder (default: runs/NAME-SCENARIO).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print summary.json on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
+    Up {
+        /// Array file or shipped name.
+        array: String,
+        /// Scenario whose profile to fly (default: hover).
+        #[arg(long, default_value = "hover")]
+        scenario: String,
+        /// Instance name (default: the array's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// Transport.
+        #[arg(long, value_enum, default_value = "iceoryx2")]
+        transport: TransportArg,
+        /// Run folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Live membership, leader, epoch and motor commands of a running array.
+    Status {
+        /// Array instance name.
+        array: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Benchmarks of the distributed runtime.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+    /// Run the module-agent process (what the `module-agent` binary runs).
+    #[command(hide = true)]
+    Agent(module_agent::cli::Args),
+    /// Run the plant-sim process (what the `plant-sim` binary runs).
+    #[command(hide = true, name = "plant-sim")]
+    PlantSim(plant_sim::cli::Args),
     /// Reproduce the paper: Figs. 5–12 as PNG and the accumulated-error table.
     Report {
         /// Output folder.
@@ -153,6 +216,33 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Tick latency of the real runtime against the bare-iceoryx2 floor of the same hops.
+    Loop {
+        /// Number of modules (6 = MRFA-1, 19 = hex-19, otherwise a compact hexagonal blob).
+        #[arg(long, default_value_t = 6)]
+        modules: usize,
+        /// Control rate [Hz].
+        #[arg(long, default_value_t = 1000.0)]
+        rate: f64,
+        /// Ticks to measure.
+        #[arg(long, default_value_t = 10_000)]
+        ticks: u64,
+        /// Transport.
+        #[arg(long, value_enum, default_value = "iceoryx2")]
+        transport: TransportArg,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum TransportArg {
+    Iceoryx2,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -218,7 +308,31 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        None => mrfa::report::default_run(),
+        None => mrfa::commands::default_flight(),
+        Some(Command::Fly { scenario, array, name, transport: _, lockstep, seed, out, json }) => {
+            let opts =
+                mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress: !json };
+            mrfa::commands::fly(&opts, json)
+        }
+        Some(Command::Up { array, scenario, name, transport: _, out }) => {
+            let opts = mrfa::launcher::FlyOptions {
+                scenario,
+                array: Some(array),
+                instance: name,
+                lockstep: false,
+                out,
+                seed: None,
+                duration_s: Some(f64::INFINITY),
+                progress: true,
+            };
+            mrfa::commands::fly(&opts, false)
+        }
+        Some(Command::Status { array, json }) => mrfa::commands::status(&array, json),
+        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport: _, json } }) => {
+            mrfa::bench::bench_loop(modules, rate, ticks, json)
+        }
+        Some(Command::Agent(args)) => module_agent::cli::run(args),
+        Some(Command::PlantSim(args)) => plant_sim::cli::run(args),
         Some(Command::Check { array, origin, model, json }) => {
             let a = files::load_array(&array)?;
             let r = analysis::check(&a, origin, model.into())?;

@@ -58,6 +58,12 @@ pub struct Sample {
     pub unattained: bool,
     /// Resting on the ground.
     pub grounded: bool,
+    /// True CoM position, earth frame [m].
+    pub com_pos_m: [f64; 3],
+    /// True attitude world_from_body [w, x, y, z].
+    pub quat_wxyz: [f64; 4],
+    /// True body rates [rad/s].
+    pub body_rate_rad_s: [f64; 3],
 }
 
 /// Per-channel numbers.
@@ -255,6 +261,12 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             saturated: sat,
             unattained: unatt,
             grounded: truth.grounded,
+            com_pos_m: truth.com_pos_m.into(),
+            quat_wxyz: {
+                let q = truth.world_from_body.quaternion();
+                [q.w, q.i, q.j, q.k]
+            },
+            body_rate_rad_s: truth.body_rate_rad_s.into(),
         });
         if k.is_multiple_of(100) {
             progress(k);

@@ -1,1 +1,5 @@
-fn main() {}
+//! The `module-agent` process.
+
+fn main() {
+    module_agent::cli::main();
+}

@@ -20,8 +20,11 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod cli;
+pub mod floor;
 pub mod paper;
 pub mod rigid;
+pub mod server;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;

@@ -85,6 +85,7 @@ pub struct RigidPlant {
     t_s: f64,
     gusts: [HeldNoise; 6],
     seed: u64,
+    push: Option<(Vector3<f64>, f64)>,
 }
 
 /// Thrust along body z and torque about the CoM (body frame).
@@ -158,6 +159,7 @@ impl RigidPlant {
             t_s: 0.0,
             gusts,
             seed,
+            push: None,
         };
         plant.rebuild_mass_properties();
         // Start with the CoM over the earth origin, whatever the lattice offset.
@@ -197,6 +199,23 @@ impl RigidPlant {
         let shift = self.com_lattice_m - old_com;
         self.pos_m += self.att * shift;
         self.vel_m_s += self.att * self.rate_rad_s.cross(&shift);
+    }
+
+    /// One motor's setpoint received at mission time `t_s` (what its ESC gets). False if no such module.
+    pub fn set_motor(&mut self, id: ModuleId, t_s: f64, u: f64) -> bool {
+        match self.motors.iter_mut().find(|m| m.spec.id == id) {
+            Some(m) => {
+                m.command = u;
+                m.command_t_s = Some(t_s);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Adds a constant force (earth frame, at the CoM) on top of the gusts until `until_s`.
+    pub fn push(&mut self, force_n: Vector3<f64>, until_s: f64) {
+        self.push = Some((force_n, until_s));
     }
 
     /// Injects a motor fault.
@@ -299,7 +318,11 @@ impl World for RigidPlant {
 
     fn step(&mut self, dt: f64) {
         let tau_m = self.env.motor_tau_s;
-        let f_ext = Vector3::new(self.gusts[0].at(self.t_s), self.gusts[1].at(self.t_s), self.gusts[2].at(self.t_s));
+        let push = match self.push {
+            Some((f, until)) if self.t_s < until => f,
+            _ => Vector3::zeros(),
+        };
+        let f_ext = Vector3::new(self.gusts[0].at(self.t_s), self.gusts[1].at(self.t_s), self.gusts[2].at(self.t_s)) + push;
         let tau_ext = Vector3::new(self.gusts[3].at(self.t_s), self.gusts[4].at(self.t_s), self.gusts[5].at(self.t_s));
         // Forces are linear in the motor outputs, and each lagging motor follows the linear ODE
         // ẇ = (target − w)/τ_m with the target held over the step. RK4's stage values are then

@@ -15,14 +15,20 @@
 #![warn(missing_docs)]
 
 pub mod array;
+pub mod channels;
 pub mod lattice;
 pub mod model;
 pub mod params;
 pub mod profile;
 pub mod rng;
 pub mod scenario;
+pub mod transport;
+pub mod wire;
 
 pub use lattice::Cell;
+
+/// Hash of the workspace sources this binary was built from (see `build.rs`).
+pub const BUILD_ID: &str = env!("MRFA_BUILD_ID");
 
 /// Identifier of a flight module, unique within an array.
 pub type ModuleId = u16;

@@ -1,0 +1,221 @@
+//! `mrfa bench loop`: tick latency of the real runtime (plant publishes tick k → plant holds
+//! every setpoint of tick k) and, in the same command, the same hops over bare iceoryx2 with
+//! the same processes and payload sizes (the physical floor); CPU time of all processes.
+
+use crate::{files, launcher};
+use anyhow::{Context, Result, bail};
+use mrfa_shared::{Cell, Hand, ModuleSpec, model::ArrayModel, params::ModuleParams, transport::iceoryx};
+use nix::sys::resource::{UsageWho, getrusage};
+use serde::Serialize;
+use std::{
+    path::{Path, PathBuf},
+    sync::{Arc, atomic::AtomicBool, mpsc},
+    time::{Duration, Instant},
+};
+
+/// Percentiles [µs].
+#[derive(Debug, Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// `mrfa bench loop --json`.
+#[derive(Debug, Serialize)]
+pub struct LoopReport {
+    /// Modules (agent processes).
+    pub modules: usize,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// Ticks flown.
+    pub ticks: u64,
+    /// The runtime's tick latency.
+    pub tick_latency_us: Percentiles,
+    /// The bare-iceoryx2 floor of the same hops.
+    pub floor_latency_us: Percentiles,
+    /// p50 over p50.
+    pub ratio_to_floor: f64,
+    /// Ticks of the runtime that missed their deadline.
+    pub deadline_misses: u64,
+    /// Fraction of ticks that missed.
+    pub deadline_miss_fraction: f64,
+    /// CPU time of all processes per second of flight (runtime run).
+    pub cpu_cores: f64,
+    /// Same for the floor run.
+    pub floor_cpu_cores: f64,
+}
+
+fn children_cpu_s() -> f64 {
+    getrusage(UsageWho::RUSAGE_CHILDREN)
+        .map(|r| {
+            let t = |tv: nix::sys::time::TimeVal| tv.tv_sec() as f64 + tv.tv_usec() as f64 * 1e-6;
+            t(r.user_time()) + t(r.system_time())
+        })
+        .unwrap_or(0.0)
+}
+
+/// A compact hexagonal blob of `n` modules with alternating spins, rank 4.
+fn blob_array(n: usize) -> Result<String> {
+    let mut cells = vec![Cell::new(0, 0)];
+    let mut radius = 1;
+    while cells.len() < n {
+        for q in -radius..=radius {
+            for r in -radius..=radius {
+                let c = Cell::new(q, r);
+                if c.distance(Cell::new(0, 0)) == radius && cells.len() < n {
+                    cells.push(c);
+                }
+            }
+        }
+        radius += 1;
+    }
+    let specs: Vec<ModuleSpec> = cells
+        .iter()
+        .enumerate()
+        .map(|(i, &cell)| ModuleSpec { id: i as u16 + 1, cell, hand: if i % 2 == 0 { Hand::Cw } else { Hand::Ccw } })
+        .collect();
+    ArrayModel::new(&specs, &ModuleParams::default(), 1, Default::default()).context("generated blob is not controllable")?;
+    let mut t = format!("name = \"blob-{n}\"\n");
+    for m in &specs {
+        t += &format!("\n[[modules]]\nid = {}\ncell = [{}, {}]\nhand = \"{}\"\n", m.id, m.cell.q, m.cell.r, m.hand);
+    }
+    Ok(t)
+}
+
+fn floor_run(dir: &Path, instance: &str, array: &Path, scenario: &Path, gains: &Path, n: usize, leader: u16) -> Result<serde_json::Value> {
+    std::fs::create_dir_all(dir.join("logs"))?;
+    let (tx, rx) = mpsc::channel();
+    let plant_launch = launcher::launch_of("plant-sim")?;
+    let agent_launch = launcher::launch_of("module-agent")?;
+    let mut children = Vec::new();
+    let result = (|| -> Result<()> {
+        let ids: Vec<u16> = (1..=n as u16).collect();
+        for id in &ids {
+            let mut c = launcher::role_command(&agent_launch, "module-agent");
+            c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
+            c.args(["--instance", instance, "--floor-leader", &leader.to_string()]);
+            children.push(launcher::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
+        }
+        for _ in 0..n {
+            rx.recv_timeout(Duration::from_secs(20)).context("floor agents did not start")?;
+        }
+        let mut c = launcher::role_command(&plant_launch, "plant-sim");
+        c.arg("--array").arg(array).arg("--scenario").arg(scenario).args(["--instance", instance, "--out"]).arg(dir);
+        c.args(["--floor-modules", &n.to_string()]);
+        children.insert(0, launcher::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
+        let status = children[0].child.wait()?;
+        if !status.success() {
+            bail!("floor plant-sim failed: {status}");
+        }
+        Ok(())
+    })();
+    launcher::stop_all(&mut children);
+    iceoryx::remove_namespace(instance)?;
+    result?;
+    Ok(serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?)
+}
+
+/// Runs the benchmark and prints the report.
+pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool) -> Result<()> {
+    if !(4..=mrfa_shared::wire::MAX_MODULES).contains(&modules) {
+        bail!("--modules {modules} must be in 4..={}", mrfa_shared::wire::MAX_MODULES);
+    }
+    if !(rate.is_finite() && rate > 0.0 && (2000.0 / rate).fract() == 0.0) {
+        bail!("--rate {rate}: the control period must be a multiple of the 0.5 ms physics step");
+    }
+    let dir = PathBuf::from(format!("runs/bench-loop-{modules}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let array_text = match modules {
+        6 => files::ARRAYS.iter().find(|a| a.0 == "mrfa-1").unwrap().1.to_string(),
+        19 => files::ARRAYS.iter().find(|a| a.0 == "hex-19").unwrap().1.to_string(),
+        n => blob_array(n)?,
+    };
+    let array = dir.join("array.toml");
+    std::fs::write(&array, array_text)?;
+    let duration = ticks as f64 / rate;
+    let hover = files::SCENARIOS.iter().find(|s| s.0 == "hover").unwrap().1;
+    let scenario_text = hover
+        .replace("duration_s = 10.0", &format!("duration_s = {duration}"))
+        .replace("rate_hz = 1000.0", &format!("rate_hz = {rate:.1}"));
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(&scenario, scenario_text)?;
+    let gains = dir.join("gains.toml");
+    std::fs::write(&gains, files::GAINS.iter().find(|g| g.0 == "fly").unwrap().1)?;
+    let instance = format!("bench{}", std::process::id());
+    if !json {
+        eprintln!("bench loop: {modules} modules at {rate} Hz for {ticks} ticks: the runtime first, then the bare-iceoryx2 floor");
+    }
+    let cpu0 = children_cpu_s();
+    let opts = launcher::FlyOptions {
+        scenario: scenario.display().to_string(),
+        array: Some(array.display().to_string()),
+        instance: Some(instance.clone()),
+        lockstep: false,
+        out: Some(dir.join("runtime")),
+        seed: None,
+        duration_s: None,
+        progress: false,
+    };
+    let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
+    let cpu_run = children_cpu_s() - cpu0;
+    let plant: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.out.join("plant.json"))?)?;
+    let cpu1 = children_cpu_s();
+    let t_floor = Instant::now();
+    let leader = run.events.iter().find(|e| e.kind == mrfa_shared::wire::agent_to_all::event_kind::ELECTED).map(|e| e.id).unwrap_or(1);
+    let floor = floor_run(&dir.join("floor"), &format!("{instance}f"), &array, &scenario, &gains, modules, leader)?;
+    let cpu_floor = children_cpu_s() - cpu1;
+    let floor_wall = t_floor.elapsed().as_secs_f64();
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(0.0);
+    let misses = plant["deadline_misses"].as_u64().unwrap_or(0);
+    let flown = plant["ticks"].as_u64().unwrap_or(0);
+    let report = LoopReport {
+        modules,
+        rate_hz: rate,
+        ticks: flown,
+        tick_latency_us: Percentiles {
+            p50: f(&plant, "latency_p50_us"),
+            p99: f(&plant, "latency_p99_us"),
+            max: f(&plant, "latency_max_us"),
+        },
+        floor_latency_us: Percentiles {
+            p50: f(&floor, "latency_p50_us"),
+            p99: f(&floor, "latency_p99_us"),
+            max: f(&floor, "latency_max_us"),
+        },
+        ratio_to_floor: f(&plant, "latency_p50_us") / f(&floor, "latency_p50_us").max(1e-9),
+        deadline_misses: misses,
+        deadline_miss_fraction: misses as f64 / flown.max(1) as f64,
+        cpu_cores: cpu_run / run.wall_time_s.max(1e-9),
+        floor_cpu_cores: cpu_floor / floor_wall.max(1e-9),
+    };
+    std::fs::write(dir.join("bench.json"), serde_json::to_string_pretty(&report)?)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let r = &report;
+        println!("| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks);
+        println!("|---|---|---|---|");
+        println!(
+            "| runtime (plant → agents → leader → agents → plant) | {:.0} | {:.0} | {:.0} |",
+            r.tick_latency_us.p50, r.tick_latency_us.p99, r.tick_latency_us.max
+        );
+        println!(
+            "| bare iceoryx2 floor, same hops and payloads | {:.0} | {:.0} | {:.0} |",
+            r.floor_latency_us.p50, r.floor_latency_us.p99, r.floor_latency_us.max
+        );
+        println!(
+            "ratio to floor (p50) {:.2}; deadline misses {} ({:.2} %); CPU {:.2} cores (floor {:.2}); folder {}",
+            r.ratio_to_floor,
+            r.deadline_misses,
+            100.0 * r.deadline_miss_fraction,
+            r.cpu_cores,
+            r.floor_cpu_cores,
+            dir.display()
+        );
+    }
+    Ok(())
+}

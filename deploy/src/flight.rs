@@ -1,0 +1,373 @@
+//! The summary of a distributed flight, computed from the plant's ground-truth logs: tracking,
+//! elections, the safety invariants S1–S3 (ARCHITECTURE.md §3) and tick latency.
+
+use crate::{
+    files,
+    launcher::{FlightRun, ProcessInfo},
+    plots,
+    sim::Channels,
+};
+use anyhow::{Context, Result};
+use array_coordinator::control::ftsmc::wrap_angle;
+use mrfa_shared::{
+    ModuleId,
+    scenario::Scenario,
+    wire::agent_to_all::{Event, event_kind},
+};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use serde::Serialize;
+use std::{collections::BTreeMap, path::Path};
+
+/// One election.
+#[derive(Debug, Clone, Serialize)]
+pub struct Election {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// New leader.
+    pub leader: ModuleId,
+    /// Its epoch (fencing token, see `mrfa_shared::wire::epoch_of`).
+    pub epoch: u64,
+    /// The epoch's term (1, 2, …).
+    pub term: u64,
+}
+
+/// S1–S3 as checked on the plant's log.
+#[derive(Debug, Clone, Serialize)]
+pub struct Invariants {
+    /// Per motor, applied epochs never decrease.
+    #[serde(rename = "S1")]
+    pub s1: bool,
+    /// At most one leader per epoch.
+    #[serde(rename = "S2")]
+    pub s2: bool,
+    /// No setpoint applied from a command whose membership excludes that module.
+    #[serde(rename = "S3")]
+    pub s3: bool,
+    /// Violations found (empty when all hold).
+    pub violations: Vec<String>,
+}
+
+/// Percentiles [µs].
+#[derive(Debug, Clone, Serialize)]
+pub struct Latency {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// Tracking numbers.
+#[derive(Debug, Clone, Serialize)]
+pub struct Tracking {
+    /// Σ |x_d − x| per tick.
+    pub accumulated_error: Channels,
+    /// max |x_d − x| in flight (airborne, armed).
+    pub max_abs_error: Channels,
+}
+
+/// summary.json of a distributed flight.
+#[derive(Debug, Clone, Serialize)]
+pub struct FlySummary {
+    /// "iceoryx2".
+    pub transport: String,
+    /// Lockstep mode.
+    pub lockstep: bool,
+    /// Array instance.
+    pub instance: String,
+    /// Scenario.
+    pub scenario: String,
+    /// Every process that ran.
+    pub processes: Vec<ProcessInfo>,
+    /// Ticks stepped.
+    pub ticks: u64,
+    /// Mission time [s].
+    pub sim_time_s: f64,
+    /// Wall time [s].
+    pub wall_time_s: f64,
+    /// Tracking of the leader's module against the profile.
+    pub tracking: Tracking,
+    /// Every election.
+    pub elections: Vec<Election>,
+    /// S1–S3.
+    pub invariants: Invariants,
+    /// The plant logged a crash.
+    pub crashed: bool,
+    /// Why.
+    pub crash_reason: Option<String>,
+    /// Sensors published → all setpoints of the tick held.
+    pub tick_latency_us: Latency,
+    /// Ticks whose setpoints missed the deadline (real time) or the guard (lockstep).
+    pub deadline_misses: u64,
+    /// Frames the plant dropped.
+    pub frames_dropped: u64,
+    /// Stopped by a signal before the end.
+    pub interrupted: bool,
+}
+
+/// One row of truth.csv.
+#[derive(Debug, Clone, Copy)]
+pub struct TruthRow {
+    /// Tick reached.
+    pub tick: u64,
+    /// Time [s].
+    pub t_s: f64,
+    /// CoM [m].
+    pub com: Vector3<f64>,
+    /// world_from_body.
+    pub q: UnitQuaternion<f64>,
+    /// Body rates.
+    pub rate: Vector3<f64>,
+    /// CoM in the lattice frame (x, y).
+    pub com_lattice: [f64; 2],
+    /// On the ground.
+    pub grounded: bool,
+}
+
+/// Reads truth.csv.
+pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("failed to read {}", path.display()))?;
+    text.lines()
+        .skip(1)
+        .enumerate()
+        .map(|(i, line)| {
+            let f: Vec<f64> = line
+                .split(',')
+                .map(|x| x.parse::<f64>())
+                .collect::<std::result::Result<_, _>>()
+                .with_context(|| format!("{}:{}: bad number", path.display(), i + 2))?;
+            anyhow::ensure!(f.len() >= 15, "{}:{}: {} columns", path.display(), i + 2, f.len());
+            Ok(TruthRow {
+                tick: f[0] as u64,
+                t_s: f[1],
+                com: Vector3::new(f[2], f[3], f[4]),
+                q: UnitQuaternion::new_unchecked(Quaternion::new(f[5], f[6], f[7], f[8])),
+                rate: Vector3::new(f[9], f[10], f[11]),
+                com_lattice: [f[12], f[13]],
+                grounded: f[14] != 0.0,
+            })
+        })
+        .collect()
+}
+
+struct Applied {
+    tick: u64,
+    id: ModuleId,
+    epoch: u64,
+    leader: ModuleId,
+    command_tick: u64,
+}
+
+fn read_applied(path: &Path) -> Result<Vec<Applied>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("failed to read {}", path.display()))?;
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            anyhow::ensure!(f.len() == 9, "applied.csv: bad row {l:?}");
+            Ok(Applied { tick: f[1].parse()?, id: f[2].parse()?, epoch: f[4].parse()?, leader: f[5].parse()?, command_tick: f[7].parse()? })
+        })
+        .collect()
+}
+
+/// Checks S1–S3 from the plant's logs.
+pub fn check_invariants(out: &Path) -> Result<Invariants> {
+    let applied = read_applied(&out.join("applied.csv"))?;
+    let text = std::fs::read_to_string(out.join("commands.csv"))?;
+    // (epoch, leader) → tick → members
+    let mut commands: BTreeMap<(u64, ModuleId), BTreeMap<u64, Vec<ModuleId>>> = BTreeMap::new();
+    let mut leaders_of_epoch: BTreeMap<u64, std::collections::BTreeSet<ModuleId>> = BTreeMap::new();
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != 5 {
+            continue;
+        }
+        let (tick, epoch, leader): (u64, u64, ModuleId) = (f[0].parse()?, f[1].parse()?, f[2].parse()?);
+        let members = f[4].split(';').filter(|s| !s.is_empty()).map(|s| s.parse()).collect::<std::result::Result<Vec<ModuleId>, _>>()?;
+        commands.entry((epoch, leader)).or_default().insert(tick, members);
+        leaders_of_epoch.entry(epoch).or_default().insert(leader);
+    }
+    let mut violations = Vec::new();
+    let mut last_epoch: BTreeMap<ModuleId, u64> = BTreeMap::new();
+    let (mut s1, mut s3) = (true, true);
+    for a in &applied {
+        leaders_of_epoch.entry(a.epoch).or_default().insert(a.leader);
+        if let Some(&prev) = last_epoch.get(&a.id)
+            && a.epoch < prev
+        {
+            s1 = false;
+            violations.push(format!("S1: motor {} applied epoch {} after {prev} at tick {}", a.id, a.epoch, a.tick));
+        }
+        last_epoch.insert(a.id, a.epoch);
+        if a.epoch == 0 {
+            continue; // a hold before any command: no command to check against
+        }
+        let ok = commands
+            .get(&(a.epoch, a.leader))
+            .and_then(|by_tick| by_tick.get(&a.command_tick))
+            .is_some_and(|members| members.contains(&a.id));
+        if !ok {
+            s3 = false;
+            violations.push(format!(
+                "S3: motor {} applied (epoch {}, leader {}, command tick {}) without a command naming it",
+                a.id, a.epoch, a.leader, a.command_tick
+            ));
+        }
+    }
+    let mut s2 = true;
+    for (epoch, leaders) in &leaders_of_epoch {
+        if *epoch > 0 && leaders.len() > 1 {
+            s2 = false;
+            violations.push(format!("S2: epoch {epoch} has leaders {leaders:?}"));
+        }
+    }
+    violations.truncate(20);
+    Ok(Invariants { s1, s2, s3, violations })
+}
+
+/// Elections from the events.
+pub fn elections(events: &[Event]) -> Vec<Election> {
+    events
+        .iter()
+        .filter(|e| e.kind == event_kind::ELECTED)
+        .map(|e| Election { t_s: e.t_s, leader: e.id, epoch: e.epoch, term: mrfa_shared::wire::term_of(e.epoch) })
+        .collect()
+}
+
+/// Builds summary.json and the plots for a finished flight.
+pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result<FlySummary> {
+    let plant: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run.out.join("plant.json")).context("plant.json missing: plant-sim did not finish")?,
+    )?;
+    let truth = read_truth(&run.out.join("truth.csv"))?;
+    let array = mrfa_shared::array::ArrayConfig::from_file(&run.out.join("config/array.toml"))?;
+    let elections = elections(&run.events);
+    let leader = elections.first().map(|e| e.leader).unwrap_or(array.origin);
+    let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
+    let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
+    let mut landed = false;
+    let mut series: [Vec<(f64, f64)>; 4] = Default::default();
+    let mut refs: [Vec<(f64, f64)>; 4] = Default::default();
+    for r in &truth {
+        let com_l = Vector3::new(r.com_lattice[0], r.com_lattice[1], 0.0);
+        let z = (r.com + r.q * (centre - com_l)).z;
+        let (roll, pitch, yaw) = r.q.euler_angles();
+        let actual = [z, roll, pitch, yaw];
+        let reference = scenario.profile.at(r.t_s);
+        if scenario.control.land_after_s.is_some_and(|t| r.t_s >= t) && r.grounded {
+            landed = true;
+        }
+        let in_flight = !r.grounded && r.t_s >= scenario.control.arm_s && !landed;
+        for c in 0..4 {
+            let e = if c == 3 { wrap_angle(actual[c] - reference[c].value) } else { actual[c] - reference[c].value };
+            acc[c] += e.abs();
+            if in_flight {
+                max[c] = max[c].max(e.abs());
+            }
+            let k = if c == 0 { 1.0 } else { 57.29577951308232 };
+            series[c].push((r.t_s, actual[c] * k));
+            refs[c].push((r.t_s, reference[c].value * k));
+        }
+    }
+    let ch = |a: [f64; 4]| Channels { z: a[0], phi: a[1], theta: a[2], psi: a[3] };
+    let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);
+    let crash = plant["crash"].as_str().map(str::to_string);
+    let summary = FlySummary {
+        transport: "iceoryx2".into(),
+        lockstep,
+        instance: run.instance.clone(),
+        scenario: scenario.name.clone(),
+        processes: run.processes.clone(),
+        ticks: plant["ticks"].as_u64().unwrap_or(0),
+        sim_time_s: get("sim_time_s"),
+        wall_time_s: run.wall_time_s,
+        tracking: Tracking { accumulated_error: ch(acc), max_abs_error: ch(max) },
+        elections,
+        invariants: check_invariants(&run.out)?,
+        crashed: crash.is_some(),
+        crash_reason: crash,
+        tick_latency_us: Latency { p50: get("latency_p50_us"), p99: get("latency_p99_us"), max: get("latency_max_us") },
+        deadline_misses: plant["deadline_misses"].as_u64().unwrap_or(0),
+        frames_dropped: ["foreign_array", "wire_version", "non_finite", "unknown_module"]
+            .iter()
+            .map(|k| plant["rejects"][k].as_u64().unwrap_or(0))
+            .sum(),
+        interrupted: run.interrupted,
+    };
+    std::fs::write(run.out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    let names = [("height z of the leader's module", "z [m]"), ("roll φ", "φ [deg]"), ("pitch θ", "θ [deg]"), ("yaw ψ", "ψ [deg]")];
+    let panels: Vec<plots::Panel> = (0..4)
+        .map(|c| plots::Panel {
+            title: names[c].0.into(),
+            y_label: names[c].1.into(),
+            series: vec![
+                plots::Series { label: "flown".into(), points: std::mem::take(&mut series[c]), color: plots::color(0), dashed: false },
+                plots::Series {
+                    label: "reference".into(),
+                    points: std::mem::take(&mut refs[c]),
+                    color: plotters::style::BLACK,
+                    dashed: true,
+                },
+            ],
+        })
+        .collect();
+    plots::draw(
+        &run.out.join("tracking.png"),
+        &format!("{} on {} ({} processes, iceoryx2)", scenario.name, run.instance, run.processes.len()),
+        "t [s]",
+        &panels,
+    )?;
+    let _ = files::ARRAYS;
+    Ok(summary)
+}
+
+/// Human-readable flight summary.
+pub fn describe(s: &FlySummary, out: &Path) -> String {
+    let e = &s.tracking.max_abs_error;
+    let agents = s.processes.iter().filter(|p| p.role == "module-agent").count();
+    let mut t = format!(
+        "{} on {}: plant-sim + {agents} module-agents over {}{} — {} ticks, {:.2} s simulated in {:.2} s wall\n",
+        s.scenario,
+        s.instance,
+        s.transport,
+        if s.lockstep { " (lockstep)" } else { " (real time)" },
+        s.ticks,
+        s.sim_time_s,
+        s.wall_time_s
+    );
+    for el in &s.elections {
+        t += &format!("  election at t = {:.3} s: module {} leads in term {} (epoch {})\n", el.t_s, el.leader, el.term, el.epoch);
+    }
+    t += &format!(
+        "  max |error| in flight: z {:.2} cm, roll {:.2}°, pitch {:.2}°, yaw {:.2}°\n",
+        e.z * 100.0,
+        e.phi.to_degrees(),
+        e.theta.to_degrees(),
+        e.psi.to_degrees()
+    );
+    t += &format!(
+        "  invariants: S1 {} S2 {} S3 {}{}\n",
+        ok(s.invariants.s1),
+        ok(s.invariants.s2),
+        ok(s.invariants.s3),
+        if s.invariants.violations.is_empty() { String::new() } else { format!(" ({})", s.invariants.violations.join("; ")) }
+    );
+    t += &format!(
+        "  tick latency p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} deadline misses; {} frames dropped\n",
+        s.tick_latency_us.p50, s.tick_latency_us.p99, s.tick_latency_us.max, s.deadline_misses, s.frames_dropped
+    );
+    t += &match &s.crash_reason {
+        Some(why) => format!("  CRASHED: {why}\n"),
+        None => "  no crash\n".into(),
+    };
+    t += &format!(
+        "  run folder: {} (summary.json, truth.csv, applied.csv, commands.csv, events.jsonl, tracking.png, logs/)\n",
+        out.display()
+    );
+    t
+}
+
+fn ok(b: bool) -> &'static str {
+    if b { "ok" } else { "BROKEN" }
+}

@@ -1,0 +1,400 @@
+//! `mrfa fly` / `mrfa up`: start plant-sim and one module-agent per module as separate OS
+//! processes on one iceoryx2 namespace, wait for readiness and an elected leader, fly, and
+//! stop everything cleanly — no process and no shared-memory file left behind.
+
+use crate::files;
+use anyhow::{Context, Result, anyhow, bail};
+use mrfa_shared::{
+    channels::{Channel, Inbox, node_name},
+    transport::{Transport, iceoryx},
+    wire::{
+        Header,
+        agent_to_all::{Event, Presence, event_kind},
+        name_hash,
+        plant_to_agent::SensorFrame,
+        world::{WorldRequest, WorldResponse, kind},
+    },
+};
+use serde::Serialize;
+use std::{
+    collections::BTreeMap,
+    io::{BufRead, BufReader, Write},
+    os::unix::process::CommandExt,
+    path::{Path, PathBuf},
+    process::{Child, Command, Stdio},
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+        mpsc,
+    },
+    time::{Duration, Instant},
+};
+
+/// How to fly.
+#[derive(Debug, Clone)]
+pub struct FlyOptions {
+    /// Scenario (path or shipped name).
+    pub scenario: String,
+    /// Array (default: the scenario's).
+    pub array: Option<String>,
+    /// Instance name = channel namespace (default: the array's name).
+    pub instance: Option<String>,
+    /// Lockstep mode.
+    pub lockstep: bool,
+    /// Run folder (default: runs/{instance}-{scenario}).
+    pub out: Option<PathBuf>,
+    /// Seed (default: the scenario's).
+    pub seed: Option<u64>,
+    /// Duration (None: the scenario's; infinite: until stopped).
+    pub duration_s: Option<f64>,
+    /// Progress line on stderr.
+    pub progress: bool,
+}
+
+/// One child process.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessInfo {
+    /// "plant-sim" or "module-agent".
+    pub role: String,
+    /// Module id (agents).
+    pub module_id: Option<u16>,
+    /// OS process id.
+    pub pid: u32,
+}
+
+/// What `fly` hands to the summary.
+pub struct FlightRun {
+    /// Run folder.
+    pub out: PathBuf,
+    /// Instance name.
+    pub instance: String,
+    /// Children that ran.
+    pub processes: Vec<ProcessInfo>,
+    /// Every event received.
+    pub events: Vec<Event>,
+    /// Wall time of the flight [s].
+    pub wall_time_s: f64,
+    /// Stopped by a signal.
+    pub interrupted: bool,
+}
+
+/// A started child.
+pub struct Running {
+    /// What it is.
+    pub info: ProcessInfo,
+    /// The process.
+    pub child: Child,
+}
+
+/// The directory of this executable: where `plant-sim` and `module-agent` are built.
+fn exe_dir() -> Result<PathBuf> {
+    Ok(std::env::current_exe()?.parent().context("executable has no folder")?.to_path_buf())
+}
+
+/// True when the binary at `path` was built from the same sources as this one.
+fn same_build(path: &Path) -> bool {
+    Command::new(path)
+        .arg("--build-id")
+        .output()
+        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == mrfa_shared::BUILD_ID)
+}
+
+/// How a role's process is started.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub enum Launch {
+    /// The sibling `plant-sim` / `module-agent` binary (built from the same sources).
+    Binary(PathBuf),
+    /// This `mrfa` binary's hidden role subcommand: the same library code in its own process,
+    /// used when the sibling binaries are missing or stale (e.g. after `cargo run --release`,
+    /// which builds only `mrfa`).
+    SelfExec(PathBuf),
+}
+
+/// How `role` (`plant-sim` or `module-agent`) will be started.
+pub fn launch_of(role: &str) -> Result<Launch> {
+    let sibling = exe_dir()?.join(role);
+    if sibling.is_file() && same_build(&sibling) {
+        return Ok(Launch::Binary(sibling));
+    }
+    Ok(Launch::SelfExec(std::env::current_exe()?))
+}
+
+/// The command for `role` under `launch`.
+pub fn role_command(launch: &Launch, role: &str) -> Command {
+    match launch {
+        Launch::Binary(p) => Command::new(p),
+        Launch::SelfExec(me) => {
+            let mut c = Command::new(me);
+            c.arg(if role == "plant-sim" { "plant-sim" } else { "agent" });
+            c
+        }
+    }
+}
+
+/// Spawns one child with its stderr to `log`; `ready` receives its pid when it prints `ready`.
+pub fn spawn(mut cmd: Command, info_role: &str, module_id: Option<u16>, log: &Path, ready: mpsc::Sender<u32>) -> Result<Running> {
+    let stderr = std::fs::File::create(log).with_context(|| format!("failed to create {}", log.display()))?;
+    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(stderr);
+    // If the launcher dies (even by SIGKILL), the kernel stops its children.
+    unsafe {
+        cmd.pre_exec(|| nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(std::io::Error::other));
+    }
+    let mut child = cmd.spawn().with_context(|| format!("failed to start {info_role}"))?;
+    let pid = child.id();
+    let stdout = child.stdout.take().expect("piped");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.trim() == "ready" {
+                let _ = ready.send(pid);
+            }
+        }
+    });
+    Ok(Running { info: ProcessInfo { role: info_role.into(), module_id, pid }, child })
+}
+
+fn signal(pid: u32, sig: nix::sys::signal::Signal) {
+    let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), sig);
+}
+
+/// SIGTERM, then SIGKILL after 3 s, for every child.
+pub fn stop_all(children: &mut [Running]) {
+    use nix::sys::signal::Signal;
+    for c in children.iter() {
+        signal(c.info.pid, Signal::SIGTERM);
+    }
+    let deadline = Instant::now() + Duration::from_secs(3);
+    for c in children.iter_mut() {
+        loop {
+            match c.child.try_wait() {
+                Ok(Some(_)) => break,
+                _ if Instant::now() >= deadline => {
+                    let _ = c.child.kill();
+                    let _ = c.child.wait();
+                    break;
+                }
+                _ => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
+    }
+}
+
+/// Writes the resolved array, scenario and gain files into the run folder (the processes get
+/// paths, and the run folder records exactly what flew).
+fn write_config(out: &Path, opts: &FlyOptions) -> Result<(PathBuf, PathBuf, PathBuf, String, String)> {
+    let sc = files::load_scenario(&opts.scenario)?;
+    let array_arg = opts.array.clone().unwrap_or(sc.array.clone());
+    let array = files::load_array(&array_arg)?;
+    files::load_gains(&sc.control.gains)?;
+    let dir = out.join("config");
+    std::fs::create_dir_all(&dir)?;
+    let copy = |what: &str, arg: &str, table: &[(&str, &str)]| -> Result<PathBuf> {
+        let text = if Path::new(arg).exists() {
+            std::fs::read_to_string(arg)?
+        } else {
+            table.iter().find(|(n, _)| *n == arg).map(|(_, t)| t.to_string()).ok_or_else(|| anyhow!("no {what} {arg}"))?
+        };
+        let p = dir.join(format!("{what}.toml"));
+        std::fs::write(&p, text)?;
+        Ok(p)
+    };
+    Ok((
+        copy("array", &array_arg, files::ARRAYS)?,
+        copy("scenario", &opts.scenario, files::SCENARIOS)?,
+        copy("gains", &sc.control.gains, files::GAINS)?,
+        array.name,
+        sc.name,
+    ))
+}
+
+/// Flies: returns when the mission ends, or the plant stops, or on SIGINT/SIGTERM.
+pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
+    let sc = files::load_scenario(&opts.scenario)?;
+    let array = files::load_array(opts.array.as_deref().unwrap_or(&sc.array))?;
+    let instance = opts.instance.clone().unwrap_or(array.name.clone());
+    mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow!("--name {e}"))?;
+    if !iceoryx::live_nodes(&instance)?.is_empty() {
+        bail!("array instance {instance:?} is already running (see `mrfa status {instance}`); pick another --name");
+    }
+    // A run after a SIGKILLed run starts clean (TRANSPORT.md pitfall 7).
+    iceoryx::remove_namespace(&instance)?;
+    let out = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{instance}-{}", sc.name)));
+    std::fs::create_dir_all(out.join("logs")).with_context(|| format!("failed to create {}", out.display()))?;
+    let (array_file, scenario_file, gains_file, _, _) = write_config(&out, opts)?;
+    let transport = iceoryx::Iceoryx::new(&instance, &node_name("launcher", 0))?;
+    let hash = name_hash(&instance);
+    let mut presence = transport.subscriber::<Presence>(Channel::Presence)?;
+    let mut events_sub = transport.subscriber::<Event>(Channel::Events)?;
+    let mut sensors = transport.subscriber::<SensorFrame>(Channel::Sensors)?;
+    let mut requests = transport.publisher::<WorldRequest>(Channel::WorldRequest)?;
+    let mut responses = transport.subscriber::<WorldResponse>(Channel::WorldResponse)?;
+    let mut wake_plant = transport.notifier(Inbox::Plant)?;
+    let mut inbox = transport.listener(Inbox::Monitor)?;
+
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let mut children = Vec::new();
+    let result = (|| -> Result<(Vec<Event>, f64, bool)> {
+        let plant_launch = launch_of("plant-sim")?;
+        let agent_launch = launch_of("module-agent")?;
+        let mut plant = role_command(&plant_launch, "plant-sim");
+        plant
+            .args(["--array"])
+            .arg(&array_file)
+            .arg("--scenario")
+            .arg(&scenario_file)
+            .args(["--instance", &instance, "--wait-start", "--out"])
+            .arg(&out);
+        if opts.lockstep {
+            plant.arg("--lockstep");
+        }
+        if let Some(seed) = opts.seed {
+            plant.args(["--seed", &seed.to_string()]);
+        }
+        if let Some(d) = opts.duration_s {
+            plant.args(["--duration", &if d.is_finite() { d.to_string() } else { "0".into() }]);
+        }
+        children.push(spawn(plant, "plant-sim", None, &out.join("logs/plant-sim.log"), ready_tx.clone())?);
+        for m in &array.modules {
+            let mut agent = role_command(&agent_launch, "module-agent");
+            agent
+                .arg("--array")
+                .arg(&array_file)
+                .args(["--id", &m.id.to_string()])
+                .arg("--scenario")
+                .arg(&scenario_file)
+                .arg("--gains")
+                .arg(&gains_file);
+            agent.args(["--instance", &instance]);
+            children.push(spawn(agent, "module-agent", Some(m.id), &out.join(format!("logs/agent-{}.log", m.id)), ready_tx.clone())?);
+        }
+        // Readiness: every process has its ports open…
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut ready = 0;
+        while ready < children.len() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match ready_rx.recv_timeout(left.min(Duration::from_millis(100))) {
+                Ok(_) => ready += 1,
+                Err(_) if Instant::now() >= deadline => {
+                    bail!("only {ready} of {} processes became ready within 20 s (logs in {}/logs)", children.len(), out.display())
+                }
+                Err(_) => {
+                    for c in children.iter_mut() {
+                        if let Ok(Some(status)) = c.child.try_wait() {
+                            bail!("{} {:?} exited during start-up ({status}); see {}/logs", c.info.role, c.info.module_id, out.display());
+                        }
+                    }
+                }
+            }
+            if shutdown.load(Ordering::Relaxed) {
+                bail!("interrupted during start-up");
+            }
+        }
+        // …and every agent follows the same elected leader.
+        let mut seen: BTreeMap<u16, Presence> = BTreeMap::new();
+        let mut events = Vec::new();
+        loop {
+            while let Some(p) = presence.try_recv()? {
+                if p.header.array_hash == hash {
+                    seen.insert(p.id, p);
+                }
+            }
+            while let Some(e) = events_sub.try_recv()? {
+                events.push(e);
+            }
+            let leaders: Vec<u16> = array.modules.iter().filter_map(|m| seen.get(&m.id).map(|p| p.leader_seen)).collect();
+            if leaders.len() == array.modules.len() && leaders.iter().all(|&l| l != 0 && l == leaders[0]) {
+                break;
+            }
+            if Instant::now() >= deadline || shutdown.load(Ordering::Relaxed) {
+                bail!("no agreed leader within 20 s: {:?}", seen.values().map(|p| (p.id, p.leader_seen)).collect::<Vec<_>>());
+            }
+            inbox.wait(Duration::from_millis(10))?;
+        }
+        let mut request_id = 0u64;
+        let mut send = |k: u8| -> Result<u64> {
+            request_id += 1;
+            requests.publish(&WorldRequest { header: Header::new(hash, 0, request_id), request_id, kind: k, ..Default::default() })?;
+            wake_plant.notify()?;
+            Ok(request_id)
+        };
+        let start_id = send(kind::START)?;
+        let started = Instant::now();
+        let mut acknowledged = false;
+        let mut stop_sent = false;
+        let mut last_progress = Instant::now();
+        let total = opts.duration_s.unwrap_or(sc.duration_s);
+        loop {
+            inbox.wait(Duration::from_millis(50))?;
+            while let Some(r) = responses.try_recv()? {
+                if r.request_id == start_id {
+                    acknowledged = true;
+                }
+            }
+            while let Some(e) = events_sub.try_recv()? {
+                events.push(e);
+            }
+            let mut tick = None;
+            while let Some(f) = sensors.try_recv()? {
+                tick = Some(f.t_s);
+            }
+            if opts.progress
+                && let Some(t) = tick
+                && last_progress.elapsed() > Duration::from_millis(250)
+            {
+                last_progress = Instant::now();
+                let leader = events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map(|e| e.id).unwrap_or(0);
+                let total_txt = if total.is_finite() { format!("{total:.1}") } else { "∞".into() };
+                eprint!("\r  t = {t:6.2} / {total_txt} s   leader #{leader}   {} processes   ", children.len());
+            }
+            if let Ok(Some(status)) = children[0].child.try_wait() {
+                if !status.success() {
+                    bail!("plant-sim failed ({status}); see {}/logs/plant-sim.log", out.display());
+                }
+                break;
+            }
+            if !acknowledged && started.elapsed() > Duration::from_secs(5) {
+                bail!("plant-sim did not acknowledge START");
+            }
+            if shutdown.load(Ordering::Relaxed) && !stop_sent {
+                send(kind::STOP)?;
+                stop_sent = true;
+            }
+        }
+        if opts.progress {
+            eprintln!();
+        }
+        Ok((events, started.elapsed().as_secs_f64(), stop_sent))
+    })();
+    let processes: Vec<ProcessInfo> = children.iter().map(|c| c.info.clone()).collect();
+    stop_all(&mut children);
+    // Late events (agents stopping) and the namespace itself.
+    let mut late = Vec::new();
+    while let Ok(Some(e)) = events_sub.try_recv() {
+        late.push(e);
+    }
+    drop((presence, events_sub, sensors, requests, responses, wake_plant, inbox));
+    drop(transport);
+    iceoryx::remove_namespace(&instance)?;
+    let (mut events, wall_time_s, interrupted) = result?;
+    events.extend(late);
+    write_events(&out.join("events.jsonl"), &events)?;
+    Ok(FlightRun { out, instance, processes, events, wall_time_s, interrupted })
+}
+
+fn write_events(path: &Path, events: &[Event]) -> Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    for e in events {
+        let kind = match e.kind {
+            event_kind::ELECTED => "elected",
+            event_kind::STOOD_DOWN => "stood_down",
+            event_kind::REALLOCATED => "reallocated",
+            event_kind::REJECTED => "rejected",
+            event_kind::READY => "ready",
+            event_kind::HOLDING => "holding",
+            _ => "other",
+        };
+        let line = serde_json::json!({ "t_s": e.t_s, "kind": kind, "id": e.id, "leader": e.leader, "epoch": e.epoch, "value": e.value, "text": e.text() });
+        writeln!(f, "{line}")?;
+    }
+    f.flush()?;
+    Ok(())
+}

@@ -1,0 +1,76 @@
+//! Command line of the `module-agent` process (also reachable as `mrfa agent`).
+
+use crate::agent::{AgentConfig, AgentTuning};
+use anyhow::{Context, Result};
+use clap::Parser;
+use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::iceoryx::Iceoryx};
+use std::{path::PathBuf, sync::Arc, sync::atomic::AtomicBool};
+
+#[derive(Parser, Debug, Clone)]
+#[command(
+    name = "module-agent",
+    version,
+    about = "One flight module of an MRFA: presence, election, its motor, and the coordinator role when elected"
+)]
+/// Command-line arguments.
+pub struct Args {
+    /// Array file (module parameters and the modules expected at start).
+    #[arg(long)]
+    pub array: PathBuf,
+    /// This module's id in the array file.
+    #[arg(long)]
+    pub id: u16,
+    /// Scenario file (the coordinator role's reference profile and options).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Gains file of the coordinator role.
+    #[arg(long)]
+    pub gains: PathBuf,
+    /// Array instance name: the namespace of the channels (default: the array's name).
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Floor mode for `mrfa bench loop`: relay bare frames, with this module id as the one that
+    /// answers sensor frames with commands (no election, control or allocation).
+    #[arg(long)]
+    pub floor_leader: Option<u16>,
+    /// Member timeout on the mission clock [ms].
+    #[arg(long, default_value_t = 25.0)]
+    pub member_timeout_ms: f64,
+}
+
+/// Entry point of the binary.
+pub fn main() {
+    if std::env::args().nth(1).as_deref() == Some("--build-id") {
+        println!("{}", mrfa_shared::BUILD_ID);
+        return;
+    }
+    if let Err(e) = run(Args::parse()) {
+        eprintln!("module-agent: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Runs the process with parsed arguments.
+pub fn run(args: Args) -> Result<()> {
+    let array = ArrayConfig::from_file(&args.array)?;
+    let me = *array.module(args.id).with_context(|| format!("module {} is not in {}", args.id, args.array.display()))?;
+    let scenario = Scenario::from_file(&args.scenario)?;
+    let gains = array_coordinator::control::gains::GainSet::from_file(&args.gains)?;
+    let instance = args.instance.unwrap_or_else(|| array.name.clone());
+    mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow::anyhow!("--instance {e}"))?;
+    let tuning = AgentTuning { member_timeout_s: args.member_timeout_ms / 1e3, ..AgentTuning::default() };
+    let shutdown = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, shutdown.clone()).context("failed to install signal handlers")?;
+    }
+    let transport = Iceoryx::new(&instance, &node_name("agent", me.id))?;
+    if let Some(leader) = args.floor_leader {
+        return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);
+    }
+    let cfg = AgentConfig { array, instance, me, scenario, gains, tuning };
+    let core = crate::run::run(cfg, &transport, &shutdown)?;
+    if core.rejects.total() > 0 {
+        eprintln!("module-agent {}: dropped frames {:?}", me.id, core.rejects);
+    }
+    Ok(())
+}

@@ -1,0 +1,52 @@
+//! The agent side of the bare-iceoryx2 floor for `mrfa bench loop`: the same hops and payload
+//! sizes as a real tick, without election, control or allocation.
+
+use anyhow::Result;
+use mrfa_shared::{
+    channels::{Channel, Inbox},
+    transport::Transport,
+    wire::{Header, agent_to_plant::MotorSetpoint, coordinator_to_agent::ArrayCommand, name_hash, plant_to_agent::SensorFrame},
+};
+use std::{
+    io::Write,
+    sync::atomic::{AtomicBool, Ordering},
+    time::Duration,
+};
+
+/// Relays frames until `shutdown`: module `leader` answers each sensor frame with a command;
+/// every module answers each command with its setpoint.
+pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shutdown: &AtomicBool) -> Result<()> {
+    let hash = name_hash(instance);
+    let mut sensors = transport.subscriber::<SensorFrame>(Channel::Sensors)?;
+    let mut command_pub = transport.publisher::<ArrayCommand>(Channel::Command)?;
+    let mut command_sub = transport.subscriber::<ArrayCommand>(Channel::Command)?;
+    let mut motor = transport.publisher::<MotorSetpoint>(Channel::Motor)?;
+    let mut wake_agents = transport.notifier(Inbox::Agents)?;
+    let mut wake_plant = transport.notifier(Inbox::Plant)?;
+    let mut inbox = transport.listener(Inbox::Agents)?;
+    println!("ready");
+    std::io::stdout().flush().ok();
+    let mut seq = 0;
+    let mut cmd = ArrayCommand::default();
+    while !shutdown.load(Ordering::Relaxed) {
+        inbox.wait(Duration::from_millis(50))?;
+        while let Some(f) = sensors.try_recv()? {
+            if id == leader {
+                seq += 1;
+                cmd.header = Header::new(hash, id, seq);
+                cmd.tick = f.tick;
+                cmd.leader_id = id;
+                cmd.count = f.count;
+                command_pub.publish(&cmd)?;
+                wake_agents.notify()?;
+            }
+        }
+        while let Some(c) = command_sub.try_recv()? {
+            seq += 1;
+            let sp = MotorSetpoint { header: Header::new(hash, id, seq), tick: c.tick, command_tick: c.tick, id, ..Default::default() };
+            motor.publish(&sp)?;
+            wake_plant.notify()?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,74 @@
+//! Membership view from everyone's presence, on the mission clock (pure).
+
+use array_coordinator::alloc::MotorHealth;
+use mrfa_shared::{
+    Cell, Hand, ModuleId, ModuleSpec,
+    wire::agent_to_all::{Presence, health},
+};
+use std::collections::BTreeMap;
+
+/// What this agent knows of one module.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Member {
+    /// Identity.
+    pub spec: ModuleSpec,
+    /// Motor health it reports.
+    pub health: MotorHealth,
+    /// Mission time its presence was last received [s].
+    pub last_seen_s: f64,
+    /// Highest epoch it has seen.
+    pub epoch_seen: u64,
+    /// Leader it follows.
+    pub leader_seen: ModuleId,
+}
+
+/// Decodes a presence's health fields.
+pub fn health_of(p: &Presence) -> MotorHealth {
+    match p.motor_health {
+        health::DEAD => MotorHealth::Dead,
+        health::STUCK => MotorHealth::Stuck(p.health_value.clamp(0.0, 1.0)),
+        health::DEGRADED if p.health_value > 0.0 && p.health_value <= 1.0 => MotorHealth::Degraded(p.health_value),
+        _ => MotorHealth::Healthy,
+    }
+}
+
+/// The membership view.
+#[derive(Debug, Clone, Default)]
+pub struct Membership {
+    members: BTreeMap<ModuleId, Member>,
+}
+
+impl Membership {
+    /// Records a presence received at mission time `now_s`.
+    pub fn observe(&mut self, p: &Presence, now_s: f64) {
+        let hand = if p.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+        let spec = ModuleSpec { id: p.id, cell: Cell::new(p.cell_q, p.cell_r), hand };
+        self.members
+            .insert(p.id, Member { spec, health: health_of(p), last_seen_s: now_s, epoch_seen: p.epoch_seen, leader_seen: p.leader_seen });
+    }
+
+    /// Records this agent itself (always live to itself).
+    pub fn observe_self(&mut self, spec: ModuleSpec, health: MotorHealth, now_s: f64, epoch_seen: u64, leader_seen: ModuleId) {
+        self.members.insert(spec.id, Member { spec, health, last_seen_s: now_s, epoch_seen, leader_seen });
+    }
+
+    /// Members whose presence is fresher than `timeout_s` at `now_s`, ascending id.
+    pub fn live(&self, now_s: f64, timeout_s: f64) -> Vec<Member> {
+        self.members.values().filter(|m| now_s - m.last_seen_s <= timeout_s).copied().collect()
+    }
+
+    /// Everyone ever seen.
+    pub fn all(&self) -> impl Iterator<Item = &Member> {
+        self.members.values()
+    }
+
+    /// Forgets a module (it left).
+    pub fn forget(&mut self, id: ModuleId) {
+        self.members.remove(&id);
+    }
+
+    /// Whether `id` is known.
+    pub fn knows(&self, id: ModuleId) -> bool {
+        self.members.contains_key(&id)
+    }
+}

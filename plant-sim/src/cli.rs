@@ -1,0 +1,107 @@
+//! Command line of the `plant-sim` process (also reachable as `mrfa plant-sim`).
+
+use crate::server::{ServerConfig, run as serve};
+use anyhow::{Context, Result};
+use clap::Parser;
+use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::iceoryx::Iceoryx};
+use std::{
+    path::PathBuf,
+    sync::{Arc, atomic::AtomicBool},
+    time::Duration,
+};
+
+#[derive(Parser, Debug, Clone)]
+#[command(name = "plant-sim", version, about = "The physical world of an MRFA: rigid-body dynamics, motors, sensors, faults")]
+/// Command-line arguments.
+pub struct Args {
+    /// Array file (the bodies at start).
+    #[arg(long)]
+    pub array: PathBuf,
+    /// Scenario file (environment, rates, duration, initial state).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Array instance name: the namespace of the channels (default: the array's name).
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Step as soon as every live module's setpoint is in, instead of in real time.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Wait for a START world request before tick 0.
+    #[arg(long)]
+    pub wait_start: bool,
+    /// Run folder for truth.csv, applied.csv, commands.csv, plant.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seed (default: the scenario's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Mission duration [s] (default: the scenario's; 0 = until STOP).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Floor mode for `mrfa bench loop`: relay bare frames through this many modules' agents at
+    /// the scenario's control rate for the given duration, and time them (no physics).
+    #[arg(long)]
+    pub floor_modules: Option<u16>,
+    /// Lockstep guard: longest wait for one tick's setpoints [ms].
+    #[arg(long, default_value_t = 200)]
+    pub guard_ms: u64,
+}
+
+/// Entry point of the binary.
+pub fn main() {
+    if std::env::args().nth(1).as_deref() == Some("--build-id") {
+        println!("{}", mrfa_shared::BUILD_ID);
+        return;
+    }
+    if let Err(e) = run(Args::parse()) {
+        eprintln!("plant-sim: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Runs the process with parsed arguments.
+pub fn run(args: Args) -> Result<()> {
+    let array = ArrayConfig::from_file(&args.array)?;
+    let scenario = Scenario::from_file(&args.scenario)?;
+    let instance = args.instance.unwrap_or_else(|| array.name.clone());
+    mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow::anyhow!("--instance {e}"))?;
+    let shutdown = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, shutdown.clone()).context("failed to install signal handlers")?;
+    }
+    let duration_s = match args.duration {
+        Some(d) if d <= 0.0 => f64::INFINITY,
+        Some(d) => d,
+        None => scenario.duration_s,
+    };
+    let cfg = ServerConfig {
+        seed: args.seed.unwrap_or(scenario.seed),
+        array,
+        scenario,
+        instance: instance.clone(),
+        lockstep: args.lockstep,
+        wait_start: args.wait_start,
+        out: args.out,
+        lockstep_guard: Duration::from_millis(args.guard_ms),
+        duration_s,
+    };
+    let transport = Iceoryx::new(&instance, &node_name("plant", 0))?;
+    if let Some(modules) = args.floor_modules {
+        let ticks = (cfg.duration_s * cfg.scenario.control.rate_hz).round() as u64;
+        let r = crate::floor::run(&instance, modules, cfg.scenario.control.rate_hz, ticks, &cfg.out, &transport, &shutdown)?;
+        eprintln!("plant-sim floor: {} ticks, p50 {:.0} µs, p99 {:.0} µs", r.ticks, r.latency_p50_us, r.latency_p99_us);
+        return Ok(());
+    }
+    let report = serve(&cfg, &transport, &shutdown)?;
+    eprintln!(
+        "plant-sim: {} ticks, {:.3} s simulated in {:.3} s, latency p50 {:.0} µs p99 {:.0} µs, {} deadline misses, {} frames dropped",
+        report.ticks,
+        report.sim_time_s,
+        report.wall_time_s,
+        report.latency_p50_us,
+        report.latency_p99_us,
+        report.deadline_misses,
+        report.rejects.total()
+    );
+    Ok(())
+}

@@ -1,0 +1,5 @@
+//! The `plant-sim` process.
+
+fn main() {
+    plant_sim::cli::main();
+}

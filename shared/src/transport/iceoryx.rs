@@ -1,0 +1,299 @@
+//! iceoryx2 backend: zero-copy shared memory on one host.
+//!
+//! Every array instance gets its own namespace: a file prefix derived from the instance name,
+//! so parallel runs and tests never see each other's services, nodes or shared memory. Port
+//! limits of every service are set here and nowhere else (TRANSPORT.md pitfall 7: the defaults
+//! of 2 publishers / 8 subscribers / 20 nodes are far too small for an array).
+
+use super::{Listener, Notifier, Publisher, Subscriber, Transport, TransportError};
+use crate::{
+    channels::{Channel, Inbox, agent_id_of},
+    wire::{Frame, MAX_MODULES, name_hash},
+};
+use iceoryx2::{
+    node::NodeView,
+    port::listener::{Listener as IoxListener, ListenerWaitError},
+    prelude::*,
+};
+use nix::{
+    poll::{PollFd, PollFlags, ppoll},
+    sys::time::TimeSpec,
+};
+use std::time::Duration;
+
+/// Ports per service: every module plus the plant, the launcher and monitors.
+const PORTS: usize = MAX_MODULES + 8;
+/// Nodes per service.
+const NODES: usize = MAX_MODULES + 16;
+
+/// An iceoryx2 node of one process in one array namespace.
+pub struct Iceoryx {
+    node: Node<ipc::Service>,
+    config: Config,
+    array: String,
+}
+
+fn open_err(what: impl Into<String>, e: impl std::fmt::Debug) -> TransportError {
+    TransportError::Open { what: what.into(), reason: format!("{e:?}") }
+}
+
+/// The iceoryx2 configuration of an array namespace.
+pub fn namespace_config(array: &str) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    let prefix = namespace_prefix(array);
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| open_err("namespace prefix", e))?;
+    Ok(config)
+}
+
+/// Quietens iceoryx2's "no config file" warning (TRANSPORT.md pitfall 9).
+pub fn init_logging() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// Removes what dead processes of this namespace left behind (after a SIGKILL); returns how
+/// many dead nodes were cleaned.
+pub fn clean_stale(array: &str) -> Result<usize, TransportError> {
+    let config = namespace_config(array)?;
+    let mut cleaned = 0;
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| open_err("node list", e))?;
+    Ok(cleaned)
+}
+
+/// Removes every trace of a namespace once no process of it is alive: stale node resources,
+/// and the per-namespace files iceoryx2 keeps on purpose (its global management segment in
+/// /dev/shm survives the last process). Returns the number of files removed; does nothing
+/// (returns 0) while any node of the namespace is alive.
+pub fn remove_namespace(array: &str) -> Result<usize, TransportError> {
+    if !live_nodes(array)?.is_empty() {
+        return Ok(0);
+    }
+    clean_stale(array)?;
+    let prefix = namespace_prefix(array);
+    let mut removed = 0;
+    for dir in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        let Ok(entries) = std::fs::read_dir(dir) else { continue };
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) && e.path().is_file() && std::fs::remove_file(e.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// Files this namespace has in /dev/shm (a test checks that a finished run leaves none).
+pub fn namespace_files(array: &str) -> Vec<String> {
+    let prefix = namespace_prefix(array);
+    std::fs::read_dir("/dev/shm")
+        .map(|it| it.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with(&prefix)).collect())
+        .unwrap_or_default()
+}
+
+fn namespace_prefix(array: &str) -> String {
+    format!("mrfa{:08x}_", name_hash(array))
+}
+
+/// Names of the live nodes of this namespace, with their process ids.
+pub fn live_nodes(array: &str) -> Result<Vec<(String, u32)>, TransportError> {
+    let config = namespace_config(array)?;
+    let mut out = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = state
+            && let Some(details) = view.details()
+        {
+            out.push((details.name().to_string(), view.id().pid::<ipc::Service>().map(|p| p.value() as u32).unwrap_or(0)));
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| open_err("node list", e))?;
+    Ok(out)
+}
+
+impl Iceoryx {
+    /// A node named `node_name` in the namespace of `array`.
+    pub fn new(array: &str, node_name: &str) -> Result<Self, TransportError> {
+        init_logging();
+        let config = namespace_config(array)?;
+        let name = NodeName::new(node_name).map_err(|e| open_err(format!("node name {node_name}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            // We handle SIGINT/SIGTERM ourselves and drop the node, which removes its resources.
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| open_err(format!("node {node_name}"), e))?;
+        // Whoever starts cleans up after processes that died before it (pitfall 7).
+        let _ = node.try_cleanup_dead_nodes();
+        Ok(Self { node, config, array: array.to_string() })
+    }
+
+    fn service_name(&self, name: &str) -> Result<ServiceName, TransportError> {
+        ServiceName::new(name).map_err(|e| open_err(name, e))
+    }
+
+    fn pubsub<T: Frame>(
+        &self,
+        channel: Channel,
+    ) -> Result<(String, iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>), TransportError> {
+        let name = channel.name(&self.array);
+        let buffer = match channel {
+            Channel::Events => 64,
+            Channel::Sensors => 4,
+            _ => 16,
+        };
+        let svc = self
+            .node
+            .service_builder(&self.service_name(&name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(PORTS)
+            .max_subscribers(PORTS)
+            .max_nodes(NODES)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| open_err(&name, e))?;
+        Ok((name, svc))
+    }
+
+    fn event(&self, inbox: Inbox) -> Result<(String, iceoryx2::service::port_factory::event::PortFactory<ipc::Service>), TransportError> {
+        let name = inbox.name(&self.array);
+        let svc = self
+            .node
+            .service_builder(&self.service_name(&name)?)
+            .event()
+            .max_notifiers(PORTS)
+            .max_listeners(PORTS)
+            .max_nodes(NODES)
+            .open_or_create()
+            .map_err(|e| open_err(&name, e))?;
+        Ok((name, svc))
+    }
+
+    /// The iceoryx2 configuration of this namespace.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+}
+
+struct IoxPublisher<T: Frame> {
+    name: String,
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+}
+
+impl<T: Frame> Publisher<T> for IoxPublisher<T> {
+    fn publish(&mut self, frame: &T) -> Result<usize, TransportError> {
+        self.port.send_copy(*frame).map_err(|e| TransportError::Send { channel: self.name.clone(), reason: format!("{e:?}") })
+    }
+}
+
+struct IoxSubscriber<T: Frame> {
+    name: String,
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+}
+
+impl<T: Frame> Subscriber<T> for IoxSubscriber<T> {
+    fn try_recv(&mut self) -> Result<Option<T>, TransportError> {
+        match self.port.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(TransportError::Receive { channel: self.name.clone(), reason: format!("{e:?}") }),
+        }
+    }
+}
+
+struct IoxNotifier {
+    name: String,
+    port: iceoryx2::port::notifier::Notifier<ipc::Service>,
+}
+
+impl Notifier for IoxNotifier {
+    fn notify(&mut self) -> Result<(), TransportError> {
+        self.port.notify().map(|_| ()).map_err(|e| TransportError::Send { channel: self.name.clone(), reason: format!("{e:?}") })
+    }
+}
+
+struct IoxInbox {
+    name: String,
+    port: IoxListener<ipc::Service>,
+}
+
+impl Listener for IoxInbox {
+    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
+        let err = |e: &dyn std::fmt::Debug| TransportError::Receive { channel: self.name.clone(), reason: format!("{e:?}") };
+        let mut woken = false;
+        // The listener's own timed_wait rests on SO_RCVTIMEO, which the kernel rounds to
+        // scheduler ticks (4 ms here) — useless for a 1 kHz loop. So: a precise ppoll on its
+        // file descriptor, then a non-blocking drain. A signal (SIGTERM to stop us, SIGCONT
+        // after a SIGSTOP) is just an early wake-up: the caller checks its shutdown flag.
+        let raw = unsafe { self.port.file_descriptor().native_handle() };
+        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(raw) };
+        let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+        match ppoll(&mut fds, Some(TimeSpec::from_duration(timeout)), None) {
+            Ok(_) | Err(nix::errno::Errno::EINTR) => {}
+            Err(e) => return Err(err(&e)),
+        }
+        // Always drain what is pending, or the next wait returns at once (pitfall 6).
+        match self.port.try_wait(|_| woken = true) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(err(&e)),
+        }
+        Ok(woken)
+    }
+}
+
+impl Transport for Iceoryx {
+    fn publisher<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError> {
+        let (name, svc) = self.pubsub::<T>(channel)?;
+        let port = svc.publisher_builder().create().map_err(|e| open_err(format!("publisher on {name}"), e))?;
+        Ok(Box::new(IoxPublisher { name, port }))
+    }
+
+    fn subscriber<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        let (name, svc) = self.pubsub::<T>(channel)?;
+        let buffer = match channel {
+            Channel::Events => 64,
+            Channel::Sensors => 4,
+            _ => 16,
+        };
+        let port = svc.subscriber_builder().buffer_size(buffer).create().map_err(|e| open_err(format!("subscriber on {name}"), e))?;
+        Ok(Box::new(IoxSubscriber { name, port }))
+    }
+
+    fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError> {
+        let (name, svc) = self.event(inbox)?;
+        let port = svc.notifier_builder().create().map_err(|e| open_err(format!("notifier on {name}"), e))?;
+        Ok(Box::new(IoxNotifier { name, port }))
+    }
+
+    fn listener(&self, inbox: Inbox) -> Result<Box<dyn Listener>, TransportError> {
+        let (name, svc) = self.event(inbox)?;
+        let port = svc.listener_builder().create().map_err(|e| open_err(format!("listener on {name}"), e))?;
+        Ok(Box::new(IoxInbox { name, port }))
+    }
+
+    fn live_agents(&self) -> Option<Vec<u16>> {
+        let mut ids = Vec::new();
+        Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Alive(view) = state
+                && let Some(details) = view.details()
+                && let Some(id) = agent_id_of(&details.name().to_string())
+            {
+                ids.push(id);
+            }
+            CallbackProgression::Continue
+        })
+        .ok()?;
+        ids.sort_unstable();
+        ids.dedup();
+        Some(ids)
+    }
+}

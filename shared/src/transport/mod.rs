@@ -1,0 +1,80 @@
+//! The transport layer: typed publishers and subscribers per [`Channel`], inbox events that
+//! wake a waiting process, and transport-level liveness of the processes of an array.
+//!
+//! Processes are written against [`Transport`]; [`iceoryx::Iceoryx`] is the shared-memory
+//! backend for one host. Receivers always validate frames ([`crate::wire::Frame::check`]).
+
+pub mod iceoryx;
+
+use crate::{
+    channels::{Channel, Inbox},
+    wire::Frame,
+};
+use std::time::Duration;
+
+/// A transport failure (creating ports, sending, receiving).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TransportError {
+    /// A node, service or port could not be created or opened.
+    #[error("cannot open {what}: {reason}")]
+    Open {
+        /// What (service name or port).
+        what: String,
+        /// Backend message.
+        reason: String,
+    },
+    /// Sending failed.
+    #[error("cannot send on {channel}: {reason}")]
+    Send {
+        /// Channel name.
+        channel: String,
+        /// Backend message.
+        reason: String,
+    },
+    /// Receiving failed.
+    #[error("cannot receive on {channel}: {reason}")]
+    Receive {
+        /// Channel name.
+        channel: String,
+        /// Backend message.
+        reason: String,
+    },
+}
+
+/// Sends frames of one channel.
+pub trait Publisher<T: Frame> {
+    /// Sends one frame; returns how many receivers it reached.
+    fn publish(&mut self, frame: &T) -> Result<usize, TransportError>;
+}
+
+/// Receives frames of one channel (unvalidated: the caller checks them).
+pub trait Subscriber<T: Frame> {
+    /// The next pending frame, if any.
+    fn try_recv(&mut self) -> Result<Option<T>, TransportError>;
+}
+
+/// Wakes the processes waiting on an inbox.
+pub trait Notifier {
+    /// Wakes every listener of the inbox.
+    fn notify(&mut self) -> Result<(), TransportError>;
+}
+
+/// Blocks a process until its inbox is notified.
+pub trait Listener {
+    /// Waits up to `timeout` for a notification and drains all pending ones. True if woken.
+    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError>;
+}
+
+/// A transport instance bound to one array (namespace) and one process role.
+pub trait Transport {
+    /// Publisher of `channel`.
+    fn publisher<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError>;
+    /// Subscriber of `channel`.
+    fn subscriber<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError>;
+    /// Notifier of `inbox`.
+    fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError>;
+    /// Listener of `inbox`.
+    fn listener(&self, inbox: Inbox) -> Result<Box<dyn Listener>, TransportError>;
+    /// Module ids whose agent process the transport knows to be alive (None: no liveness).
+    fn live_agents(&self) -> Option<Vec<u16>>;
+}

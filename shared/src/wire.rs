@@ -1,0 +1,567 @@
+//! Wire types: every frame that crosses a process boundary, as fixed-size `#[repr(C)]` payloads
+//! (zero-copy over iceoryx2). Messages are grouped by direction. Every frame starts with a
+//! [`Header`] carrying the wire version and the array's name hash; a receiver drops — and
+//! counts — frames of another array, of another wire version, with non-finite numbers, or
+//! naming a module outside its membership ([`Reject`]).
+//!
+//! Versioning rule: any change of a field's meaning, type, order or size bumps [`WIRE_VERSION`].
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Wire version of every frame in this module.
+pub const WIRE_VERSION: u16 = 1;
+
+/// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
+pub const MAX_MODULES: usize = 64;
+
+/// FNV-1a hash of an array (instance) name: what a frame's header carries.
+pub fn name_hash(name: &str) -> u32 {
+    name.bytes().fold(0x811C_9DC5u32, |h, b| (h ^ b as u32).wrapping_mul(0x0100_0193))
+}
+
+/// Epochs are fencing tokens that name their leader: `term << 16 | (0xFFFF − leader)`. Two
+/// modules that claim in the same term therefore never share an epoch (S2 holds by
+/// construction), and within a term the lower module id has the higher epoch (ties go to the
+/// lower id, ARCHITECTURE.md §3).
+pub fn epoch_of(term: u64, leader: u16) -> u64 {
+    (term << 16) | (0xFFFF - leader as u64)
+}
+
+/// The term of an epoch.
+pub fn term_of(epoch: u64) -> u64 {
+    epoch >> 16
+}
+
+/// The leader an epoch names (0 for epoch 0).
+pub fn leader_of(epoch: u64) -> u16 {
+    if epoch == 0 { 0 } else { 0xFFFF - (epoch & 0xFFFF) as u16 }
+}
+
+/// Common frame header.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+pub struct Header {
+    /// [`WIRE_VERSION`] of the sender.
+    pub wire_version: u16,
+    /// Sending module id (0 for the plant and the CLI).
+    pub sender: u16,
+    /// [`name_hash`] of the array instance.
+    pub array_hash: u32,
+    /// Per-sender sequence number.
+    pub seq: u64,
+}
+
+impl Header {
+    /// A header for `array_hash` from `sender`.
+    pub fn new(array_hash: u32, sender: u16, seq: u64) -> Self {
+        Self { wire_version: WIRE_VERSION, sender, array_hash, seq }
+    }
+}
+
+/// Why a received frame was dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reject {
+    /// It belongs to another array (name hash differs).
+    ForeignArray,
+    /// Another wire version.
+    WireVersion,
+    /// A NaN or infinite number.
+    NonFinite,
+    /// It names a module outside this receiver's membership, or a count beyond MAX_MODULES.
+    UnknownModule,
+}
+
+/// Counters of dropped frames, by reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct RejectCounts {
+    /// Another array's name hash.
+    pub foreign_array: u64,
+    /// Another wire version.
+    pub wire_version: u64,
+    /// Non-finite numbers.
+    pub non_finite: u64,
+    /// Unknown module or bad count.
+    pub unknown_module: u64,
+}
+
+impl RejectCounts {
+    /// Counts one rejection.
+    pub fn count(&mut self, r: Reject) {
+        match r {
+            Reject::ForeignArray => self.foreign_array += 1,
+            Reject::WireVersion => self.wire_version += 1,
+            Reject::NonFinite => self.non_finite += 1,
+            Reject::UnknownModule => self.unknown_module += 1,
+        }
+    }
+    /// Total.
+    pub fn total(&self) -> u64 {
+        self.foreign_array + self.wire_version + self.non_finite + self.unknown_module
+    }
+}
+
+/// Implemented by every frame: header access and content validation.
+pub trait Frame: Copy + core::fmt::Debug + Send + 'static + ZeroCopySend {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// True when every number is finite and counts are in range.
+    fn content_valid(&self) -> bool;
+    /// Header and content checks for a receiver of `array_hash`.
+    fn check(&self, array_hash: u32) -> Result<(), Reject> {
+        let h = self.header();
+        if h.wire_version != WIRE_VERSION {
+            return Err(Reject::WireVersion);
+        }
+        if h.array_hash != array_hash {
+            return Err(Reject::ForeignArray);
+        }
+        if !self.content_valid() { Err(Reject::NonFinite) } else { Ok(()) }
+    }
+}
+
+fn finite(xs: &[f64]) -> bool {
+    xs.iter().all(|x| x.is_finite())
+}
+
+/// Plant → agents.
+pub mod plant_to_agent {
+    use super::*;
+
+    /// What one module's IMU, altimeter and ESC report.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    pub struct ModuleReading {
+        /// Module id.
+        pub id: u16,
+        /// 1 when the ESC timed out and commands 0.
+        pub esc_failsafe: u8,
+        /// Padding.
+        pub _pad: [u8; 5],
+        /// Height of the module's centre [m].
+        pub z_m: f64,
+        /// Its vertical speed [m/s].
+        pub vz_m_s: f64,
+        /// ZYX Euler angles [rad].
+        pub euler_rad: [f64; 3],
+        /// Body rates [rad/s].
+        pub body_rate_rad_s: [f64; 3],
+        /// ESC telemetry: actual output w ∈ [0, 1].
+        pub esc_output: f64,
+    }
+
+    /// One control tick of the world: every docked module's sensors.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    pub struct SensorFrame {
+        /// Header.
+        pub header: Header,
+        /// Control tick k.
+        pub tick: u64,
+        /// Mission time t_k [s].
+        pub t_s: f64,
+        /// Number of valid entries in `modules`.
+        pub count: u32,
+        /// Padding.
+        pub _pad: u32,
+        /// Readings, ascending id.
+        pub modules: [ModuleReading; MAX_MODULES],
+    }
+
+    impl Default for SensorFrame {
+        fn default() -> Self {
+            Self { header: Header::default(), tick: 0, t_s: 0.0, count: 0, _pad: 0, modules: [ModuleReading::default(); MAX_MODULES] }
+        }
+    }
+
+    impl SensorFrame {
+        /// The valid readings.
+        pub fn readings(&self) -> &[ModuleReading] {
+            &self.modules[..(self.count as usize).min(MAX_MODULES)]
+        }
+        /// The reading of module `id`.
+        pub fn reading(&self, id: u16) -> Option<&ModuleReading> {
+            self.readings().iter().find(|m| m.id == id)
+        }
+    }
+
+    impl Frame for SensorFrame {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            self.count as usize <= MAX_MODULES
+                && self.t_s.is_finite()
+                && self
+                    .readings()
+                    .iter()
+                    .all(|m| finite(&[m.z_m, m.vz_m_s, m.esc_output]) && finite(&m.euler_rad) && finite(&m.body_rate_rad_s))
+        }
+    }
+}
+
+/// Agent → all agents (and monitors).
+pub mod agent_to_all {
+    use super::*;
+
+    /// Motor health as the module's own agent sees it (code, value).
+    pub mod health {
+        /// Works.
+        pub const HEALTHY: u8 = 0;
+        /// No output.
+        pub const DEAD: u8 = 1;
+        /// Frozen at `value`.
+        pub const STUCK: u8 = 2;
+        /// Thrust scaled by `value`.
+        pub const DEGRADED: u8 = 3;
+    }
+
+    /// A module announcing itself (≥ 100 Hz).
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    pub struct Presence {
+        /// Header (sender = module id).
+        pub header: Header,
+        /// Module id.
+        pub id: u16,
+        /// Handedness: 1 = CCW, 2 = CW (κ).
+        pub kappa: u8,
+        /// Motor health code ([`health`]).
+        pub motor_health: u8,
+        /// Lattice cell q.
+        pub cell_q: i32,
+        /// Lattice cell r.
+        pub cell_r: i32,
+        /// Leader this module currently follows (0: none yet).
+        pub leader_seen: u16,
+        /// Padding.
+        pub _pad: u16,
+        /// Health value (stuck u or degradation η).
+        pub health_value: f64,
+        /// Module mass [kg].
+        pub mass_kg: f64,
+        /// Highest epoch this module has seen.
+        pub epoch_seen: u64,
+        /// Mission time of sending [s] (0 before the mission clock starts).
+        pub t_s: f64,
+    }
+
+    impl Frame for Presence {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            finite(&[self.health_value, self.mass_kg, self.t_s]) && (self.kappa == 1 || self.kappa == 2) && self.id != 0
+        }
+    }
+
+    /// Event kinds on the events channel.
+    pub mod event_kind {
+        /// A module claimed leadership (value = epoch).
+        pub const ELECTED: u16 = 1;
+        /// A leader stood down.
+        pub const STOOD_DOWN: u16 = 2;
+        /// The coordinator rebuilt its model and allocation.
+        pub const REALLOCATED: u16 = 3;
+        /// Frames were dropped (value = count so far).
+        pub const REJECTED: u16 = 4;
+        /// A module became ready.
+        pub const READY: u16 = 5;
+        /// An agent started holding its setpoint (no valid command).
+        pub const HOLDING: u16 = 6;
+    }
+
+    /// Something worth logging.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    pub struct Event {
+        /// Header (sender = module id).
+        pub header: Header,
+        /// Mission time [s].
+        pub t_s: f64,
+        /// Kind ([`event_kind`]).
+        pub kind: u16,
+        /// Module concerned.
+        pub id: u16,
+        /// Leader at the time.
+        pub leader: u16,
+        /// Length of `text`.
+        pub text_len: u16,
+        /// Epoch at the time.
+        pub epoch: u64,
+        /// A number (kind-dependent).
+        pub value: f64,
+        /// Free text (UTF-8).
+        pub text: [u8; 96],
+    }
+
+    impl Event {
+        /// An event with `text` (cut at 96 bytes on a char boundary).
+        #[allow(clippy::too_many_arguments)] // one argument per field of a flat wire frame
+        pub fn new(header: Header, t_s: f64, kind: u16, id: u16, leader: u16, epoch: u64, value: f64, text: &str) -> Self {
+            let mut buf = [0u8; 96];
+            let mut end = text.len().min(96);
+            while !text.is_char_boundary(end) {
+                end -= 1;
+            }
+            buf[..end].copy_from_slice(&text.as_bytes()[..end]);
+            Self { header, t_s, kind, id, leader, text_len: end as u16, epoch, value, text: buf }
+        }
+        /// The text.
+        pub fn text(&self) -> &str {
+            core::str::from_utf8(&self.text[..(self.text_len as usize).min(96)]).unwrap_or("")
+        }
+    }
+
+    impl Frame for Event {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            finite(&[self.t_s, self.value])
+        }
+    }
+}
+
+/// Coordinator → agents.
+pub mod coordinator_to_agent {
+    use super::*;
+
+    /// The motor commands of one tick for the whole array.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    pub struct ArrayCommand {
+        /// Header (sender = leader id).
+        pub header: Header,
+        /// Leader's epoch.
+        pub epoch: u64,
+        /// Version of the membership the command was computed for.
+        pub membership_version: u64,
+        /// Control tick k the command answers.
+        pub tick: u64,
+        /// Mission time t_k [s].
+        pub t_s: f64,
+        /// Leader id.
+        pub leader_id: u16,
+        /// Padding.
+        pub _pad: u16,
+        /// Number of valid entries.
+        pub count: u32,
+        /// Module ids of the membership, ascending.
+        pub ids: [u16; MAX_MODULES],
+        /// PWM per module.
+        pub u: [f64; MAX_MODULES],
+    }
+
+    impl Default for ArrayCommand {
+        fn default() -> Self {
+            Self {
+                header: Header::default(),
+                epoch: 0,
+                membership_version: 0,
+                tick: 0,
+                t_s: 0.0,
+                leader_id: 0,
+                _pad: 0,
+                count: 0,
+                ids: [0; MAX_MODULES],
+                u: [0.0; MAX_MODULES],
+            }
+        }
+    }
+
+    impl ArrayCommand {
+        /// The command for module `id`, if the membership names it.
+        pub fn slot(&self, id: u16) -> Option<f64> {
+            let n = (self.count as usize).min(MAX_MODULES);
+            self.ids[..n].iter().position(|&m| m == id).map(|i| self.u[i])
+        }
+        /// The membership.
+        pub fn members(&self) -> &[u16] {
+            &self.ids[..(self.count as usize).min(MAX_MODULES)]
+        }
+    }
+
+    impl Frame for ArrayCommand {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            self.count as usize <= MAX_MODULES && self.t_s.is_finite() && finite(&self.u[..self.count as usize])
+        }
+    }
+}
+
+/// Agent → plant.
+pub mod agent_to_plant {
+    use super::*;
+
+    /// One motor's setpoint.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    pub struct MotorSetpoint {
+        /// Header (sender = module id).
+        pub header: Header,
+        /// Epoch of the command this came from (0: a hold or failsafe value).
+        pub epoch: u64,
+        /// Tick it is for.
+        pub tick: u64,
+        /// Tick of the command it derives from (a hold derives from the last accepted command).
+        pub command_tick: u64,
+        /// PWM.
+        pub u: f64,
+        /// Module id.
+        pub id: u16,
+        /// Leader of that epoch.
+        pub leader_id: u16,
+        /// 1 when the agent is holding (no valid command), 2 when failing safe.
+        pub hold: u8,
+        /// Padding.
+        pub _pad: [u8; 3],
+    }
+
+    impl Frame for MotorSetpoint {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            self.u.is_finite() && self.id != 0
+        }
+    }
+}
+
+/// CLI → plant (world requests) and back.
+pub mod world {
+    use super::*;
+
+    /// Request kinds.
+    pub mod kind {
+        /// Start the mission clock.
+        pub const START: u8 = 1;
+        /// Pause the mission clock.
+        pub const PAUSE: u8 = 2;
+        /// Resume it.
+        pub const RESUME: u8 = 3;
+        /// Stop the plant (it writes its logs and exits).
+        pub const STOP: u8 = 4;
+        /// Dock a module.
+        pub const ATTACH: u8 = 5;
+        /// Release a module.
+        pub const DETACH: u8 = 6;
+        /// Inject a motor fault (`fault` code, `value`).
+        pub const FAULT: u8 = 7;
+        /// Apply a gust (`value` = force N along x for 0.1 s).
+        pub const GUST: u8 = 8;
+    }
+
+    /// A request to the world.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    pub struct WorldRequest {
+        /// Header.
+        pub header: Header,
+        /// Request id (echoed in the response).
+        pub request_id: u64,
+        /// Value (fault value, gust force).
+        pub value: f64,
+        /// Kind ([`kind`]).
+        pub kind: u8,
+        /// Handedness κ for attach.
+        pub kappa: u8,
+        /// Module id.
+        pub id: u16,
+        /// Cell q (attach).
+        pub cell_q: i32,
+        /// Cell r (attach).
+        pub cell_r: i32,
+        /// Fault code: 0 clear, 1 off, 2 stuck, 3 degraded.
+        pub fault: u8,
+        /// Padding.
+        pub _pad: [u8; 3],
+    }
+
+    impl Frame for WorldRequest {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            self.value.is_finite()
+        }
+    }
+
+    /// The plant's answer.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    pub struct WorldResponse {
+        /// Header.
+        pub header: Header,
+        /// Request answered.
+        pub request_id: u64,
+        /// 1 = done, 0 = refused.
+        pub ok: u8,
+        /// Padding.
+        pub _pad: u8,
+        /// Length of `message`.
+        pub message_len: u16,
+        /// Padding.
+        pub _pad2: u32,
+        /// Why, when refused (UTF-8).
+        pub message: [u8; 120],
+    }
+
+    impl WorldResponse {
+        /// A response.
+        pub fn new(header: Header, request_id: u64, ok: bool, message: &str) -> Self {
+            let mut buf = [0u8; 120];
+            let mut end = message.len().min(120);
+            while !message.is_char_boundary(end) {
+                end -= 1;
+            }
+            buf[..end].copy_from_slice(&message.as_bytes()[..end]);
+            Self { header, request_id, ok: ok as u8, _pad: 0, message_len: end as u16, _pad2: 0, message: buf }
+        }
+        /// The message.
+        pub fn message(&self) -> &str {
+            core::str::from_utf8(&self.message[..(self.message_len as usize).min(120)]).unwrap_or("")
+        }
+    }
+
+    impl Frame for WorldResponse {
+        fn header(&self) -> &Header {
+            &self.header
+        }
+        fn content_valid(&self) -> bool {
+            true
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epochs_order_by_term_then_lower_leader_id() {
+        assert!(epoch_of(2, 9) > epoch_of(1, 1));
+        assert!(epoch_of(1, 2) > epoch_of(1, 4));
+        assert_eq!((term_of(epoch_of(7, 4)), leader_of(epoch_of(7, 4))), (7, 4));
+    }
+
+    #[test]
+    fn payload_sizes_are_fixed() {
+        assert_eq!(core::mem::size_of::<plant_to_agent::ModuleReading>(), 80);
+        assert_eq!(core::mem::size_of::<plant_to_agent::SensorFrame>(), 16 + 24 + 64 * 80);
+        assert_eq!(core::mem::size_of::<agent_to_plant::MotorSetpoint>(), 56);
+    }
+
+    #[test]
+    fn foreign_and_old_frames_are_rejected() {
+        let h = name_hash("a");
+        let mut sp = agent_to_plant::MotorSetpoint { header: Header::new(h, 1, 0), id: 1, u: 0.3, ..Default::default() };
+        assert_eq!(sp.check(h), Ok(()));
+        assert_eq!(sp.check(name_hash("b")), Err(Reject::ForeignArray));
+        sp.u = f64::NAN;
+        assert_eq!(sp.check(h), Err(Reject::NonFinite));
+        sp.header.wire_version = 0;
+        assert_eq!(sp.check(h), Err(Reject::WireVersion));
+    }
+}
