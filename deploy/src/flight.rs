@@ -255,7 +255,11 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         let (roll, pitch, yaw) = r.q.euler_angles();
         let actual = [z, roll, pitch, yaw];
         let reference = scenario.profile.at(r.t_s);
-        if scenario.control.land_after_s.is_some_and(|t| r.t_s >= t) && r.grounded {
+        // After landing has begun the coordinator disarms at touchdown height and the array
+        // drops the last few centimetres: that drop is not tracking.
+        if scenario.control.land_after_s.is_some_and(|t| r.t_s >= t)
+            && (r.grounded || z <= array_coordinator::coordinator::TOUCHDOWN_HEIGHT_M)
+        {
             landed = true;
         }
         let in_flight = !r.grounded && r.t_s >= scenario.control.arm_s && !landed;

@@ -382,7 +382,10 @@ impl World for RigidPlant {
         if tilt > CRASH_TILT_RAD && self.crash.is_none() {
             self.crash = Some((self.t_s, format!("tilt {:.1} deg beyond 60 deg", tilt.to_degrees())));
         }
-        if self.lowest_point_m() < 0.0 {
+        // Touchdown is a module reaching the ground while the array descends; a corner that dips
+        // while the array lifts off tilted is not a landing (the ground has no contact model
+        // beyond rest and impact).
+        if self.lowest_point_m() < 0.0 && self.vel_m_s.z <= 0.0 {
             let speed = -self.vel_m_s.z;
             if speed > CRASH_IMPACT_M_S && self.crash.is_none() {
                 self.crash = Some((self.t_s, format!("ground impact at {speed:.2} m/s")));

@@ -1,0 +1,355 @@
+//! The distributed runtime as real processes: `mrfa fly` starts plant-sim and one module-agent
+//! per module on their own iceoryx2 namespace. Every test uses its own array name, runs under a
+//! watchdog, and checks that nothing is left behind.
+
+use mrfa::{files, sim};
+use mrfa_shared::{
+    channels::{Channel, Inbox, node_name},
+    transport::{Transport, iceoryx},
+    wire::{Header, WIRE_VERSION, agent_to_plant::MotorSetpoint, coordinator_to_agent::ArrayCommand, name_hash},
+};
+use serde_json::Value;
+use std::{
+    path::PathBuf,
+    process::{Child, Command, Stdio},
+    sync::{Mutex, atomic::AtomicUsize},
+    time::{Duration, Instant},
+};
+
+/// Real-time runs share two cores: one distributed test at a time keeps them honest.
+static SERIAL: Mutex<()> = Mutex::new(());
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().unwrap().parent().unwrap().join(name)
+}
+
+fn unique(tag: &str) -> String {
+    format!("t-{tag}-{}-{}", std::process::id(), COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+}
+
+/// A run folder removed on drop (unless the test failed, to keep the logs).
+struct RunDir(PathBuf);
+impl RunDir {
+    fn new(name: &str) -> Self {
+        let p = std::env::temp_dir().join(format!("mrfa-dist-{name}"));
+        let _ = std::fs::remove_dir_all(&p);
+        Self(p)
+    }
+}
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// Processes whose command line names this instance.
+fn processes_of(instance: &str) -> Vec<u32> {
+    let needle = format!("--instance\0{instance}\0");
+    let mut pids = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
+            && String::from_utf8_lossy(&cmd).contains(&needle)
+        {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+fn assert_nothing_left(instance: &str) {
+    assert!(processes_of(instance).is_empty(), "processes of {instance} still running: {:?}", processes_of(instance));
+    assert!(iceoryx::live_nodes(instance).unwrap().is_empty(), "live iceoryx2 nodes in {instance}");
+    assert!(iceoryx::namespace_files(instance).is_empty(), "shared memory left: {:?}", iceoryx::namespace_files(instance));
+}
+
+/// Waits for a child with a watchdog; on timeout kills it and everything of the instance.
+fn wait_with_watchdog(mut child: Child, instance: &str, limit: Duration) -> std::process::Output {
+    let deadline = Instant::now() + limit;
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            for pid in processes_of(instance) {
+                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL);
+            }
+            let _ = iceoryx::remove_namespace(instance);
+            panic!("watchdog: {instance} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn fly(args: &[&str], instance: &str, out: &RunDir) -> Value {
+    let child = Command::new(bin("mrfa"))
+        .arg("fly")
+        .args(args)
+        .args(["--name", instance, "--json", "--out"])
+        .arg(&out.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let o = wait_with_watchdog(child, instance, Duration::from_secs(180));
+    assert!(o.status.success(), "mrfa fly {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap()
+}
+
+fn assert_flew(s: &Value, leader: u64, what: &str) {
+    assert_eq!(s["crashed"], false, "{what}: crashed: {}", s["crash_reason"]);
+    for k in ["S1", "S2", "S3"] {
+        assert_eq!(s["invariants"][k], true, "{what}: {k} broken: {}", s["invariants"]["violations"]);
+    }
+    assert_eq!(s["elections"][0]["leader"].as_u64(), Some(leader), "{what}: first leader");
+    let e = &s["tracking"]["max_abs_error"];
+    assert!(f(&e["z"]) <= 0.01, "{what}: altitude error {} m", e["z"]);
+    assert!(f(&e["psi"]).to_degrees() <= 1.0, "{what}: yaw error {} rad", e["psi"]);
+    assert!(f(&e["phi"]).to_degrees() <= 4.0 && f(&e["theta"]).to_degrees() <= 4.0, "{what}: attitude {e}");
+    let agents = s["processes"].as_array().unwrap().iter().filter(|p| p["role"] == "module-agent").count();
+    assert!(agents >= 6, "{what}: {agents} agent processes");
+    assert!(s["processes"].as_array().unwrap().iter().all(|p| p["pid"].as_u64().unwrap() > 0));
+}
+
+#[test]
+fn mrfa1_flies_flyable_as_seven_processes_and_module_4_leads() {
+    let _g = serial();
+    let name = unique("m1");
+    let out = RunDir::new(&name);
+    let s = fly(&["flyable", "--lockstep"], &name, &out);
+    assert_flew(&s, 4, "mrfa-1");
+    assert_eq!(s["processes"].as_array().unwrap().len(), 7);
+    assert_eq!(s["transport"], "iceoryx2");
+    assert_eq!(s["ticks"], 20_500);
+    assert_eq!(s["elections"].as_array().unwrap().len(), 1, "no re-election in a no-fault lockstep run");
+    for file in ["truth.csv", "applied.csv", "commands.csv", "events.jsonl", "summary.json", "tracking.png"] {
+        assert!(out.0.join(file).exists(), "{file} missing");
+    }
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn mrfa2_mrfa3_and_hex19_fly_flyable_as_separate_processes() {
+    let _g = serial();
+    // The most central module: MRFA-2 #2; MRFA-3 ties #2, #4 and #5, the lowest id wins; the
+    // centre (0, 0) of hex-19 is module 10.
+    for (array, leader) in [("mrfa-2", 2), ("mrfa-3", 2), ("hex-19", 10)] {
+        let name = unique(array);
+        let out = RunDir::new(&name);
+        let s = fly(&["flyable", "--array", array, "--lockstep"], &name, &out);
+        assert_flew(&s, leader, array);
+        assert_nothing_left(&name);
+    }
+}
+
+#[test]
+fn a_lockstep_run_reproduces_the_in_process_simulation() {
+    let _g = serial();
+    let name = unique("repro");
+    let out = RunDir::new(&name);
+    fly(&["flyable", "--lockstep"], &name, &out);
+    let truth = mrfa::flight::read_truth(&out.0.join("truth.csv")).unwrap();
+    let setup = sim::SimSetup::new(
+        files::load_array("mrfa-1").unwrap(),
+        files::load_scenario("flyable").unwrap(),
+        files::load_gains("fly").unwrap(),
+    );
+    let reference = sim::run(&setup, &mut |_| {}).unwrap();
+    assert_eq!(truth.len(), reference.samples.len());
+    let mut worst: f64 = 0.0;
+    for (row, s) in truth.iter().zip(&reference.samples) {
+        assert!((row.t_s - s.t_s).abs() < 1e-9);
+        let q = row.q.quaternion();
+        let d = [
+            row.com.x - s.com_pos_m[0],
+            row.com.y - s.com_pos_m[1],
+            row.com.z - s.com_pos_m[2],
+            q.w - s.quat_wxyz[0],
+            q.i - s.quat_wxyz[1],
+            q.j - s.quat_wxyz[2],
+            q.k - s.quat_wxyz[3],
+            row.rate.x - s.body_rate_rad_s[0],
+            row.rate.y - s.body_rate_rad_s[1],
+            row.rate.z - s.body_rate_rad_s[2],
+        ];
+        let m = d.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        worst = worst.max(m);
+        assert!(m <= 1e-9, "tick {}: distributed and in-process differ by {m:e}", row.tick);
+    }
+    println!("worst difference over {} ticks: {worst:e}", truth.len());
+}
+
+#[test]
+fn a_real_time_flight_holds_the_invariants() {
+    let _g = serial();
+    let name = unique("rt");
+    let out = RunDir::new(&name);
+    let s = fly(&["hover"], &name, &out);
+    assert_eq!(s["lockstep"], false);
+    assert_eq!(s["crashed"], false);
+    for k in ["S1", "S2", "S3"] {
+        assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+    }
+    assert_eq!(s["elections"][0]["leader"], 4);
+    assert!(f(&s["tracking"]["max_abs_error"]["z"]) < 0.03, "real-time hover altitude error {}", s["tracking"]["max_abs_error"]["z"]);
+    assert!(f(&s["tick_latency_us"]["p50"]) > 0.0);
+    assert_nothing_left(&name);
+}
+
+fn start_up(instance: &str, out: &RunDir) -> Child {
+    let child = Command::new(bin("mrfa"))
+        .args(["up", "mrfa-1", "--name", instance, "--out"])
+        .arg(&out.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Ready when the plant is ticking: the truth log grows.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < 10_000 {
+        assert!(Instant::now() < deadline, "mrfa up {instance} did not start flying");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child
+}
+
+#[test]
+fn sigint_to_the_launcher_stops_every_child_and_status_shows_the_live_array() {
+    let _g = serial();
+    let name = unique("sigint");
+    let out = RunDir::new(&name);
+    let child = start_up(&name, &out);
+    assert_eq!(processes_of(&name).len(), 7, "plant-sim and six agents");
+    let status = Command::new(bin("mrfa")).args(["status", &name, "--json"]).output().unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let st: Value = serde_json::from_slice(&status.stdout).unwrap();
+    assert_eq!(st["leader"], 4);
+    assert_eq!(st["members"].as_array().unwrap().len(), 6);
+    assert!(st["members"].as_array().unwrap().iter().all(|m| m["u"].as_f64().is_some_and(|u| (0.0..=1.0).contains(&u))));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
+    assert!(o.status.success(), "launcher after SIGINT: {}", String::from_utf8_lossy(&o.stderr));
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["interrupted"], true);
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn a_run_after_a_sigkilled_run_starts_cleanly() {
+    let _g = serial();
+    let name = unique("kill9");
+    let first = RunDir::new(&format!("{name}-a"));
+    let mut child = start_up(&name, &first);
+    // SIGKILL everything: nobody cleans up, iceoryx2 resources stay behind.
+    let _ = child.kill();
+    let _ = child.wait();
+    for pid in processes_of(&name) {
+        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL);
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(!iceoryx::namespace_files(&name).is_empty(), "a SIGKILLed run leaves shared memory (what this test is about)");
+    let second = RunDir::new(&format!("{name}-b"));
+    let s = fly(&["hover", "--lockstep"], &name, &second);
+    assert_eq!(s["crashed"], false);
+    assert_eq!(s["elections"][0]["leader"], 4);
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn two_arrays_with_different_names_fly_at_the_same_time() {
+    let _g = serial();
+    let (a, b) = (unique("pair-a"), unique("pair-b"));
+    let (da, db) = (RunDir::new(&a), RunDir::new(&b));
+    let (sa, sb) = std::thread::scope(|scope| {
+        let ha = scope.spawn(|| fly(&["hover", "--lockstep"], &a, &da));
+        let hb = scope.spawn(|| fly(&["hover", "--lockstep", "--array", "mrfa-3"], &b, &db));
+        (ha.join().unwrap(), hb.join().unwrap())
+    });
+    assert_eq!(sa["elections"][0]["leader"], 4);
+    assert_eq!(sb["elections"][0]["leader"], 2, "the second array is MRFA-3: its own membership, its own leader");
+    for s in [&sa, &sb] {
+        assert_eq!(s["crashed"], false);
+        assert_eq!(s["frames_dropped"], 0, "neither array saw the other's frames");
+        assert_eq!(s["elections"].as_array().unwrap().len(), 1);
+    }
+    assert_nothing_left(&a);
+    assert_nothing_left(&b);
+}
+
+#[test]
+fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
+    let _g = serial();
+    let name = unique("forge");
+    let out = RunDir::new(&name);
+    let child = start_up(&name, &out);
+    let t = iceoryx::Iceoryx::new(&name, &node_name("intruder", 0)).unwrap();
+    let mut motor = t.publisher::<MotorSetpoint>(Channel::Motor).unwrap();
+    let mut command = t.publisher::<ArrayCommand>(Channel::Command).unwrap();
+    let mut wake_plant = t.notifier(Inbox::Plant).unwrap();
+    let mut wake_agents = t.notifier(Inbox::Agents).unwrap();
+    let hash = name_hash(&name);
+    let good = MotorSetpoint { header: Header::new(hash, 3, 1), id: 3, u: 0.9, epoch: u64::MAX, tick: u64::MAX, ..Default::default() };
+    let forged = [
+        MotorSetpoint { header: Header::new(name_hash("another-array"), 3, 1), ..good },
+        MotorSetpoint { header: Header { wire_version: WIRE_VERSION + 1, ..good.header }, ..good },
+        MotorSetpoint { u: f64::NAN, ..good },
+        MotorSetpoint { id: 42, header: Header::new(hash, 42, 1), ..good },
+    ];
+    let mut bad_cmd = ArrayCommand {
+        header: Header::new(name_hash("another-array"), 4, 1),
+        epoch: u64::MAX,
+        leader_id: 4,
+        count: 6,
+        ..Default::default()
+    };
+    bad_cmd.ids[..6].copy_from_slice(&[1, 2, 3, 4, 5, 6]);
+    bad_cmd.u[..6].copy_from_slice(&[1.0; 6]);
+    for _ in 0..50 {
+        for sp in &forged {
+            motor.publish(sp).unwrap();
+        }
+        command.publish(&bad_cmd).unwrap();
+        let mut nan_cmd = bad_cmd;
+        nan_cmd.header = Header::new(hash, 4, 1);
+        nan_cmd.u[0] = f64::NAN;
+        command.publish(&nan_cmd).unwrap();
+        wake_plant.notify().unwrap();
+        wake_agents.notify().unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop((motor, command, wake_plant, wake_agents, t));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plant: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("plant.json")).unwrap()).unwrap();
+    let r = &plant["rejects"];
+    for k in ["foreign_array", "wire_version", "non_finite", "unknown_module"] {
+        assert!(r[k].as_u64().unwrap() >= 1, "plant counted no {k} rejects: {r}");
+    }
+    let applied = std::fs::read_to_string(out.0.join("applied.csv")).unwrap();
+    for line in applied.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_ne!(f[2], "42", "a setpoint for a module outside the array was applied");
+        assert!(f[3].parse::<f64>().unwrap().is_finite(), "a non-finite setpoint was applied: {line}");
+        assert_ne!(f[4], u64::MAX.to_string(), "a forged setpoint was applied: {line}");
+    }
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["crashed"], false);
+    for k in ["S1", "S2", "S3"] {
+        assert_eq!(summary["invariants"][k], true, "{k}: {}", summary["invariants"]["violations"]);
+    }
+    assert_nothing_left(&name);
+}
