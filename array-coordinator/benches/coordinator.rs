@@ -9,7 +9,7 @@ use array_coordinator::{
 };
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use mrfa_shared::{
-    Cell, Hand, ModuleSpec,
+    Hand, ModuleSpec,
     array::ArrayConfig,
     model::{ArrayModel, ModelKind},
     params::ModuleParams,
@@ -18,22 +18,9 @@ use mrfa_shared::{
 use nalgebra::{DVector, Vector3, Vector4};
 use std::hint::black_box;
 
-/// A compact hexagonal blob of `n` cells (rings around the origin), alternating spins.
+/// A compact hexagonal blob of `n` cells, alternating spins.
 fn blob(n: usize) -> Vec<ModuleSpec> {
-    let mut cells = vec![Cell::new(0, 0)];
-    let mut radius = 1;
-    while cells.len() < n {
-        for q in -radius..=radius {
-            for r in -radius..=radius {
-                let c = Cell::new(q, r);
-                if c.distance(Cell::new(0, 0)) == radius && cells.len() < n {
-                    cells.push(c);
-                }
-            }
-        }
-        radius += 1;
-    }
-    cells
+    mrfa_shared::lattice::hex_blob(n)
         .into_iter()
         .enumerate()
         .map(|(i, cell)| ModuleSpec { id: i as u16 + 1, cell, hand: if i % 2 == 0 { Hand::Cw } else { Hand::Ccw } })

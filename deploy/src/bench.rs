@@ -4,7 +4,7 @@
 
 use crate::{files, launcher};
 use anyhow::{Context, Result, bail};
-use mrfa_shared::{Cell, Hand, ModuleSpec, model::ArrayModel, params::ModuleParams, transport::iceoryx};
+use mrfa_shared::{Hand, ModuleSpec, model::ArrayModel, params::ModuleParams, transport::iceoryx};
 use nix::sys::resource::{UsageWho, getrusage};
 use serde::Serialize;
 use std::{
@@ -60,19 +60,7 @@ fn children_cpu_s() -> f64 {
 
 /// A compact hexagonal blob of `n` modules with alternating spins, rank 4.
 fn blob_array(n: usize) -> Result<String> {
-    let mut cells = vec![Cell::new(0, 0)];
-    let mut radius = 1;
-    while cells.len() < n {
-        for q in -radius..=radius {
-            for r in -radius..=radius {
-                let c = Cell::new(q, r);
-                if c.distance(Cell::new(0, 0)) == radius && cells.len() < n {
-                    cells.push(c);
-                }
-            }
-        }
-        radius += 1;
-    }
+    let cells = mrfa_shared::lattice::hex_blob(n);
     let specs: Vec<ModuleSpec> = cells
         .iter()
         .enumerate()

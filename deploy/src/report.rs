@@ -94,6 +94,23 @@ pub struct TableRow {
     pub final_psi_rad: f64,
 }
 
+/// One flyable run on the true rigid plant: the paper's model beside the CoM-aware one.
+#[derive(Debug, Serialize)]
+pub struct FlyableRow {
+    /// Array.
+    pub array: String,
+    /// Coordinator model.
+    pub model: mrfa_shared::model::ModelKind,
+    /// max |error| in flight.
+    pub max_abs_error: Channels,
+    /// Ticks where (12) left the box.
+    pub saturated_fraction: f64,
+    /// Ticks where the wrench was not attained.
+    pub unattained_fraction: f64,
+    /// Crash.
+    pub crashed: bool,
+}
+
 /// `mrfa report` output.
 #[derive(Debug, Serialize)]
 pub struct PaperReport {
@@ -103,6 +120,8 @@ pub struct PaperReport {
     pub reaching_law: ReachReport,
     /// Table IV analogue.
     pub table: Vec<TableRow>,
+    /// `flyable` on all four arrays with `--model origin` and `--model com` (MATH.md §15–§16).
+    pub flyable: Vec<FlyableRow>,
     /// PNG files written.
     pub figures: Vec<String>,
 }
@@ -170,7 +189,25 @@ pub fn paper_report(out: &Path, bar: bool) -> Result<PaperReport> {
             &panels,
         )?;
     }
-    let report = PaperReport { out: out.to_path_buf(), reaching_law: reach, table, figures };
+    let mut flyable = Vec::new();
+    for array in ["mrfa-1", "mrfa-2", "mrfa-3", "hex-19"] {
+        for model in [mrfa_shared::model::ModelKind::Origin, mrfa_shared::model::ModelKind::Com] {
+            let sc = files::load_scenario("flyable")?;
+            let gains = files::load_gains(&sc.control.gains)?;
+            let mut setup = SimSetup::new(files::load_array(array)?, sc, gains);
+            setup.model = model;
+            let s = run_with_progress(&setup, bar)?.summary;
+            flyable.push(FlyableRow {
+                array: array.into(),
+                model,
+                max_abs_error: s.max_abs_error,
+                saturated_fraction: s.saturated_fraction,
+                unattained_fraction: s.unattained_fraction,
+                crashed: s.crashed,
+            });
+        }
+    }
+    let report = PaperReport { out: out.to_path_buf(), reaching_law: reach, table, flyable, figures };
     std::fs::write(out.join("report.json"), serde_json::to_string_pretty(&report)?)?;
     Ok(report)
 }
@@ -195,6 +232,21 @@ pub fn describe_report(r: &PaperReport) -> String {
             e.psi,
             row.final_z_m,
             row.final_psi_rad
+        );
+    }
+    s += "\n`flyable` on the true rigid plant, max |error| in flight (the paper's origin model beside the CoM model):\n";
+    for f in &r.flyable {
+        let e = &f.max_abs_error;
+        s += &format!(
+            "  {:<7} {:<7} z {:.2} cm  roll {:.2}°  pitch {:.2}°  yaw {:.2}°  saturated {:.2} %{}\n",
+            f.array,
+            format!("{:?}", f.model).to_lowercase(),
+            e.z * 100.0,
+            e.phi.to_degrees(),
+            e.theta.to_degrees(),
+            e.psi.to_degrees(),
+            f.saturated_fraction * 100.0,
+            if f.crashed { "  CRASHED" } else { "" }
         );
     }
     s += &format!("\nwrote {} figures and report.json to {}\n", r.figures.len(), r.out.display());

@@ -163,6 +163,9 @@ fn report_writes_the_paper_figures() {
     let v = json(&["report", "--out", &out, "--json"]);
     assert_eq!(v["figures"].as_array().unwrap().len(), 8);
     assert_eq!(v["table"].as_array().unwrap().len(), 6);
+    let flyable = v["flyable"].as_array().unwrap();
+    assert_eq!(flyable.len(), 8, "four arrays × origin and com models");
+    assert!(flyable.iter().all(|r| r["crashed"] == false));
     for fig in v["figures"].as_array().unwrap() {
         assert!(PathBuf::from(&out).join(fig.as_str().unwrap()).exists());
     }

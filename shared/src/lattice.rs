@@ -68,6 +68,25 @@ pub fn disconnected_cells(cells: &[Cell]) -> Vec<Cell> {
     cells.iter().copied().filter(|c| !seen.contains(c)).collect()
 }
 
+/// The first `n` cells of the hexagonal spiral around (0, 0): a compact blob, ring by ring.
+pub fn hex_blob(n: usize) -> Vec<Cell> {
+    let mut cells = vec![Cell::new(0, 0)];
+    let mut radius = 1;
+    while cells.len() < n {
+        for q in -radius..=radius {
+            for r in -radius..=radius {
+                let c = Cell::new(q, r);
+                if c.distance(Cell::new(0, 0)) == radius && cells.len() < n {
+                    cells.push(c);
+                }
+            }
+        }
+        radius += 1;
+    }
+    cells.truncate(n);
+    cells
+}
+
 /// Index (into `cells`) of the most central cell: the one minimising the sum of squared
 /// centre distances to all others (ARCHITECTURE.md §3). Ties go to the lowest `ids` entry.
 pub fn most_central<I: Copy + Ord>(cells: &[Cell], ids: &[I]) -> Option<usize> {

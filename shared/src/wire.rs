@@ -119,6 +119,22 @@ pub trait Frame: Copy + core::fmt::Debug + Send + 'static + ZeroCopySend {
     }
 }
 
+/// `text` in a fixed buffer, cut on a char boundary; returns the buffer and the length used.
+fn fixed_text<const N: usize>(text: &str) -> ([u8; N], u16) {
+    let mut buf = [0u8; N];
+    let mut end = text.len().min(N);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    buf[..end].copy_from_slice(&text.as_bytes()[..end]);
+    (buf, end as u16)
+}
+
+/// The UTF-8 text of a fixed buffer.
+fn text_of(buf: &[u8], len: u16) -> &str {
+    core::str::from_utf8(&buf[..(len as usize).min(buf.len())]).unwrap_or("")
+}
+
 fn finite(xs: &[f64]) -> bool {
     xs.iter().all(|x| x.is_finite())
 }
@@ -298,17 +314,12 @@ pub mod agent_to_all {
         /// An event with `text` (cut at 96 bytes on a char boundary).
         #[allow(clippy::too_many_arguments)] // one argument per field of a flat wire frame
         pub fn new(header: Header, t_s: f64, kind: u16, id: u16, leader: u16, epoch: u64, value: f64, text: &str) -> Self {
-            let mut buf = [0u8; 96];
-            let mut end = text.len().min(96);
-            while !text.is_char_boundary(end) {
-                end -= 1;
-            }
-            buf[..end].copy_from_slice(&text.as_bytes()[..end]);
-            Self { header, t_s, kind, id, leader, text_len: end as u16, epoch, value, text: buf }
+            let (text, text_len) = fixed_text(text);
+            Self { header, t_s, kind, id, leader, text_len, epoch, value, text }
         }
         /// The text.
         pub fn text(&self) -> &str {
-            core::str::from_utf8(&self.text[..(self.text_len as usize).min(96)]).unwrap_or("")
+            text_of(&self.text, self.text_len)
         }
     }
 
@@ -511,17 +522,12 @@ pub mod world {
     impl WorldResponse {
         /// A response.
         pub fn new(header: Header, request_id: u64, ok: bool, message: &str) -> Self {
-            let mut buf = [0u8; 120];
-            let mut end = message.len().min(120);
-            while !message.is_char_boundary(end) {
-                end -= 1;
-            }
-            buf[..end].copy_from_slice(&message.as_bytes()[..end]);
-            Self { header, request_id, ok: ok as u8, _pad: 0, message_len: end as u16, _pad2: 0, message: buf }
+            let (message, message_len) = fixed_text(message);
+            Self { header, request_id, ok: ok as u8, _pad: 0, message_len, _pad2: 0, message }
         }
         /// The message.
         pub fn message(&self) -> &str {
-            core::str::from_utf8(&self.message[..(self.message_len as usize).min(120)]).unwrap_or("")
+            text_of(&self.message, self.message_len)
         }
     }
 
