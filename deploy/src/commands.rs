@@ -52,7 +52,7 @@ pub fn default_flight() -> Result<()> {
         out: None,
         seed: None,
         duration_s: None,
-        progress: true,
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
     fly(&opts, false)
 }

@@ -310,8 +310,8 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
         Some(Command::Fly { scenario, array, name, transport: _, lockstep, seed, out, json }) => {
-            let opts =
-                mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress: !json };
+            let progress = !json && std::io::stderr().is_terminal();
+            let opts = mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress };
             mrfa::commands::fly(&opts, json)
         }
         Some(Command::Up { array, scenario, name, transport: _, out }) => {
@@ -323,7 +323,7 @@ fn run(cli: Cli) -> Result<()> {
                 out,
                 seed: None,
                 duration_s: Some(f64::INFINITY),
-                progress: true,
+                progress: std::io::stderr().is_terminal(),
             };
             mrfa::commands::fly(&opts, false)
         }

@@ -107,6 +107,7 @@ pub struct AgentCore {
     yield_until_s: f64,
     /// Who this agent's own view elects (before any command arrives, that is whom it follows).
     candidate: ModuleId,
+    election_cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
     role: Option<Role>,
     membership_version: u64,
     now_s: f64,
@@ -139,6 +140,7 @@ impl AgentCore {
             highest_epoch: 0,
             yield_until_s: f64::NEG_INFINITY,
             candidate: 0,
+            election_cache: None,
             role: None,
             membership_version: 0,
             now_s: 0.0,
@@ -255,8 +257,17 @@ impl AgentCore {
         }
         let live = self.live_members();
         // Fewer than four live modules cannot control thrust, roll, pitch and yaw: nobody leads
-        // (the agents hold, then fail safe).
-        let best = if live.len() >= 4 { choose_leader(&live) } else { None };
+        // (the agents hold, then fail safe). The O(n²) centrality is recomputed only when the
+        // live set changes (every agent runs this every tick).
+        let ids: Vec<ModuleId> = live.iter().map(|m| m.spec.id).collect();
+        let best = match &self.election_cache {
+            Some((cached, best)) if *cached == ids => *best,
+            _ => {
+                let best = if live.len() >= 4 { choose_leader(&live) } else { None };
+                self.election_cache = Some((ids, best));
+                best
+            }
+        };
         self.candidate = best.unwrap_or(0);
         let me = self.cfg.me.id;
         if best == Some(me) {

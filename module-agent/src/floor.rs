@@ -23,7 +23,8 @@ pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shu
     let mut motor = transport.publisher::<MotorSetpoint>(Channel::Motor)?;
     let mut wake_agents = transport.notifier(Inbox::Agents)?;
     let mut wake_plant = transport.notifier(Inbox::Plant)?;
-    let mut inbox = transport.listener(Inbox::Agents)?;
+    // The same wake-up pattern as the runtime: every agent on sensor frames and on commands.
+    let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
     println!("ready");
     std::io::stdout().flush().ok();
     let mut seq = 0;

@@ -29,7 +29,10 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
     let mut command_sub = transport.subscriber::<ArrayCommand>(Channel::Command)?;
     let mut events = transport.publisher::<Event>(Channel::Events)?;
     let mut wake_agents = transport.notifier(Inbox::Agents)?;
-    let mut inbox = transport.listener(Inbox::Agents)?;
+    // Every agent wakes on sensor frames and on commands. Waking followers on commands only
+    // halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare floor, N = 6):
+    // a follower woken by the sensor frame is usually still running when the command lands.
+    let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
     let mut motor = SimMotor::open(transport)?;
     let mut sensors = SimSensors::open(transport)?;
     let mut core = AgentCore::new(cfg);

@@ -46,7 +46,7 @@ pub fn run(
     let hash = name_hash(instance);
     let mut sensors = transport.publisher::<SensorFrame>(Channel::Sensors)?;
     let mut setpoints = transport.subscriber::<MotorSetpoint>(Channel::Motor)?;
-    let mut wake_agents = transport.notifier(Inbox::Agents)?;
+    let mut wake_agents = transport.notifier(Inbox::Sensors)?;
     let mut inbox = transport.listener(Inbox::Plant)?;
     println!("ready");
     std::io::stdout().flush().ok();

@@ -139,7 +139,7 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
     let mut commands = transport.subscriber::<ArrayCommand>(Channel::Command)?;
     let mut requests = transport.subscriber::<WorldRequest>(Channel::WorldRequest)?;
     let mut responses = transport.publisher::<WorldResponse>(Channel::WorldResponse)?;
-    let mut wake_agents = transport.notifier(Inbox::Agents)?;
+    let mut wake_agents = transport.notifier(Inbox::Sensors)?;
     let mut wake_monitor = transport.notifier(Inbox::Monitor)?;
     let mut inbox = transport.listener(Inbox::Plant)?;
     println!("ready");

@@ -27,7 +27,9 @@ pub enum Channel {
 /// Who is woken by an inbox event service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Inbox {
-    /// Every agent (sensor frames, commands).
+    /// Sensor frames: the leader waits on it every tick, followers only while idle.
+    Sensors,
+    /// Every agent (commands).
     Agents,
     /// The plant (setpoints, world requests).
     Plant,
@@ -80,6 +82,7 @@ impl Inbox {
     /// `mrfa/{array}/wake/{who}`.
     pub fn name(self, array: &str) -> String {
         let who = match self {
+            Inbox::Sensors => "sensors",
             Inbox::Agents => "agents",
             Inbox::Plant => "plant",
             Inbox::Monitor => "monitor",

@@ -223,28 +223,35 @@ impl Notifier for IoxNotifier {
 
 struct IoxInbox {
     name: String,
-    port: IoxListener<ipc::Service>,
+    ports: Vec<IoxListener<ipc::Service>>,
 }
 
 impl Listener for IoxInbox {
-    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
+    fn wait_on(&mut self, mask: u32, timeout: Duration) -> Result<bool, TransportError> {
         let err = |e: &dyn std::fmt::Debug| TransportError::Receive { channel: self.name.clone(), reason: format!("{e:?}") };
         let mut woken = false;
         // The listener's own timed_wait rests on SO_RCVTIMEO, which the kernel rounds to
-        // scheduler ticks (4 ms here) — useless for a 1 kHz loop. So: a precise ppoll on its
-        // file descriptor, then a non-blocking drain. A signal (SIGTERM to stop us, SIGCONT
-        // after a SIGSTOP) is just an early wake-up: the caller checks its shutdown flag.
-        let raw = unsafe { self.port.file_descriptor().native_handle() };
-        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(raw) };
-        let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
-        match ppoll(&mut fds, Some(TimeSpec::from_duration(timeout)), None) {
+        // scheduler ticks (4 ms here) — useless for a 1 kHz loop. So: a precise ppoll on the
+        // descriptors, then a non-blocking drain of every inbox. A signal (SIGTERM to stop us,
+        // SIGCONT after a SIGSTOP) is just an early wake-up: the caller checks its flag.
+        let fds: Vec<std::os::fd::BorrowedFd<'_>> = self
+            .ports
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| mask & (1 << i) != 0)
+            .map(|(_, p)| unsafe { std::os::fd::BorrowedFd::borrow_raw(p.file_descriptor().native_handle()) })
+            .collect();
+        let mut polled: Vec<PollFd<'_>> = fds.iter().map(|fd| PollFd::new(*fd, PollFlags::POLLIN)).collect();
+        match ppoll(&mut polled, Some(TimeSpec::from_duration(timeout)), None) {
             Ok(_) | Err(nix::errno::Errno::EINTR) => {}
             Err(e) => return Err(err(&e)),
         }
         // Always drain what is pending, or the next wait returns at once (pitfall 6).
-        match self.port.try_wait(|_| woken = true) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-            Err(e) => return Err(err(&e)),
+        for p in &self.ports {
+            match p.try_wait(|_| woken = true) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(err(&e)),
+            }
         }
         Ok(woken)
     }
@@ -274,10 +281,15 @@ impl Transport for Iceoryx {
         Ok(Box::new(IoxNotifier { name, port }))
     }
 
-    fn listener(&self, inbox: Inbox) -> Result<Box<dyn Listener>, TransportError> {
-        let (name, svc) = self.event(inbox)?;
-        let port = svc.listener_builder().create().map_err(|e| open_err(format!("listener on {name}"), e))?;
-        Ok(Box::new(IoxInbox { name, port }))
+    fn listeners(&self, inboxes: &[Inbox]) -> Result<Box<dyn Listener>, TransportError> {
+        let mut ports = Vec::with_capacity(inboxes.len());
+        let mut names = Vec::new();
+        for inbox in inboxes.iter().take(32) {
+            let (name, svc) = self.event(*inbox)?;
+            ports.push(svc.listener_builder().create().map_err(|e| open_err(format!("listener on {name}"), e))?);
+            names.push(name);
+        }
+        Ok(Box::new(IoxInbox { name: names.join("+"), ports }))
     }
 
     fn live_agents(&self) -> Option<Vec<u16>> {

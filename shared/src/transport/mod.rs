@@ -59,10 +59,15 @@ pub trait Notifier {
     fn notify(&mut self) -> Result<(), TransportError>;
 }
 
-/// Blocks a process until its inbox is notified.
+/// Blocks a process until one of its inboxes is notified.
 pub trait Listener {
-    /// Waits up to `timeout` for a notification and drains all pending ones. True if woken.
-    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError>;
+    /// Waits up to `timeout` for a notification on the inboxes whose bit is set in `mask`
+    /// (bit i = the i-th inbox the listener was opened on), then drains every inbox.
+    fn wait_on(&mut self, mask: u32, timeout: Duration) -> Result<bool, TransportError>;
+    /// Waits on all its inboxes.
+    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
+        self.wait_on(u32::MAX, timeout)
+    }
 }
 
 /// A transport instance bound to one array (namespace) and one process role.
@@ -74,7 +79,11 @@ pub trait Transport {
     /// Notifier of `inbox`.
     fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError>;
     /// Listener of `inbox`.
-    fn listener(&self, inbox: Inbox) -> Result<Box<dyn Listener>, TransportError>;
+    fn listener(&self, inbox: Inbox) -> Result<Box<dyn Listener>, TransportError> {
+        self.listeners(&[inbox])
+    }
+    /// One listener over several inboxes (at most 32).
+    fn listeners(&self, inboxes: &[Inbox]) -> Result<Box<dyn Listener>, TransportError>;
     /// Module ids whose agent process the transport knows to be alive (None: no liveness).
     fn live_agents(&self) -> Option<Vec<u16>>;
 }
