@@ -259,11 +259,10 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             if now >= deadline {
                 if !complete {
                     report.deadline_misses += 1;
-                    if cfg.lockstep {
-                        // Whoever is silent and not alive per the transport is not waited for again.
-                        if let Some(alive) = transport.live_agents() {
-                            dead = docked.iter().copied().filter(|id| !alive.contains(id) && !held.contains(id)).collect();
-                        }
+                    // Whoever is silent and not alive per the transport is not waited for again
+                    // (until a setpoint of theirs arrives).
+                    if let Some(alive) = transport.live_agents() {
+                        dead = docked.iter().copied().filter(|id| !alive.contains(id) && !held.contains(id)).collect();
                     }
                 }
                 break;

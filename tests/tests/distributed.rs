@@ -248,6 +248,38 @@ fn sigint_to_the_launcher_stops_every_child_and_status_shows_the_live_array() {
     assert_nothing_left(&name);
 }
 
+fn agent_pid(instance: &str, id: u16) -> u32 {
+    let needle = format!("--id\0{id}\0");
+    processes_of(instance)
+        .into_iter()
+        .find(|pid| std::fs::read(format!("/proc/{pid}/cmdline")).map(|c| String::from_utf8_lossy(&c).contains(&needle)).unwrap_or(false))
+        .unwrap_or_else(|| panic!("no agent {id} in {instance}"))
+}
+
+#[test]
+fn killing_the_leader_elects_the_next_most_central_module() {
+    let _g = serial();
+    let name = unique("failover");
+    let out = RunDir::new(&name);
+    let child = start_up(&name, &out);
+    std::thread::sleep(Duration::from_millis(1500));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(agent_pid(&name, 4) as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
+    let leaders: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["leader"].as_u64().unwrap()).collect();
+    assert_eq!(leaders.first(), Some(&4));
+    // Without #4, modules 1 and 5 are equally central: the lower id leads.
+    assert_eq!(leaders.last(), Some(&1), "elections {leaders:?}");
+    assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);
+    for k in ["S1", "S2", "S3"] {
+        assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+    }
+    assert_nothing_left(&name);
+}
+
 #[test]
 fn a_run_after_a_sigkilled_run_starts_cleanly() {
     let _g = serial();
