@@ -86,10 +86,14 @@ pub struct RigidPlant {
     gusts: [HeldNoise; 6],
     seed: u64,
     push: Option<(Vector3<f64>, f64)>,
+    /// Largest distance of a module centre from the CoM [m].
+    reach_m: f64,
+    /// Per motor: thrust and torque about the CoM per unit output (rebuilt on every change).
+    effects: Vec<Effect>,
 }
 
 /// Thrust along body z and torque about the CoM (body frame).
-#[derive(Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Effect {
     thrust_n: f64,
     torque_nm: Vector3<f64>,
@@ -160,6 +164,8 @@ impl RigidPlant {
             gusts,
             seed,
             push: None,
+            reach_m: 0.0,
+            effects: Vec::new(),
         };
         plant.rebuild_mass_properties();
         // Start with the CoM over the earth origin, whatever the lattice offset.
@@ -196,6 +202,8 @@ impl RigidPlant {
         self.inertia_inv = self.inertia.try_inverse().expect("positive definite");
         // Keep every material point where it is: the CoM moves in the earth frame, and the new
         // CoM moves with the rigid body's velocity field.
+        self.reach_m = centres.iter().map(|c| (c - self.com_lattice_m).norm()).fold(0.0, f64::max);
+        self.effects = (0..self.motors.len()).map(|i| self.per_unit_effect(i)).collect();
         let shift = self.com_lattice_m - old_com;
         self.pos_m += self.att * shift;
         self.vel_m_s += self.att * self.rate_rad_s.cross(&shift);
@@ -225,6 +233,7 @@ impl RigidPlant {
         if fault == MotorFault::Off {
             m.output = 0.0;
         }
+        self.effects = (0..self.motors.len()).map(|i| self.per_unit_effect(i)).collect();
         Ok(())
     }
 
@@ -299,6 +308,10 @@ impl RigidPlant {
     }
 
     fn lowest_point_m(&self) -> f64 {
+        // No module centre is farther from the CoM than `reach_m`: high up, skip the rotations.
+        if self.pos_m.z > self.reach_m {
+            return self.pos_m.z - self.reach_m;
+        }
         self.motors.iter().map(|m| (self.pos_m + self.att * (m.centre_lattice_m - self.com_lattice_m)).z).fold(f64::INFINITY, f64::min)
     }
 
@@ -338,13 +351,12 @@ impl World for RigidPlant {
             ([0.0; 4], 0.0)
         };
         let (mut frozen, mut at_start, mut at_target) = (Effect::default(), Effect::default(), Effect::default());
-        for (i, m) in self.motors.iter().enumerate() {
-            let e = self.per_unit_effect(i);
+        for (m, e) in self.motors.iter().zip(&self.effects) {
             if matches!(m.fault, MotorFault::Stuck | MotorFault::Off) {
-                frozen.add(&e, m.output);
+                frozen.add(e, m.output);
             } else {
-                at_start.add(&e, m.output);
-                at_target.add(&e, self.target(m));
+                at_start.add(e, m.output);
+                at_target.add(e, self.target(m));
             }
         }
         let stage = |k: usize| frozen.plus(&at_target.lerp(&at_start, g[k]));
@@ -378,8 +390,11 @@ impl World for RigidPlant {
         self.vel_m_s = v0 + (k1.dv + k2.dv * 2.0 + k3.dv * 2.0 + k4.dv) * h;
         self.att = UnitQuaternion::from_quaternion(q0 + (k1.dq + k2.dq * 2.0 + k3.dq * 2.0 + k4.dq) * h);
         self.rate_rad_s = r0 + (k1.dw + k2.dw * 2.0 + k3.dw * 2.0 + k4.dw) * h;
-        let tilt = (self.att * Vector3::z()).z.clamp(-1.0, 1.0).acos();
-        if tilt > CRASH_TILT_RAD && self.crash.is_none() {
+        // cos(tilt) = (R e_z)·e_z = 1 − 2(x² + y²) for a unit quaternion.
+        let q = self.att.quaternion();
+        let cos_tilt = 1.0 - 2.0 * (q.i * q.i + q.j * q.j);
+        if cos_tilt < CRASH_TILT_RAD.cos() && self.crash.is_none() {
+            let tilt = cos_tilt.clamp(-1.0, 1.0).acos();
             self.crash = Some((self.t_s, format!("tilt {:.1} deg beyond 60 deg", tilt.to_degrees())));
         }
         // Touchdown is a module reaching the ground while the array descends; a corner that dips
