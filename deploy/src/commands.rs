@@ -10,21 +10,12 @@ use mrfa_shared::{
 use serde::Serialize;
 use std::{
     collections::BTreeMap,
-    sync::{Arc, atomic::AtomicBool},
     time::{Duration, Instant},
 };
 
-fn install_signals() -> Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, flag.clone())?;
-    }
-    Ok(flag)
-}
-
 /// Flies and prints the summary.
 pub fn fly(opts: &launcher::FlyOptions, json: bool) -> Result<()> {
-    let shutdown = install_signals()?;
+    let shutdown = mrfa_shared::shutdown_on_signals()?;
     let scenario = files::load_scenario(&opts.scenario)?;
     if !json {
         let array = opts.array.clone().unwrap_or(scenario.array.clone());

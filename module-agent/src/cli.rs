@@ -4,7 +4,7 @@ use crate::agent::{AgentConfig, AgentTuning};
 use anyhow::{Context, Result};
 use clap::Parser;
 use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::iceoryx::Iceoryx};
-use std::{path::PathBuf, sync::Arc, sync::atomic::AtomicBool};
+use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone)]
 #[command(
@@ -59,10 +59,7 @@ pub fn run(args: Args) -> Result<()> {
     let instance = args.instance.unwrap_or_else(|| array.name.clone());
     mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow::anyhow!("--instance {e}"))?;
     let tuning = AgentTuning { member_timeout_s: args.member_timeout_ms / 1e3, ..AgentTuning::default() };
-    let shutdown = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, shutdown.clone()).context("failed to install signal handlers")?;
-    }
+    let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
     let transport = Iceoryx::new(&instance, &node_name("agent", me.id))?;
     if let Some(leader) = args.floor_leader {
         return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);

@@ -4,11 +4,7 @@ use crate::server::{ServerConfig, run as serve};
 use anyhow::{Context, Result};
 use clap::Parser;
 use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::iceoryx::Iceoryx};
-use std::{
-    path::PathBuf,
-    sync::{Arc, atomic::AtomicBool},
-    time::Duration,
-};
+use std::{path::PathBuf, time::Duration};
 
 #[derive(Parser, Debug, Clone)]
 #[command(name = "plant-sim", version, about = "The physical world of an MRFA: rigid-body dynamics, motors, sensors, faults")]
@@ -65,10 +61,7 @@ pub fn run(args: Args) -> Result<()> {
     let scenario = Scenario::from_file(&args.scenario)?;
     let instance = args.instance.unwrap_or_else(|| array.name.clone());
     mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow::anyhow!("--instance {e}"))?;
-    let shutdown = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, shutdown.clone()).context("failed to install signal handlers")?;
-    }
+    let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
     let duration_s = match args.duration {
         Some(d) if d <= 0.0 => f64::INFINITY,
         Some(d) => d,
