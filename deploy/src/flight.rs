@@ -2,7 +2,6 @@
 //! elections, the safety invariants S1–S3 (ARCHITECTURE.md §3) and tick latency.
 
 use crate::{
-    files,
     launcher::{FlightRun, ProcessInfo},
     plots,
     sim::Channels,
@@ -322,7 +321,6 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         "t [s]",
         &panels,
     )?;
-    let _ = files::ARRAYS;
     Ok(summary)
 }
 

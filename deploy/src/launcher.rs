@@ -180,10 +180,10 @@ pub fn stop_all(children: &mut [Running]) {
 
 /// Writes the resolved array, scenario and gain files into the run folder (the processes get
 /// paths, and the run folder records exactly what flew).
-fn write_config(out: &Path, opts: &FlyOptions) -> Result<(PathBuf, PathBuf, PathBuf, String, String)> {
+fn write_config(out: &Path, opts: &FlyOptions) -> Result<(PathBuf, PathBuf, PathBuf)> {
     let sc = files::load_scenario(&opts.scenario)?;
     let array_arg = opts.array.clone().unwrap_or(sc.array.clone());
-    let array = files::load_array(&array_arg)?;
+    files::load_array(&array_arg)?;
     files::load_gains(&sc.control.gains)?;
     let dir = out.join("config");
     std::fs::create_dir_all(&dir)?;
@@ -201,8 +201,6 @@ fn write_config(out: &Path, opts: &FlyOptions) -> Result<(PathBuf, PathBuf, Path
         copy("array", &array_arg, files::ARRAYS)?,
         copy("scenario", &opts.scenario, files::SCENARIOS)?,
         copy("gains", &sc.control.gains, files::GAINS)?,
-        array.name,
-        sc.name,
     ))
 }
 
@@ -219,7 +217,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     iceoryx::remove_namespace(&instance)?;
     let out = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{instance}-{}", sc.name)));
     std::fs::create_dir_all(out.join("logs")).with_context(|| format!("failed to create {}", out.display()))?;
-    let (array_file, scenario_file, gains_file, _, _) = write_config(&out, opts)?;
+    let (array_file, scenario_file, gains_file) = write_config(&out, opts)?;
     let transport = iceoryx::Iceoryx::new(&instance, &node_name("launcher", 0))?;
     let hash = name_hash(&instance);
     let mut presence = transport.subscriber::<Presence>(Channel::Presence)?;

@@ -252,32 +252,3 @@ pub fn describe_report(r: &PaperReport) -> String {
     s += &format!("\nwrote {} figures and report.json to {}\n", r.figures.len(), r.out.display());
     s
 }
-
-/// The embedded default (`mrfa` with no arguments): the MRFA-1 paper reproduction.
-pub fn default_run() -> Result<()> {
-    let out = PathBuf::from("runs/mrfa-1-paper");
-    std::fs::create_dir_all(&out).with_context(|| format!("failed to create {}", out.display()))?;
-    println!("MRFA-1 paper reproduction (scenario paper-a1: 5 m hover step from yaw 60°, white-noise disturbance)");
-    let bar = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let f = paper_run("paper-a1", ControllerKind::Ftsmc, bar)?;
-    let r = paper_run("paper-a1", ControllerKind::Ref29, bar)?;
-    for run in [&f, &r] {
-        let dir = out.join(format!("{:?}", run.summary.controller).to_lowercase());
-        std::fs::create_dir_all(&dir)?;
-        sim::write_csv(run, &dir.join("trajectory.csv"))?;
-        plots::sim_plots(run, &dir, 9.81)?;
-        std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&run.summary)?)?;
-        print!("{}", describe(&run.summary, Some(&dir)));
-    }
-    let (ef, er) = (&f.summary.accumulated_error, &r.summary.accumulated_error);
-    println!(
-        "FTSMC vs [29]: accumulated height error {:.1} vs {:.1} ({:.0}% lower), yaw {:.1} vs {:.1} ({:.0}% lower)",
-        ef.z,
-        er.z,
-        100.0 * (1.0 - ef.z / er.z),
-        ef.psi,
-        er.psi,
-        100.0 * (1.0 - ef.psi / er.psi)
-    );
-    Ok(())
-}

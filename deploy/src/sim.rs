@@ -222,7 +222,7 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         let u: Vec<f64> = out.u.iter().copied().collect();
         world.set_commands(t, &u);
         for _ in 0..substeps {
-            world.step(physics_dt / 1.0);
+            world.step(physics_dt);
         }
         let truth = world.truth();
         let t_next = (k + 1) as f64 * dt;

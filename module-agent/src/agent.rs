@@ -328,9 +328,6 @@ impl AgentCore {
             self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
             self.stand_down(out, &format!("resumed after {:.0} ms without frames", gap * 1e3));
         }
-        if let Some(r) = f.reading(self.cfg.me.id) {
-            self.observe_own_motor(r.esc_output);
-        }
         self.refresh_self();
         self.elect(out);
         if self.claimed.is_some() {
@@ -342,9 +339,6 @@ impl AgentCore {
         }
         self.maybe_hold(f.tick, out);
     }
-
-    /// ESC telemetry of the own motor (fault detection comes with the reconfiguration work).
-    fn observe_own_motor(&mut self, _esc_output: f64) {}
 
     fn lead(&mut self, f: &SensorFrame, out: &mut Outbox) {
         let me = self.cfg.me.id;

@@ -58,19 +58,17 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
             last_idle = Instant::now();
             core.on_idle(started.elapsed() > DISCOVERY_TIMEOUT, &mut out);
         }
-        flush(&mut out, &mut core, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
+        flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
         while let Some(c) = command_sub.try_recv()? {
             core.on_command(&c, &mut out);
         }
-        flush(&mut out, &mut core, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
+        flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
     }
     Ok(core)
 }
 
-#[allow(clippy::too_many_arguments)]
 fn flush(
     out: &mut Outbox,
-    _core: &mut AgentCore,
     presence: &mut dyn mrfa_shared::transport::Publisher<Presence>,
     command: &mut dyn mrfa_shared::transport::Publisher<ArrayCommand>,
     events: &mut dyn mrfa_shared::transport::Publisher<Event>,

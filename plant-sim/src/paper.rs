@@ -37,10 +37,9 @@ impl PaperPlant {
         plant
     }
 
-    /// The disturbance h(t) = W(t) + Σ a sin(2πft) on each channel [z, φ, θ, ψ].
-    pub fn disturbance_at(&mut self, t_s: f64) -> Vector4<f64> {
-        let sines: f64 = self.disturbance.sines.iter().map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin()).sum();
-        Vector4::from_fn(|ch, _| self.noise[ch].at(t_s) + sines)
+    /// The deterministic part Σ a sin(2πft) of the disturbance (the same on every channel).
+    fn sines_at(&self, t_s: f64) -> f64 {
+        self.disturbance.sines.iter().map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin()).sum()
     }
 
     fn deriv(&self, x: &State, noise: &Vector4<f64>, t_s: f64) -> State {
@@ -48,8 +47,7 @@ impl PaperPlant {
         let p = &m.params;
         let tau = &self.tau;
         let thrust = tau[0];
-        let sines: f64 = self.disturbance.sines.iter().map(|s| s.amplitude * (TAU * s.freq_hz * t_s).sin()).sum();
-        let h = noise.add_scalar(sines);
+        let h = noise.add_scalar(self.sines_at(t_s));
         let (sphi, cphi) = x[6].sin_cos();
         let (sth, cth) = x[7].sin_cos();
         let (spsi, cpsi) = x[8].sin_cos();

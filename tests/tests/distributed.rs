@@ -65,6 +65,10 @@ fn processes_of(instance: &str) -> Vec<u32> {
     pids
 }
 
+fn send(pid: u32, sig: nix::sys::signal::Signal) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), sig).unwrap_or_else(|e| panic!("signal {sig} to {pid}: {e}"));
+}
+
 fn assert_nothing_left(instance: &str) {
     assert!(processes_of(instance).is_empty(), "processes of {instance} still running: {:?}", processes_of(instance));
     assert!(iceoryx::live_nodes(instance).unwrap().is_empty(), "live iceoryx2 nodes in {instance}");
@@ -242,7 +246,7 @@ fn sigint_to_the_launcher_stops_every_child_and_status_shows_the_live_array() {
     assert!((1..=6).contains(&st["leader"].as_u64().expect("a leader is commanding")), "{st}");
     assert_eq!(st["members"].as_array().unwrap().len(), 6);
     assert!(st["members"].as_array().unwrap().iter().all(|m| m["u"].as_f64().is_some_and(|u| (0.0..=1.0).contains(&u))));
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    send(child.id(), nix::sys::signal::Signal::SIGINT);
     let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
     assert!(o.status.success(), "launcher after SIGINT: {}", String::from_utf8_lossy(&o.stderr));
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
@@ -265,9 +269,9 @@ fn killing_the_leader_elects_the_next_most_central_module() {
     let out = RunDir::new(&name);
     let child = start_up(&name, &out);
     std::thread::sleep(Duration::from_millis(1500));
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(agent_pid(&name, 4) as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    send(agent_pid(&name, 4), nix::sys::signal::Signal::SIGKILL);
     std::thread::sleep(Duration::from_millis(1500));
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    send(child.id(), nix::sys::signal::Signal::SIGINT);
     let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
@@ -366,7 +370,7 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
         std::thread::sleep(Duration::from_millis(2));
     }
     drop((motor, command, wake_plant, wake_agents, t));
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    send(child.id(), nix::sys::signal::Signal::SIGINT);
     let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let plant: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("plant.json")).unwrap()).unwrap();
