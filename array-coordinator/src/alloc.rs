@@ -398,18 +398,24 @@ fn simplex(
         // Ratio test: how far x_j can move in `dir` before a basic variable or x_j hits a bound.
         let mut theta = ub[j] - lb[j];
         let mut leave: Option<(usize, f64)> = None;
+        // A pivot on a round-off entry (1e-14 where the exact value is 0) makes the basis
+        // near-singular and the next solve garbage: such entries count as zero.
+        let pivot_tol = 1e-9 * (1.0 + dcol.amax());
         for k in 0..4 {
             let rate = -dir * dcol[k];
             let bj = basis[k];
-            let limit = if rate < -1e-14 {
+            let limit = if rate < -pivot_tol {
                 (x[bj] - lb[bj]) / -rate
-            } else if rate > 1e-14 {
+            } else if rate > pivot_tol {
                 (ub[bj] - x[bj]) / rate
             } else {
                 continue;
             };
             let limit = limit.max(0.0);
-            if limit < theta {
+            // Under Bland's rule ties must go to the lowest variable index, or degenerate pivots
+            // can cycle until the iteration cap and return a non-optimal vertex.
+            let tie = (limit - theta).abs() <= tol && leave.is_some_and(|(kk, _)| bj < basis[kk]);
+            if limit < theta - if bland { tol } else { 0.0 } || (bland && tie) {
                 theta = limit;
                 leave = Some((k, if rate < 0.0 { lb[bj] } else { ub[bj] }));
             }
