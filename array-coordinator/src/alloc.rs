@@ -97,8 +97,9 @@ pub struct Allocator {
     live: Vec<usize>,
     /// Effectiveness of the live motors (4 × live), scaled by η.
     b_live: DMatrix<f64>,
-    /// (B Bᵀ)⁻¹ of the live columns.
-    gram_inv: Matrix4<f64>,
+    /// (B Bᵀ)⁻¹ of the live columns; None when they span rank < 4 (best-effort allocator:
+    /// every allocation goes through the exact tier, which gives up the lost axis).
+    gram_inv: Option<Matrix4<f64>>,
     /// Wrench of stuck motors.
     stuck_wrench: Vector4<f64>,
     /// Fixed u of non-live motors (0 dead, value stuck).
@@ -122,6 +123,22 @@ impl Allocator {
 
     /// Prepares the allocator from an effectiveness matrix P B_e1 (4×n).
     pub fn from_effectiveness(eff: &DMatrix<f64>, health: &[MotorHealth]) -> Result<Self, AllocError> {
+        Self::prepare(eff, health, false)
+    }
+
+    /// Like [`Allocator::new`], but also for live motors of rank < 4: the lost axis is given
+    /// up (in the priority order) instead of refusing. The coordinator uses it after losses
+    /// that cost yaw, to keep thrust, roll and pitch while it lands (MATH.md §15).
+    pub fn best_effort(model: &ArrayModel, health: &[MotorHealth]) -> Result<Self, AllocError> {
+        Self::prepare(&model.effectiveness(), health, true)
+    }
+
+    /// True when the live motors span all four axes.
+    pub fn full_rank(&self) -> bool {
+        self.gram_inv.is_some()
+    }
+
+    fn prepare(eff: &DMatrix<f64>, health: &[MotorHealth], allow_rank_deficient: bool) -> Result<Self, AllocError> {
         let n = eff.ncols();
         if health.len() != n {
             return Err(AllocError::LengthMismatch { expected: n, got: health.len() });
@@ -155,12 +172,12 @@ impl Allocator {
         }
         let b_live = DMatrix::from_fn(4, live.len(), |r, j| eff[(r, live[j])] * scale[j]);
         let (rank, lost_axis) = if live.len() < 4 { (live.len(), AXIS_NAMES[3]) } else { rank_and_weakest_axis(&b_live) };
-        if rank < 4 {
-            return Err(AllocError::RankDeficient { rank, lost_axis });
-        }
         let gram = &b_live * b_live.transpose();
         let gram = Matrix4::from_iterator(gram.iter().copied());
-        let gram_inv = gram.try_inverse().ok_or(AllocError::RankDeficient { rank: 3, lost_axis })?;
+        let gram_inv = if rank < 4 { None } else { gram.try_inverse() };
+        if gram_inv.is_none() && !(allow_rank_deficient && !live.is_empty()) {
+            return Err(AllocError::RankDeficient { rank: rank.min(3), lost_axis });
+        }
         Ok(Self { live, b_live, gram_inv, stuck_wrench, fixed_u })
     }
 
@@ -193,13 +210,16 @@ impl Allocator {
     }
 
     fn pinv_live(&self, w: &Vector4<f64>) -> DVector<f64> {
-        let nu = self.gram_inv * w;
+        let nu = self.gram_inv.unwrap_or_else(Matrix4::zeros) * w;
         self.b_live.tr_mul(&DVector::from_column_slice(nu.as_slice()))
     }
 
     /// The paper's (12) for the motor wrench `motor_wrench` = τ + B_e2 G. Unbounded.
     pub fn unbounded(&self, motor_wrench: &Vector4<f64>) -> Allocation {
         let w = motor_wrench - self.stuck_wrench;
+        if self.gram_inv.is_none() {
+            return self.bounded(motor_wrench);
+        }
         let u = self.pinv_live(&w);
         let saturated = u.iter().any(|&x| !(0.0..=1.0).contains(&x));
         self.finish(u, &w, saturated, Method::PseudoInverse)
@@ -208,14 +228,16 @@ impl Allocator {
     /// Bounded minimum-energy allocation with u ∈ [0, 1]ⁿ (see the module docs).
     pub fn bounded(&self, motor_wrench: &Vector4<f64>) -> Allocation {
         let w = motor_wrench - self.stuck_wrench;
-        let nu0 = self.gram_inv * w;
-        let u0 = self.b_live.tr_mul(&DVector::from_column_slice(nu0.as_slice()));
-        if u0.iter().all(|&x| (0.0..=1.0).contains(&x)) {
-            return self.finish(u0, &w, false, Method::PseudoInverse);
-        }
-        let tol = 1e-10 * (1.0 + w.norm());
-        if let Some(u) = dual_newton(&self.b_live, &w, nu0, tol) {
-            return self.finish(u, &w, true, Method::DualNewton);
+        if let Some(gram_inv) = self.gram_inv {
+            let nu0 = gram_inv * w;
+            let u0 = self.b_live.tr_mul(&DVector::from_column_slice(nu0.as_slice()));
+            if u0.iter().all(|&x| (0.0..=1.0).contains(&x)) {
+                return self.finish(u0, &w, false, Method::PseudoInverse);
+            }
+            let tol = 1e-10 * (1.0 + w.norm());
+            if let Some(u) = dual_newton(&self.b_live, &w, nu0, tol) {
+                return self.finish(u, &w, true, Method::DualNewton);
+            }
         }
         let achieved = lexicographic_lp(&self.b_live, &w);
         let u = min_norm_active_set(&self.b_live, &achieved.target, achieved.u);

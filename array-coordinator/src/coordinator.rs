@@ -2,11 +2,18 @@
 //! commands out. No I/O and no clock: the mission time is an argument.
 
 use crate::{
+    acai::acai,
     alloc::{AllocError, Allocation, Allocator, MotorHealth},
     control::ftsmc::{ControlOutput, ControlState, Controller},
 };
-use mrfa_shared::{ModuleId, model::ArrayModel, profile::Profile, scenario::ControlOptions};
+use mrfa_shared::{
+    ModuleId,
+    model::ArrayModel,
+    profile::{Channel, Profile},
+    scenario::ControlOptions,
+};
 use nalgebra::{DVector, Vector3, Vector4};
+use serde::Serialize;
 
 /// What the coordinator's own module measures (its IMU and altimeter).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -40,6 +47,60 @@ pub struct TickOutput {
 /// 3 mm altimeter noise, and low enough that cutting the motors drops it by a harmless 3 cm.
 pub const TOUCHDOWN_HEIGHT_M: f64 = 0.03;
 
+/// What the live motors can still do (MATH.md §13, §15).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "class", content = "acai")]
+pub enum Controllability {
+    /// ACAI > 0: hover is attainable with margin on all four axes.
+    Full(f64),
+    /// ACAI ≤ 0, but thrust, roll and pitch of hover are still attainable (perhaps only at a
+    /// corner of the box): yaw is given up and the array lands.
+    YawLost(f64),
+    /// Hover thrust, roll and pitch are not attainable together: the array descends keeping
+    /// attitude first, as well as it can.
+    Uncontrollable(f64),
+}
+
+impl Controllability {
+    /// The ACAI value.
+    pub fn acai(self) -> f64 {
+        match self {
+            Self::Full(a) | Self::YawLost(a) | Self::Uncontrollable(a) => a,
+        }
+    }
+    /// One phrase for logs.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Full(_) => "full control",
+            Self::YawLost(_) => "yaw lost, landing",
+            Self::Uncontrollable(_) => "uncontrollable, descending attitude-first",
+        }
+    }
+}
+
+/// Classifies `model` with `health`: ACAI first; where it is ≤ 0, the exact allocator tells
+/// whether hover thrust, roll and pitch can still be met (the corner cases of MATH.md §15 are
+/// found only by an exact solver, so this asks the allocator itself, not a heuristic).
+pub fn classify(model: &ArrayModel, health: &[MotorHealth]) -> Controllability {
+    let margin = acai(model, health).unwrap_or(f64::NEG_INFINITY);
+    if margin > 0.0 {
+        return Controllability::Full(margin);
+    }
+    let Ok(allocator) = Allocator::best_effort(model, health) else { return Controllability::Uncontrollable(margin) };
+    let hover = model.hover_motor_wrench();
+    let a = allocator.bounded(&hover);
+    let tol = 1e-6 * (1.0 + hover.norm());
+    if a.unattained.iter().take(3).all(|x| x.abs() <= tol) {
+        Controllability::YawLost(margin)
+    } else {
+        Controllability::Uncontrollable(margin)
+    }
+}
+
+/// Descent rate of an emergency landing: the minimum-jerk segment lasts 2.5 s per metre
+/// (peak ≈ 0.75 m/s), at least 2 s.
+const LANDING_S_PER_M: f64 = 2.5;
+
 /// Coordinator of one array.
 #[derive(Debug, Clone)]
 pub struct Coordinator {
@@ -51,6 +112,18 @@ pub struct Coordinator {
     options: ControlOptions,
     own_index: usize,
     landed: bool,
+    controllability: Controllability,
+    landing: Landing,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Landing {
+    /// Flying the scenario's profile.
+    No,
+    /// Requested: starts from the state of the next tick.
+    Requested,
+    /// Flying the landing profile.
+    Since(f64),
 }
 
 /// ZYX Euler-angle rates from body rates.
@@ -78,9 +151,59 @@ impl Coordinator {
         options: ControlOptions,
         own_id: ModuleId,
     ) -> Result<Self, AllocError> {
-        let allocator = Allocator::new(&model, &health)?;
+        let (allocator, controllability) = prepare(&model, &health)?;
         let own_index = model.index_of(own_id).unwrap_or(0);
-        Ok(Self { model, allocator, health, controller, profile, options, own_index, landed: false })
+        let mut c = Self {
+            model,
+            allocator,
+            health,
+            controller,
+            profile,
+            options,
+            own_index,
+            landed: false,
+            controllability,
+            landing: Landing::No,
+        };
+        c.land_unless_full();
+        Ok(c)
+    }
+
+    /// Switches to a new model (membership change) keeping the flight state (landing, landed):
+    /// the reallocation happens on the next tick. On error nothing changes.
+    pub fn reconfigure(&mut self, model: ArrayModel, health: Vec<MotorHealth>, own_id: ModuleId) -> Result<Controllability, AllocError> {
+        let (allocator, controllability) = prepare(&model, &health)?;
+        self.own_index = model.index_of(own_id).unwrap_or(0);
+        self.model = model;
+        self.allocator = allocator;
+        self.health = health;
+        self.controllability = controllability;
+        self.land_unless_full();
+        Ok(controllability)
+    }
+
+    /// Starts an emergency landing from the current state (at the next tick). A landing, once
+    /// begun, is flown to the ground even if control comes back (a module rejoining).
+    pub fn land(&mut self) {
+        if self.landing == Landing::No {
+            self.landing = Landing::Requested;
+        }
+    }
+
+    /// True once a landing was requested.
+    pub fn landing(&self) -> bool {
+        self.landing != Landing::No
+    }
+
+    /// What the live motors can do.
+    pub fn controllability(&self) -> Controllability {
+        self.controllability
+    }
+
+    fn land_unless_full(&mut self) {
+        if !matches!(self.controllability, Controllability::Full(_)) {
+            self.land();
+        }
     }
 
     /// The model in use.
@@ -93,9 +216,11 @@ impl Coordinator {
         &self.health
     }
 
-    /// Reallocates for a new health vector (same model); on error nothing changes.
+    /// Reallocates for a new health vector (same model); on error nothing changes. Does not
+    /// reclassify (it is called every tick while a lost motor's thrust decays).
     pub fn set_health(&mut self, health: Vec<MotorHealth>) -> Result<(), AllocError> {
-        self.allocator = Allocator::new(&self.model, &health)?;
+        self.allocator =
+            if self.allocator.full_rank() { Allocator::new(&self.model, &health) } else { Allocator::best_effort(&self.model, &health) }?;
         self.health = health;
         Ok(())
     }
@@ -117,6 +242,9 @@ impl Coordinator {
     /// One control tick at mission time `t_s`.
     pub fn tick(&mut self, t_s: f64, m: &Measurement) -> TickOutput {
         let state = self.estimate(m);
+        if self.landing == Landing::Requested {
+            self.begin_landing(t_s, &state);
+        }
         let refs = self.profile.at(t_s);
         if let Some(t_land) = self.options.land_after_s
             && t_s >= t_land
@@ -137,4 +265,28 @@ impl Coordinator {
         let u = allocation.u.clone();
         TickOutput { u, control, allocation: Some(allocation), armed, state }
     }
+
+    fn begin_landing(&mut self, t_s: f64, state: &ControlState) {
+        let z0 = state.z_m.max(0.0);
+        let duration = (LANDING_S_PER_M * z0).max(2.0);
+        self.profile = Profile {
+            z_m: Channel { knots: vec![(t_s, z0), (t_s + duration, 0.0)] },
+            roll_rad: Channel::constant(0.0),
+            pitch_rad: Channel::constant(0.0),
+            yaw_rad: Channel::constant(state.euler_rad[2]),
+        };
+        let land_after = self.options.land_after_s.map_or(t_s, |t| t.min(t_s));
+        self.options.land_after_s = Some(land_after);
+        self.landing = Landing::Since(t_s);
+    }
+}
+
+fn prepare(model: &ArrayModel, health: &[MotorHealth]) -> Result<(Allocator, Controllability), AllocError> {
+    let controllability = classify(model, health);
+    let allocator = match Allocator::new(model, health) {
+        Ok(a) => a,
+        Err(AllocError::RankDeficient { .. }) => Allocator::best_effort(model, health)?,
+        Err(e) => return Err(e),
+    };
+    Ok((allocator, controllability))
 }

@@ -2,6 +2,7 @@
 //! elections, the safety invariants S1–S3 (ARCHITECTURE.md §3) and tick latency.
 
 use crate::{
+    event_metrics::{self, EventMetrics},
     launcher::{FlightRun, ProcessInfo},
     plots,
     sim::Channels,
@@ -87,8 +88,12 @@ pub struct FlySummary {
     pub wall_time_s: f64,
     /// Tracking of the leader's module against the profile.
     pub tracking: Tracking,
-    /// Every election.
+    /// Seed of the flight (sensor noise, gusts, soak incidents).
+    pub seed: u64,
+    /// Every election (t_s, leader, epoch, term).
     pub elections: Vec<Election>,
+    /// Every executed or refused fault-injection and reconfiguration action, with its numbers.
+    pub events: Vec<EventMetrics>,
     /// S1–S3.
     pub invariants: Invariants,
     /// The plant logged a crash.
@@ -133,6 +138,7 @@ pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>> {
         .map(|(i, line)| {
             let f: Vec<f64> = line
                 .split(',')
+                .take(15) // motor outputs follow; a released module's are empty
                 .map(|x| x.parse::<f64>())
                 .collect::<std::result::Result<_, _>>()
                 .with_context(|| format!("{}:{}: bad number", path.display(), i + 2))?;
@@ -246,6 +252,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
     let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
     let mut landed = false;
+    let mut errors: Vec<event_metrics::ErrorRow> = Vec::new();
     let mut series: [Vec<(f64, f64)>; 4] = Default::default();
     let mut refs: [Vec<(f64, f64)>; 4] = Default::default();
     for r in &truth {
@@ -262,8 +269,10 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
             landed = true;
         }
         let in_flight = !r.grounded && r.t_s >= scenario.control.arm_s && !landed;
+        let mut err = [0.0; 4];
         for c in 0..4 {
             let e = if c == 3 { wrap_angle(actual[c] - reference[c].value) } else { actual[c] - reference[c].value };
+            err[c] = e.abs();
             acc[c] += e.abs();
             if in_flight {
                 max[c] = max[c].max(e.abs());
@@ -272,7 +281,15 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
             series[c].push((r.t_s, actual[c] * k));
             refs[c].push((r.t_s, reference[c].value * k));
         }
+        if in_flight {
+            errors.push((r.t_s, err[0], err[1].to_degrees(), err[2].to_degrees(), err[3].to_degrees()));
+        }
     }
+    let dt = scenario.control_dt_s();
+    let applied: Vec<event_metrics::AppliedRow> =
+        read_applied(&run.out.join("applied.csv"))?.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
+    let commands = event_metrics::read_commands(&run.out.join("commands.csv"))?;
+    let events = event_metrics::metrics(&run.actions, &run.events, &commands, &applied, &errors, dt);
     let ch = |a: [f64; 4]| Channels { z: a[0], phi: a[1], theta: a[2], psi: a[3] };
     let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);
     let crash = plant["crash"].as_str().map(str::to_string);
@@ -286,7 +303,9 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         sim_time_s: get("sim_time_s"),
         wall_time_s: run.wall_time_s,
         tracking: Tracking { accumulated_error: ch(acc), max_abs_error: ch(max) },
+        seed: run.seed,
         elections,
+        events,
         invariants: check_invariants(&run.out)?,
         crashed: crash.is_some(),
         crash_reason: crash,
@@ -340,6 +359,22 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
     );
     for el in &s.elections {
         t += &format!("  election at t = {:.3} s: module {} leads in term {} (epoch {})\n", el.t_s, el.leader, el.term, el.epoch);
+    }
+    for ev in &s.events {
+        let opt = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.0} ms"));
+        t += &format!(
+            "  t = {:.3} s {} #{}{}: detection {}, failover {}, reallocation {}; next 2 s: z {:.2} cm, attitude {:.2}°{}\n",
+            ev.t_s,
+            ev.kind,
+            ev.id,
+            if ev.ok { String::new() } else { format!(" REFUSED ({})", ev.message) },
+            opt(ev.detection_ms),
+            opt(ev.failover_ms),
+            opt(ev.reallocation_ms),
+            ev.max_altitude_excursion_m * 100.0,
+            ev.max_attitude_excursion_deg,
+            ev.control.as_ref().map_or(String::new(), |c| format!(" — {c}"))
+        );
     }
     t += &format!(
         "  max |error| in flight: z {:.2} cm, roll {:.2}°, pitch {:.2}°, yaw {:.2}°\n",

@@ -2,22 +2,22 @@
 //! processes on one iceoryx2 namespace, wait for readiness and an elected leader, fly, and
 //! stop everything cleanly — no process and no shared-memory file left behind.
 
-use crate::files;
+use crate::{
+    files,
+    supervisor::{ActionRecord, Ports, Supervisor, SupervisorSetup},
+};
 use anyhow::{Context, Result, anyhow, bail};
 use mrfa_shared::{
     channels::{Channel, Inbox, node_name},
     transport::{Transport, iceoryx},
     wire::{
-        Header,
-        agent_to_all::{Event, Presence, event_kind},
+        agent_to_all::{Event, event_kind},
         name_hash,
-        plant_to_agent::SensorFrame,
         world::{WorldRequest, WorldResponse, kind},
     },
 };
 use serde::Serialize;
 use std::{
-    collections::BTreeMap,
     io::{BufRead, BufReader, Write},
     os::unix::process::CommandExt,
     path::{Path, PathBuf},
@@ -72,6 +72,10 @@ pub struct FlightRun {
     pub processes: Vec<ProcessInfo>,
     /// Every event received.
     pub events: Vec<Event>,
+    /// Actions executed (scheduled and live).
+    pub actions: Vec<ActionRecord>,
+    /// Seed of the flight.
+    pub seed: u64,
     /// Wall time of the flight [s].
     pub wall_time_s: f64,
     /// Stopped by a signal.
@@ -84,6 +88,8 @@ pub struct Running {
     pub info: ProcessInfo,
     /// The process.
     pub child: Child,
+    /// Reaped.
+    pub exited: bool,
 }
 
 /// The directory of this executable: where `plant-sim` and `module-agent` are built.
@@ -149,7 +155,7 @@ pub fn spawn(mut cmd: Command, info_role: &str, module_id: Option<u16>, log: &Pa
             }
         }
     });
-    Ok(Running { info: ProcessInfo { role: info_role.into(), module_id, pid }, child })
+    Ok(Running { info: ProcessInfo { role: info_role.into(), module_id, pid }, child, exited: false })
 }
 
 fn signal(pid: u32, sig: nix::sys::signal::Signal) {
@@ -159,11 +165,11 @@ fn signal(pid: u32, sig: nix::sys::signal::Signal) {
 /// SIGTERM, then SIGKILL after 3 s, for every child.
 pub fn stop_all(children: &mut [Running]) {
     use nix::sys::signal::Signal;
-    for c in children.iter() {
+    for c in children.iter().filter(|c| !c.exited) {
         signal(c.info.pid, Signal::SIGTERM);
     }
     let deadline = Instant::now() + Duration::from_secs(3);
-    for c in children.iter_mut() {
+    for c in children.iter_mut().filter(|c| !c.exited) {
         loop {
             match c.child.try_wait() {
                 Ok(Some(_)) => break,
@@ -218,21 +224,25 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     let out = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{instance}-{}", sc.name)));
     std::fs::create_dir_all(out.join("logs")).with_context(|| format!("failed to create {}", out.display()))?;
     let (array_file, scenario_file, gains_file) = write_config(&out, opts)?;
+    let seed = opts.seed.unwrap_or(sc.seed);
+    let ids: Vec<u16> = array.modules.iter().map(|m| m.id).collect();
+    let schedule = sc.schedule(seed, &ids);
     let transport = iceoryx::Iceoryx::new(&instance, &node_name("launcher", 0))?;
     let hash = name_hash(&instance);
-    let mut presence = transport.subscriber::<Presence>(Channel::Presence)?;
-    let mut events_sub = transport.subscriber::<Event>(Channel::Events)?;
-    let mut sensors = transport.subscriber::<SensorFrame>(Channel::Sensors)?;
-    let mut requests = transport.publisher::<WorldRequest>(Channel::WorldRequest)?;
-    let mut responses = transport.subscriber::<WorldResponse>(Channel::WorldResponse)?;
-    let mut wake_plant = transport.notifier(Inbox::Plant)?;
-    let mut inbox = transport.listener(Inbox::Monitor)?;
-
-    let (ready_tx, ready_rx) = mpsc::channel();
-    let mut children = Vec::new();
-    let result = (|| -> Result<(Vec<Event>, f64, bool)> {
+    let mut cli_requests = transport.subscriber::<WorldRequest>(Channel::Supervisor)?;
+    let mut cli_replies = transport.publisher::<WorldResponse>(Channel::SupervisorReply)?;
+    let mut wake_monitors = transport.notifier(Inbox::Monitor)?;
+    let setup = SupervisorSetup {
+        instance: instance.clone(),
+        out: out.clone(),
+        array: array.clone(),
+        agent_launch: launch_of("module-agent")?,
+        scenario_file: scenario_file.clone(),
+        gains_file,
+    };
+    let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
+    let result = (|| -> Result<(f64, bool)> {
         let plant_launch = launch_of("plant-sim")?;
-        let agent_launch = launch_of("module-agent")?;
         let mut plant = role_command(&plant_launch, "plant-sim");
         plant
             .args(["--array"])
@@ -240,110 +250,84 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             .arg("--scenario")
             .arg(&scenario_file)
             .args(["--instance", &instance, "--wait-start", "--out"])
-            .arg(&out);
+            .arg(&out)
+            .args(["--seed", &seed.to_string()]);
         if opts.lockstep {
             plant.arg("--lockstep");
         }
-        if let Some(seed) = opts.seed {
-            plant.args(["--seed", &seed.to_string()]);
+        if !schedule.is_empty() {
+            plant.arg("--events");
         }
         if let Some(d) = opts.duration_s {
             plant.args(["--duration", &if d.is_finite() { d.to_string() } else { "0".into() }]);
         }
-        children.push(spawn(plant, "plant-sim", None, &out.join("logs/plant-sim.log"), ready_tx.clone())?);
-        for m in &array.modules {
-            let mut agent = role_command(&agent_launch, "module-agent");
-            agent
-                .arg("--array")
-                .arg(&array_file)
-                .args(["--id", &m.id.to_string()])
-                .arg("--scenario")
-                .arg(&scenario_file)
-                .arg("--gains")
-                .arg(&gains_file);
-            agent.args(["--instance", &instance]);
-            children.push(spawn(agent, "module-agent", Some(m.id), &out.join(format!("logs/agent-{}.log", m.id)), ready_tx.clone())?);
-        }
+        let plant = spawn(plant, "plant-sim", None, &out.join("logs/plant-sim.log"), sup.ready_sender())?;
+        sup.children.push(plant);
+        sup.start_agents(&array_file)?;
         // Readiness: every process has its ports open…
-        let deadline = Instant::now() + Duration::from_secs(20);
-        let mut ready = 0;
-        while ready < children.len() {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match ready_rx.recv_timeout(left.min(Duration::from_millis(100))) {
-                Ok(_) => ready += 1,
-                Err(_) if Instant::now() >= deadline => {
-                    bail!("only {ready} of {} processes became ready within 20 s (logs in {}/logs)", children.len(), out.display())
-                }
-                Err(_) => {
-                    for c in children.iter_mut() {
-                        if let Ok(Some(status)) = c.child.try_wait() {
-                            bail!("{} {:?} exited during start-up ({status}); see {}/logs", c.info.role, c.info.module_id, out.display());
-                        }
-                    }
-                }
-            }
-            if shutdown.load(Ordering::Relaxed) {
-                bail!("interrupted during start-up");
-            }
-        }
+        let n = sup.children.len();
+        sup.wait_ready(n, Duration::from_secs(20))?;
         // …and every agent follows the same elected leader.
-        let mut seen: BTreeMap<u16, Presence> = BTreeMap::new();
-        let mut events = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(20);
         loop {
-            while let Some(p) = presence.try_recv()? {
-                if p.header.array_hash == hash {
-                    seen.insert(p.id, p);
-                }
-            }
-            while let Some(e) = events_sub.try_recv()? {
-                events.push(e);
-            }
-            let leaders: Vec<u16> = array.modules.iter().filter_map(|m| seen.get(&m.id).map(|p| p.leader_seen)).collect();
+            sup.poll()?;
+            let leaders: Vec<u16> = array.modules.iter().filter_map(|m| sup.presence.get(&m.id).map(|p| p.leader_seen)).collect();
             if leaders.len() == array.modules.len() && leaders.iter().all(|&l| l != 0 && l == leaders[0]) {
                 break;
             }
             if Instant::now() >= deadline || shutdown.load(Ordering::Relaxed) {
-                bail!("no agreed leader within 20 s: {:?}", seen.values().map(|p| (p.id, p.leader_seen)).collect::<Vec<_>>());
+                bail!("no agreed leader within 20 s: {:?}", sup.presence.values().map(|p| (p.id, p.leader_seen)).collect::<Vec<_>>());
             }
-            inbox.wait(Duration::from_millis(10))?;
+            sup.ports.inbox.wait(Duration::from_millis(10))?;
         }
-        let mut request_id = 0u64;
-        let mut send = |k: u8| -> Result<u64> {
-            request_id += 1;
-            requests.publish(&WorldRequest { header: Header::new(hash, 0, request_id), request_id, kind: k, ..Default::default() })?;
-            wake_plant.notify()?;
-            Ok(request_id)
-        };
-        let start_id = send(kind::START)?;
+        let start_id = sup.send(kind::START, 0)?;
         let started = Instant::now();
         let mut acknowledged = false;
         let mut stop_sent = false;
         let mut last_progress = Instant::now();
+        let mut scanned = 0usize;
         let total = opts.duration_s.unwrap_or(sc.duration_s);
         loop {
-            inbox.wait(Duration::from_millis(50))?;
-            while let Some(r) = responses.try_recv()? {
+            sup.ports.inbox.wait(Duration::from_millis(50))?;
+            while let Some(r) = sup.ports.responses.try_recv()? {
                 if r.request_id == start_id {
                     acknowledged = true;
                 }
             }
-            while let Some(e) = events_sub.try_recv()? {
-                events.push(e);
+            sup.poll()?;
+            // Scheduled events: the plant holds the clock at the event's tick until we resume.
+            while scanned < sup.events.len() {
+                let e = sup.events[scanned];
+                scanned += 1;
+                if e.kind == event_kind::EVENT_DUE && e.header.sender == 0 {
+                    sup.paused = true;
+                    match schedule.get(e.value as usize) {
+                        Some(ev) => {
+                            let rec = sup.execute(&ev.action, Some(e.t_s));
+                            if opts.progress {
+                                eprintln!("\r  t = {:6.3} s  {} {}: {}", rec.t_s, rec.kind, rec.id, rec.message);
+                            }
+                        }
+                        None => sup.resume(0)?,
+                    }
+                }
             }
-            let mut tick = None;
-            while let Some(f) = sensors.try_recv()? {
-                tick = Some(f.t_s);
+            // Live requests: `mrfa kill | fault | attach | detach`.
+            while let Some(req) = cli_requests.try_recv()? {
+                if req.header.array_hash == hash {
+                    sup.serve(&req, &mut *cli_replies)?;
+                    wake_monitors.notify()?;
+                }
             }
-            if opts.progress
-                && let Some(t) = tick
-                && last_progress.elapsed() > Duration::from_millis(250)
-            {
+            if opts.progress && last_progress.elapsed() > Duration::from_millis(250) {
                 last_progress = Instant::now();
-                let leader = events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map(|e| e.id).unwrap_or(0);
+                let leader = sup.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map(|e| e.id).unwrap_or(0);
                 let total_txt = if total.is_finite() { format!("{total:.1}") } else { "∞".into() };
-                eprint!("\r  t = {t:6.2} / {total_txt} s   leader #{leader}   {} processes   ", children.len());
+                let running = sup.children.iter().filter(|c| !c.exited).count();
+                eprint!("\r  t = {:6.2} / {total_txt} s   leader #{leader}   {running} processes   ", sup.t_s);
             }
-            if let Ok(Some(status)) = children[0].child.try_wait() {
+            if let Ok(Some(status)) = sup.children[0].child.try_wait() {
+                sup.children[0].exited = true;
                 if !status.success() {
                     bail!("plant-sim failed ({status}); see {}/logs/plant-sim.log", out.display());
                 }
@@ -353,29 +337,32 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
                 bail!("plant-sim did not acknowledge START");
             }
             if shutdown.load(Ordering::Relaxed) && !stop_sent {
-                send(kind::STOP)?;
+                sup.send(kind::STOP, 0)?;
                 stop_sent = true;
             }
         }
         if opts.progress {
             eprintln!();
         }
-        Ok((events, started.elapsed().as_secs_f64(), stop_sent))
+        Ok((started.elapsed().as_secs_f64(), stop_sent))
     })();
-    let processes: Vec<ProcessInfo> = children.iter().map(|c| c.info.clone()).collect();
-    stop_all(&mut children);
-    // Late events (agents stopping) and the namespace itself.
-    let mut late = Vec::new();
-    while let Ok(Some(e)) = events_sub.try_recv() {
-        late.push(e);
+    let processes: Vec<ProcessInfo> = sup.children.iter().map(|c| c.info.clone()).collect();
+    // Hung agents must be resumed to be stopped.
+    for c in &sup.children {
+        signal(c.info.pid, nix::sys::signal::Signal::SIGCONT);
     }
-    drop((presence, events_sub, sensors, requests, responses, wake_plant, inbox));
+    stop_all(&mut sup.children);
+    // Late events (agents stopping) and the namespace itself.
+    let _ = sup.poll();
+    let events = std::mem::take(&mut sup.events);
+    let actions = std::mem::take(&mut sup.log);
+    drop(sup);
+    drop((cli_requests, cli_replies, wake_monitors));
     drop(transport);
     iceoryx::remove_namespace(&instance)?;
-    let (mut events, wall_time_s, interrupted) = result?;
-    events.extend(late);
+    let (wall_time_s, interrupted) = result?;
     write_events(&out.join("events.jsonl"), &events)?;
-    Ok(FlightRun { out, instance, processes, events, wall_time_s, interrupted })
+    Ok(FlightRun { out, instance, processes, events, actions, wall_time_s, interrupted, seed })
 }
 
 fn write_events(path: &Path, events: &[Event]) -> Result<()> {
@@ -388,6 +375,13 @@ fn write_events(path: &Path, events: &[Event]) -> Result<()> {
             event_kind::REJECTED => "rejected",
             event_kind::READY => "ready",
             event_kind::HOLDING => "holding",
+            event_kind::MEMBER_LOST => "member_lost",
+            event_kind::MEMBER_JOINED => "member_joined",
+            event_kind::HEALTH => "motor_health",
+            event_kind::CONTROL => "control",
+            event_kind::EVENT_DUE => "event_due",
+            event_kind::ACTION => "action",
+            event_kind::REFUSED => "refused",
             _ => "other",
         };
         let line = serde_json::json!({ "t_s": e.t_s, "kind": kind, "id": e.id, "leader": e.leader, "epoch": e.epoch, "value": e.value, "text": e.text() });

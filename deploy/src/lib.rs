@@ -5,9 +5,11 @@
 pub mod analysis;
 pub mod bench;
 pub mod commands;
+pub mod event_metrics;
 pub mod files;
 pub mod flight;
 pub mod launcher;
 pub mod plots;
 pub mod report;
 pub mod sim;
+pub mod supervisor;

@@ -2,40 +2,51 @@
 //! and the hold / fail-safe policy. Pure: frames and mission time in, frames out.
 
 use crate::{
+    docking::{check_join, predicted_output},
     election::{Fencing, choose_leader},
-    membership::Membership,
+    fault_detect::{FaultDetector, probe},
+    membership::{Member, Membership, spec_of},
 };
 use array_coordinator::{
+    acai::acai,
     alloc::MotorHealth,
     control::{ftsmc::Controller, gains::GainSet},
     coordinator::{Coordinator, Measurement},
 };
 use mrfa_shared::{
-    ModuleId, ModuleSpec,
+    Cell, Hand, ModuleId, ModuleSpec,
     array::ArrayConfig,
+    model::ArrayModel,
     scenario::Scenario,
     wire::{
         Frame, Header, MAX_MODULES, Reject, RejectCounts,
-        agent_to_all::{Event, Presence, event_kind, health},
-        agent_to_plant::MotorSetpoint,
+        agent_to_all::{Event, Presence, event_kind, health, presence_flags},
+        agent_to_plant::{MotorSetpoint, hold},
         coordinator_to_agent::ArrayCommand,
         epoch_of, name_hash,
-        plant_to_agent::SensorFrame,
+        plant_to_agent::{SensorFrame, frame_flags},
         term_of,
+        world::{WorldRequest, WorldResponse, admin},
     },
 };
 use nalgebra::Vector3;
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 /// Tunables of an agent, with the reason for each default.
 #[derive(Debug, Clone)]
 pub struct AgentTuning {
-    /// A member whose presence is older than this (mission time) is taken as gone. 25 ms =
-    /// five presence periods: slack for scheduling hiccups of real-time runs on two cores,
-    /// still half the 50 ms ESC timeout.
+    /// A member whose presence is older than this (mission time) is taken as gone (a hung
+    /// agent: SIGSTOP). 12 ms = six presence periods of slack, so a hang is detected 10–13 ms
+    /// after it starts: inside the 15 ms target and far below the 50 ms ESC timeout, which is
+    /// what bounds the damage (MATH.md §15: ≤ 0.6 cm / 0.8° for detection within 20 ms).
     pub member_timeout_s: f64,
-    /// Presence period on the mission clock (5 ms = 200 Hz; the brief asks for ≥ 100 Hz).
+    /// Presence period on the mission clock (2 ms = 500 Hz; the brief asks for ≥ 100 Hz).
     pub presence_period_s: f64,
+    /// A member whose presence is this late is looked up in the transport's liveliness (a
+    /// SIGKILLed process is reported dead within ≈ 1.3 ms): 1.5 presence periods.
+    pub liveness_after_s: f64,
+    /// Least mission time between two liveliness look-ups (one costs ≈ 110 µs on iceoryx2).
+    pub liveness_every_s: f64,
     /// A command may be this late before the agent switches to the averaged hold: one or two
     /// missed ticks are ordinary real-time jitter, and the ESC keeps the last setpoint anyway.
     pub hold_grace_s: f64,
@@ -51,8 +62,10 @@ pub struct AgentTuning {
 impl Default for AgentTuning {
     fn default() -> Self {
         Self {
-            member_timeout_s: 0.025,
-            presence_period_s: 0.005,
+            member_timeout_s: 0.012,
+            presence_period_s: 0.002,
+            liveness_after_s: 0.003,
+            liveness_every_s: 0.002,
             hold_grace_s: 0.003,
             hold_window_s: 0.02,
             hold_timeout_s: 0.3,
@@ -89,11 +102,25 @@ pub struct Outbox {
     pub setpoints: Vec<MotorSetpoint>,
     /// Events to log.
     pub events: Vec<Event>,
+    /// Answers to admin requests (leader).
+    pub replies: Vec<WorldResponse>,
+}
+
+/// How a docked module enters the leader's model (its key decides when to rebuild).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Slot {
+    /// Live, reporting this motor health.
+    Live(MotorHealth),
+    /// Graceful detach accepted: column dropped, mass kept.
+    Leaving,
+    /// Agent lost: mass kept, column replaced by the predicted output of its ESC.
+    Lost,
 }
 
 struct Role {
     coordinator: Coordinator,
-    members: Vec<(ModuleId, MotorHealth)>,
+    ids: Vec<ModuleId>,
+    key: Vec<(ModuleId, Slot)>,
 }
 
 /// The agent core.
@@ -121,6 +148,26 @@ pub struct AgentCore {
     discovery_done: bool,
     own_health: MotorHealth,
     seq: u64,
+    /// What this agent believes is docked (array file, joins, minus detaches).
+    docked: BTreeMap<ModuleId, ModuleSpec>,
+    /// Modules that left (commit time): their late presences are ignored.
+    departed: BTreeMap<ModuleId, f64>,
+    /// Detaches accepted by the leader (column dropped).
+    leaving: BTreeSet<ModuleId>,
+    me_leaving: bool,
+    left: bool,
+    /// Members the transport reports dead (until a fresh presence).
+    transport_dead: BTreeSet<ModuleId>,
+    liveness_checked_s: f64,
+    /// Last commanded PWM per module and when (for the predicted output of a lost motor).
+    last_u: BTreeMap<ModuleId, (f64, f64)>,
+    detector: FaultDetector,
+    /// PWM this agent sent to its motor for the latest tick.
+    sent_u: Option<(u64, f64)>,
+    /// Leader: the live set of the previous tick (membership-change events).
+    last_live: Option<Vec<ModuleId>>,
+    refused: BTreeSet<ModuleId>,
+    pending_detach: BTreeMap<u64, ModuleId>,
     /// Frames dropped, by reason.
     pub rejects: RejectCounts,
     /// Commands dropped as stale (older epoch) — fencing at work.
@@ -131,7 +178,23 @@ impl AgentCore {
     /// A core for `cfg`.
     pub fn new(cfg: AgentConfig) -> Self {
         let hash = name_hash(&cfg.instance);
+        let mut docked: BTreeMap<ModuleId, ModuleSpec> = cfg.array.modules.iter().map(|m| (m.id, *m)).collect();
+        docked.insert(cfg.me.id, cfg.me);
+        let detector = FaultDetector::new(cfg.scenario.environment.motor_tau_s, cfg.scenario.control_dt_s());
         Self {
+            docked,
+            departed: BTreeMap::new(),
+            leaving: BTreeSet::new(),
+            me_leaving: false,
+            left: false,
+            transport_dead: BTreeSet::new(),
+            liveness_checked_s: f64::NEG_INFINITY,
+            last_u: BTreeMap::new(),
+            detector,
+            sent_u: None,
+            last_live: None,
+            refused: BTreeSet::new(),
+            pending_detach: BTreeMap::new(),
             cfg,
             hash,
             membership: Membership::default(),
@@ -186,6 +249,18 @@ impl AgentCore {
     pub fn highest_epoch(&self) -> u64 {
         self.highest_epoch
     }
+    /// True once this module's detach was committed: the process should exit.
+    pub fn has_left(&self) -> bool {
+        self.left
+    }
+    /// Motor health this agent reports.
+    pub fn own_health(&self) -> MotorHealth {
+        self.own_health
+    }
+    /// What this agent believes is docked.
+    pub fn docked(&self) -> impl Iterator<Item = &ModuleSpec> {
+        self.docked.values()
+    }
 
     fn event(&mut self, kind: u16, value: f64, text: &str) -> Event {
         let h = self.header();
@@ -209,7 +284,7 @@ impl AgentCore {
             cell_q: me.cell.q,
             cell_r: me.cell.r,
             leader_seen: self.leader(),
-            _pad: 0,
+            flags: if self.me_leaving { presence_flags::LEAVING } else { 0 },
             health_value: value,
             mass_kg: self.cfg.array.params.mass_kg,
             epoch_seen: self.highest_epoch,
@@ -217,8 +292,10 @@ impl AgentCore {
         }
     }
 
-    /// Handles a received presence (validated here; drops are counted).
-    pub fn on_presence(&mut self, p: &Presence) {
+    /// Handles a received presence (validated here; drops are counted). A module not docked
+    /// yet joins only if its id is new and its cell free and adjacent (ARCHITECTURE.md §4); a
+    /// presence contradicting a docked module's cell or handedness is refused.
+    pub fn on_presence(&mut self, p: &Presence, out: &mut Outbox) {
         if let Err(r) = p.check(self.hash) {
             self.rejects.count(r);
             return;
@@ -226,8 +303,68 @@ impl AgentCore {
         if p.id == self.cfg.me.id {
             return;
         }
+        if let Some(&gone) = self.departed.get(&p.id) {
+            if p.t_s <= gone {
+                return; // a late presence of a module that has left
+            }
+            self.departed.remove(&p.id);
+        }
+        let spec = spec_of(p);
+        let refusal = match self.docked.get(&p.id) {
+            Some(known) if *known != spec => Some(format!(
+                "presence of module {} at cell ({}, {}) {} contradicts the docked module {} at ({}, {}) {}: duplicate id",
+                p.id, spec.cell.q, spec.cell.r, spec.hand, known.id, known.cell.q, known.cell.r, known.hand
+            )),
+            Some(_) => None,
+            None => match check_join(&self.docked, &spec) {
+                Ok(()) => {
+                    self.docked.insert(spec.id, spec);
+                    self.refused.remove(&spec.id);
+                    None
+                }
+                Err(e) => Some(format!("module {} refused: {e}", p.id)),
+            },
+        };
+        if let Some(why) = refusal {
+            self.rejects.count(Reject::UnknownModule);
+            if self.claimed.is_some() && self.refused.insert(p.id) {
+                let e = self.event(event_kind::REFUSED, p.id as f64, &why);
+                out.events.push(e);
+            }
+            return;
+        }
+        self.transport_dead.remove(&p.id);
         self.highest_epoch = self.highest_epoch.max(p.epoch_seen);
         self.membership.observe(p, self.now_s);
+    }
+
+    /// Whether the shell should ask the transport which agents are alive now: a member's
+    /// presence is late (see [`AgentTuning::liveness_after_s`]).
+    pub fn wants_liveness(&self) -> bool {
+        let t = &self.cfg.tuning;
+        if self.now_s - self.liveness_checked_s < t.liveness_every_s {
+            return false;
+        }
+        let me = self.cfg.me.id;
+        self.live_members().iter().any(|m| m.spec.id != me && self.now_s - m.last_seen_s >= t.liveness_after_s)
+    }
+
+    /// The transport's answer: `alive` agent ids (None: the transport cannot tell). A late
+    /// member that is not alive is dropped at once.
+    pub fn on_liveness(&mut self, alive: Option<&[ModuleId]>) {
+        self.liveness_checked_s = self.now_s;
+        let Some(alive) = alive else { return };
+        let late: Vec<ModuleId> = self
+            .live_members()
+            .iter()
+            .filter(|m| m.spec.id != self.cfg.me.id && self.now_s - m.last_seen_s >= self.cfg.tuning.liveness_after_s)
+            .map(|m| m.spec.id)
+            .collect();
+        for id in late {
+            if !alive.contains(&id) {
+                self.transport_dead.insert(id);
+            }
+        }
     }
 
     /// Before the mission clock runs: elect once every module of the array file has been seen
@@ -243,12 +380,26 @@ impl AgentCore {
     }
 
     fn refresh_self(&mut self) {
-        let (h, e, l) = (self.own_health, self.highest_epoch, self.leader());
-        self.membership.observe_self(self.cfg.me, h, self.now_s, e, l);
+        let me = Member {
+            spec: self.cfg.me,
+            health: self.own_health,
+            last_seen_s: self.now_s,
+            epoch_seen: self.highest_epoch,
+            leader_seen: self.leader(),
+            leaving: self.me_leaving,
+        };
+        self.membership.observe_self(me);
     }
 
-    fn live_members(&self) -> Vec<crate::membership::Member> {
-        self.membership.live(self.now_s, self.cfg.tuning.member_timeout_s)
+    /// Docked members whose presence is fresh and whom the transport does not report dead.
+    fn live_members(&self) -> Vec<Member> {
+        let mut live = self.membership.live(self.now_s, self.cfg.tuning.member_timeout_s);
+        live.retain(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id));
+        live
+    }
+
+    fn is_leaving(&self, m: &Member) -> bool {
+        m.leaving || self.leaving.contains(&m.spec.id)
     }
 
     fn elect(&mut self, out: &mut Outbox) {
@@ -259,33 +410,44 @@ impl AgentCore {
         // Fewer than four live modules cannot control thrust, roll, pitch and yaw: nobody leads
         // (the agents hold, then fail safe). The O(n²) centrality is recomputed only when the
         // live set changes (every agent runs this every tick).
-        let ids: Vec<ModuleId> = live.iter().map(|m| m.spec.id).collect();
+        // Leaving modules are not candidates.
+        let candidates: Vec<Member> = live.iter().filter(|m| !self.is_leaving(m)).copied().collect();
+        let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
         let best = match &self.election_cache {
             Some((cached, best)) if *cached == ids => *best,
             _ => {
-                let best = if live.len() >= 4 { choose_leader(&live) } else { None };
+                let best = if live.len() >= 4 { choose_leader(&candidates) } else { None };
                 self.election_cache = Some((ids, best));
                 best
             }
         };
         self.candidate = best.unwrap_or(0);
         let me = self.cfg.me.id;
-        if best == Some(me) {
-            if self.claimed.is_none() && self.now_s >= self.yield_until_s {
+        // Leadership is sticky: a live, commanding leader is not pre-empted by a more central
+        // module that comes back (a restarted or resumed agent rejoins as a follower).
+        let followed = self.fencing.leader;
+        let incumbent = followed != 0
+            && followed != me
+            && self.now_s - self.last_cmd_s <= self.cfg.tuning.member_timeout_s
+            && candidates.iter().any(|m| m.spec.id == followed);
+        // An incumbent keeps leading whatever the live count (holding would be worse); fewer
+        // than four live modules only keep a new leader from claiming.
+        if let Some(mine) = self.claimed {
+            if self.highest_epoch > mine {
+                let why = format!("epoch {} > {mine} has been claimed", self.highest_epoch);
+                self.stand_down(out, &why);
+            }
+        } else if best == Some(me) && !incumbent {
+            if self.now_s >= self.yield_until_s {
                 let term = term_of(self.highest_epoch) + 1;
                 let epoch = epoch_of(term, me);
                 self.claimed = Some(epoch);
                 self.highest_epoch = epoch;
                 self.role = None;
+                self.last_live = None;
                 let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
                 out.events.push(e);
             }
-        } else if self.claimed.is_some() {
-            let why = match best {
-                Some(b) => format!("module {b} is more central"),
-                None => format!("only {} live modules", live.len()),
-            };
-            self.stand_down(out, &why);
         }
     }
 
@@ -316,59 +478,188 @@ impl AgentCore {
         if self.last_tick.is_some_and(|k| f.tick <= k) {
             return; // already handled
         }
+        let first = self.last_tick.is_none();
         let gap = f.t_s - self.last_frame_s;
         self.now_s = f.t_s;
         self.last_frame_s = f.t_s;
         self.last_tick = Some(f.tick);
         self.discovery_done = true;
-        if gap > self.cfg.tuning.member_timeout_s {
-            // This agent was not running (hung, stopped, descheduled) for longer than the
-            // member timeout: the others may have moved on. It does not command with its old
-            // epoch and waits one timeout before it may claim again.
+        if first && f.t_s > self.cfg.tuning.member_timeout_s {
+            // Started mid-flight (attached, restarted): listen for one member timeout before
+            // it may claim, so that it finds the leader instead of competing with it.
             self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
-            self.stand_down(out, &format!("resumed after {:.0} ms without frames", gap * 1e3));
+        } else if gap > self.cfg.tuning.member_timeout_s {
+            // This agent was not running (hung, stopped, descheduled) for longer than the
+            // member timeout: the others may have moved on. It waits one timeout before it
+            // may claim again; if it led and anyone has seen a newer epoch (the presences
+            // drained before this frame say so), it stands down before commanding — never
+            // with its old epoch. If nobody took over, it goes on (fencing keeps that safe).
+            self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
+            if gap > self.cfg.scenario.environment.esc_timeout_s {
+                // Its ESC has timed out: holding its old setpoints would be a surprise.
+                self.recent.clear();
+                self.last_cmd_tick = None;
+                self.hold_since_s = None;
+            }
+            if self.claimed.is_some_and(|mine| self.highest_epoch > mine) {
+                let why = format!("resumed after {:.0} ms without frames; epoch {} was claimed meanwhile", gap * 1e3, self.highest_epoch);
+                self.stand_down(out, &why);
+            }
         }
+        self.detect_fault(f, out);
         self.refresh_self();
         self.elect(out);
         if self.claimed.is_some() {
             self.lead(f, out);
         }
-        if self.now_s - self.last_presence_s >= self.cfg.tuning.presence_period_s - 1e-9 {
+        if out.presence.is_none() && self.now_s - self.last_presence_s >= self.cfg.tuning.presence_period_s - 1e-9 {
             self.last_presence_s = self.now_s;
             out.presence = Some(self.presence());
         }
         self.maybe_hold(f.tick, out);
+        if f.flags & frame_flags::LOCKSTEP != 0 {
+            // Published after this frame's command (if leading) and hold: the plant steps once
+            // every live agent has acknowledged and every commanded member has answered.
+            let header = self.header();
+            out.setpoints.push(MotorSetpoint {
+                header,
+                epoch: self.fencing.epoch,
+                tick: f.tick,
+                command_tick: self.last_cmd_tick.unwrap_or(0),
+                u: 0.0,
+                id: self.cfg.me.id,
+                leader_id: self.fencing.leader,
+                hold: hold::ACK,
+                _pad: [0; 3],
+            });
+        }
+    }
+
+    /// ESC telemetry against what this agent commanded (see [`crate::fault_detect`]).
+    fn detect_fault(&mut self, f: &SensorFrame, out: &mut Outbox) {
+        let Some(reading) = f.reading(self.cfg.me.id) else { return };
+        let commanded = match self.sent_u {
+            Some((tick, u)) if reading.esc_failsafe == 0 && tick + 1 >= f.tick => Some(u),
+            _ => None,
+        };
+        if let Some(h) = self.detector.update(reading.esc_output, commanded) {
+            self.own_health = h;
+            let text = format!("module {}: motor {h:?} (from ESC telemetry)", self.cfg.me.id);
+            let code = match h {
+                MotorHealth::Healthy => health::HEALTHY,
+                MotorHealth::Dead => health::DEAD,
+                MotorHealth::Stuck(_) => health::STUCK,
+                MotorHealth::Degraded(_) => health::DEGRADED,
+            };
+            let e = self.event(event_kind::HEALTH, code as f64, &text);
+            out.events.push(e);
+            // Announce at once: the leader reallocates on the tick it hears of it.
+            self.last_presence_s = self.now_s;
+            out.presence = Some(self.presence());
+        }
+    }
+
+    /// The model slot of each docked module, ascending id.
+    fn slots(&self, live: &[Member]) -> Vec<(ModuleSpec, Slot)> {
+        self.docked
+            .values()
+            .map(|spec| {
+                let slot = match live.iter().find(|m| m.spec.id == spec.id) {
+                    Some(m) if self.is_leaving(m) => Slot::Leaving,
+                    Some(m) => Slot::Live(m.health),
+                    None if self.leaving.contains(&spec.id) => Slot::Leaving,
+                    None => Slot::Lost,
+                };
+                (*spec, slot)
+            })
+            .collect()
+    }
+
+    /// Motor health of a slot as the allocator sees it at `now_s`.
+    fn slot_health(&self, id: ModuleId, slot: Slot) -> MotorHealth {
+        match slot {
+            Slot::Live(h) => h,
+            Slot::Leaving => MotorHealth::Dead,
+            Slot::Lost => {
+                let env = &self.cfg.scenario.environment;
+                self.last_u
+                    .get(&id)
+                    .and_then(|&(t, u)| predicted_output(u, t, self.now_s, env.esc_timeout_s, env.motor_tau_s))
+                    .map_or(MotorHealth::Dead, MotorHealth::Stuck)
+            }
+        }
+    }
+
+    fn membership_events(&mut self, live_ids: &[ModuleId], out: &mut Outbox) {
+        let Some(prev) = self.last_live.replace(live_ids.to_vec()) else { return };
+        for &id in prev.iter().filter(|id| !live_ids.contains(id)) {
+            let dead = self.transport_dead.contains(&id);
+            let how = if dead { "the transport reports its process dead" } else { "its presence is stale" };
+            let mut e = self.event(event_kind::MEMBER_LOST, dead as u8 as f64, &format!("module {id} lost: {how}"));
+            e.id = id;
+            out.events.push(e);
+        }
+        for &id in live_ids.iter().filter(|id| !prev.contains(id)) {
+            let mut e = self.event(event_kind::MEMBER_JOINED, 0.0, &format!("module {id} is live"));
+            e.id = id;
+            out.events.push(e);
+        }
     }
 
     fn lead(&mut self, f: &SensorFrame, out: &mut Outbox) {
         let me = self.cfg.me.id;
         let live = self.live_members();
-        let members: Vec<(ModuleId, MotorHealth)> = live.iter().map(|m| (m.spec.id, m.health)).collect();
-        if self.role.as_ref().is_none_or(|r| r.members != members) {
-            let specs: Vec<ModuleSpec> = live.iter().map(|m| m.spec).collect();
-            let health: Vec<MotorHealth> = members.iter().map(|m| m.1).collect();
-            let built = mrfa_shared::model::ArrayModel::new(&specs, &self.cfg.array.params, me, self.cfg.scenario.control.model)
-                .map_err(|e| e.to_string())
-                .and_then(|model| {
+        let live_ids: Vec<ModuleId> = live.iter().map(|m| m.spec.id).collect();
+        self.membership_events(&live_ids, out);
+        let slots = self.slots(&live);
+        let key: Vec<(ModuleId, Slot)> = slots.iter().map(|(s, slot)| (s.id, *slot)).collect();
+        let ids: Vec<ModuleId> = slots.iter().map(|(s, _)| s.id).collect();
+        let health: Vec<MotorHealth> = slots.iter().map(|(s, slot)| self.slot_health(s.id, *slot)).collect();
+        if self.role.as_ref().is_none_or(|r| r.key != key) {
+            let specs: Vec<ModuleSpec> = slots.iter().map(|(s, _)| *s).collect();
+            let model = ArrayModel::new(&specs, &self.cfg.array.params, me, self.cfg.scenario.control.model).map_err(|e| e.to_string());
+            let result = match (model, self.role.as_mut()) {
+                (Err(e), _) => Err(e),
+                (Ok(model), Some(role)) => role.coordinator.reconfigure(model, health.clone(), me).map_err(|e| e.to_string()),
+                (Ok(model), None) => {
                     let controller = Controller::new(self.cfg.gains.clone(), self.cfg.scenario.control.controller);
-                    Coordinator::new(model, health, controller, self.cfg.scenario.profile.clone(), self.cfg.scenario.control.clone(), me)
+                    let sc = &self.cfg.scenario;
+                    Coordinator::new(model, health.clone(), controller, sc.profile.clone(), sc.control.clone(), me)
+                        .map(|c| {
+                            let class = c.controllability();
+                            self.role = Some(Role { coordinator: c, ids: Vec::new(), key: Vec::new() });
+                            class
+                        })
                         .map_err(|e| e.to_string())
-                });
-            match built {
-                Ok(coordinator) => {
+                }
+            };
+            match result {
+                Ok(class) => {
                     self.membership_version += 1;
-                    self.role = Some(Role { coordinator, members: members.clone() });
-                    let text = format!("model of {} modules about module {me}", members.len());
-                    let e = self.event(event_kind::REALLOCATED, members.len() as f64, &text);
+                    let role = self.role.as_mut().expect("built above");
+                    role.ids = ids;
+                    role.key = key;
+                    let live_motors = health.iter().filter(|h| !matches!(h, MotorHealth::Dead | MotorHealth::Stuck(_))).count();
+                    let text = format!("model of {} modules about module {me}, {live_motors} driven motors", slots.len());
+                    let e = self.event(event_kind::REALLOCATED, self.membership_version as f64, &text);
+                    out.events.push(e);
+                    let text = format!("{} (ACAI {:.4})", class.describe(), class.acai());
+                    let e = self.event(event_kind::CONTROL, class.acai(), &text);
                     out.events.push(e);
                 }
-                Err(why) if self.role.is_none() => {
+                Err(why) => {
                     let e = self.event(event_kind::REALLOCATED, -1.0, &format!("cannot build a model: {why}"));
                     out.events.push(e);
-                    return;
+                    if self.role.is_none() {
+                        return;
+                    }
                 }
-                Err(_) => {} // keep flying the previous model
             }
+        } else if let Some(role) = self.role.as_mut()
+            && role.coordinator.health() != health.as_slice()
+        {
+            // Only a lost motor's predicted output moved: same model, new right-hand side.
+            let _ = role.coordinator.set_health(health);
         }
         let Some(reading) = f.reading(me) else { return };
         let meas = Measurement {
@@ -382,12 +673,17 @@ impl AgentCore {
         let Some(role) = self.role.as_mut() else { return };
         let tick = role.coordinator.tick(f.t_s, &meas);
         let mut cmd = ArrayCommand { epoch, membership_version: version, tick: f.tick, t_s: f.t_s, leader_id: me, ..Default::default() };
-        let ids = &role.coordinator.model().ids;
-        cmd.count = ids.len().min(MAX_MODULES) as u32;
-        for (i, (&id, &u)) in ids.iter().zip(tick.u.iter()).take(MAX_MODULES).enumerate() {
-            cmd.ids[i] = id;
-            cmd.u[i] = u;
+        // The membership of a command: the live docked modules (lost ones are in the model
+        // for their mass, but are not told anything — S3).
+        let mut n = 0;
+        for (&id, &u) in role.ids.iter().zip(tick.u.iter()) {
+            if n < MAX_MODULES && live_ids.contains(&id) {
+                cmd.ids[n] = id;
+                cmd.u[n] = u;
+                n += 1;
+            }
         }
+        cmd.count = n as u32;
         cmd.header = self.header();
         out.command = Some(cmd);
     }
@@ -415,6 +711,9 @@ impl AgentCore {
             self.stale_commands += 1;
             return;
         }
+        for (&id, &u) in c.members().iter().zip(c.u.iter()) {
+            self.last_u.insert(id, (c.t_s, u));
+        }
         let Some(u) = c.slot(me) else { return }; // S3: never act on a membership without me
         self.fencing.accept(c.epoch, c.leader_id);
         self.last_cmd_tick = Some(self.last_cmd_tick.map_or(c.tick, |t| t.max(c.tick)));
@@ -424,6 +723,8 @@ impl AgentCore {
         while self.recent.front().is_some_and(|&(t, _)| c.t_s - t > self.cfg.tuning.hold_window_s) {
             self.recent.pop_front();
         }
+        let u = probe(self.own_health, u, c.t_s);
+        self.sent_u = Some((c.tick, u));
         let header = self.header();
         out.setpoints.push(MotorSetpoint {
             header,
@@ -452,7 +753,9 @@ impl AgentCore {
         }
         let avg = if self.recent.is_empty() { 0.0 } else { self.recent.iter().map(|r| r.1).sum::<f64>() / self.recent.len() as f64 };
         let overdue = t - since - self.cfg.tuning.hold_timeout_s;
-        let (u, hold) = if overdue > 0.0 { ((avg - self.cfg.tuning.ramp_per_s * overdue).max(0.0), 2) } else { (avg, 1) };
+        let (u, hold) =
+            if overdue > 0.0 { ((avg - self.cfg.tuning.ramp_per_s * overdue).max(0.0), hold::FAILSAFE) } else { (avg, hold::HOLD) };
+        self.sent_u = Some((tick, u));
         let header = self.header();
         out.setpoints.push(MotorSetpoint {
             header,
@@ -465,5 +768,120 @@ impl AgentCore {
             hold,
             _pad: [0; 3],
         });
+    }
+
+    fn reply(&mut self, req: &WorldRequest, ok: u8, text: &str, out: &mut Outbox) {
+        let mut r = WorldResponse::new(self.header(), req.request_id, ok == 1, text);
+        r.ok = ok;
+        out.replies.push(r);
+        if ok == 0 {
+            let e = self.event(event_kind::REFUSED, req.request_id as f64, text);
+            out.events.push(e);
+        }
+    }
+
+    /// ACAI of the array without module `gone` (its mass and its column removed), with the
+    /// current health of the others; the refusal text when it is not > 0.
+    fn acai_without(&self, gone: ModuleId) -> Result<f64, String> {
+        let live = self.live_members();
+        let slots: Vec<(ModuleSpec, Slot)> = self.slots(&live).into_iter().filter(|(s, _)| s.id != gone).collect();
+        let specs: Vec<ModuleSpec> = slots.iter().map(|(s, _)| *s).collect();
+        let health: Vec<MotorHealth> = slots.iter().map(|(s, slot)| self.slot_health(s.id, *slot)).collect();
+        let origin = if gone == self.cfg.me.id { specs.first().map_or(0, |s| s.id) } else { self.cfg.me.id };
+        let model = ArrayModel::new(&specs, &self.cfg.array.params, origin, self.cfg.scenario.control.model)
+            .map_err(|e| format!("without module {gone} the array is not valid: {e}"))?;
+        match acai(&model, &health) {
+            Some(a) if a > 0.0 => Ok(a),
+            Some(a) => Err(format!("refused: without module {gone} the ACAI would be {a:.4} <= 0 (hover not attainable with margin)")),
+            None => Err(format!("refused: without module {gone} fewer than three motors are left")),
+        }
+    }
+
+    /// Handles an admin request (ARCHITECTURE.md §4). Only the leader answers; every agent
+    /// applies a committed detach.
+    pub fn on_admin(&mut self, req: &WorldRequest, out: &mut Outbox) {
+        if let Err(r) = req.check(self.hash) {
+            self.rejects.count(r);
+            return;
+        }
+        let me = self.cfg.me.id;
+        let leading = self.claimed.is_some();
+        match req.kind {
+            admin::CHECK_ATTACH if leading => {
+                let hand = if req.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+                let spec = ModuleSpec { id: req.id, cell: Cell::new(req.cell_q, req.cell_r), hand };
+                match check_join(&self.docked, &spec) {
+                    Ok(()) => {
+                        self.departed.remove(&req.id);
+                        self.reply(req, 1, &format!("module {} may dock at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r), out)
+                    }
+                    Err(e) => self.reply(req, 0, &format!("attach refused: {e}"), out),
+                }
+            }
+            admin::PREPARE_DETACH => {
+                self.pending_detach.insert(req.request_id, req.id);
+                if !leading {
+                    return;
+                }
+                let id = req.id;
+                if !self.docked.contains_key(&id) {
+                    return self.reply(req, 0, &format!("detach refused: module {id} is not docked"), out);
+                }
+                if !self.live_members().iter().any(|m| m.spec.id == id) {
+                    return self.reply(
+                        req,
+                        0,
+                        &format!("detach refused: module {id} is not live (a lost module cannot leave gracefully)"),
+                        out,
+                    );
+                }
+                let margin = match self.acai_without(id) {
+                    Ok(a) => a,
+                    Err(why) => return self.reply(req, 0, &format!("detach {why}"), out),
+                };
+                if id == me {
+                    // The leader leaves: hand over first. Marked leaving, it is no candidate;
+                    // the next most central module claims a higher epoch and this one stands
+                    // down when it sees it. The requester asks again, of the new leader.
+                    self.me_leaving = true;
+                    self.election_cache = None;
+                    let text = format!("module {id} leads: handing over before it leaves (ACAI without it {margin:.4}); ask again");
+                    return self.reply(req, 2, &text, out);
+                }
+                self.leaving.insert(id);
+                self.reply(req, 1, &format!("module {id} may leave: ACAI without it {margin:.4}; its column is dropped"), out);
+            }
+            admin::COMMIT_DETACH => {
+                let id = req.id;
+                self.docked.remove(&id);
+                self.membership.forget(id);
+                self.leaving.remove(&id);
+                self.transport_dead.remove(&id);
+                self.departed.insert(id, self.now_s);
+                self.election_cache = None;
+                if id == me {
+                    self.left = true;
+                }
+                if leading && id != me {
+                    self.reply(req, 1, &format!("module {id} has left the model"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Sees the leader's answers: an accepted detach marks the module as leaving everywhere
+    /// (so a later leader keeps its column dropped), and the module itself announces it.
+    pub fn on_admin_reply(&mut self, r: &WorldResponse) {
+        if r.check(self.hash).is_err() {
+            return;
+        }
+        let Some(id) = self.pending_detach.remove(&r.request_id) else { return };
+        if r.ok == 1 {
+            self.leaving.insert(id);
+            if id == self.cfg.me.id {
+                self.me_leaving = true;
+            }
+        }
     }
 }

@@ -34,7 +34,7 @@ pub struct Args {
     #[arg(long)]
     pub floor_leader: Option<u16>,
     /// Member timeout on the mission clock [ms].
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, default_value_t = 12.0)]
     pub member_timeout_ms: f64,
 }
 

@@ -10,7 +10,9 @@
 
 pub mod agent;
 pub mod cli;
+pub mod docking;
 pub mod election;
+pub mod fault_detect;
 pub mod floor;
 pub mod io;
 pub mod membership;

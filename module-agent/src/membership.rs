@@ -3,7 +3,7 @@
 use array_coordinator::alloc::MotorHealth;
 use mrfa_shared::{
     Cell, Hand, ModuleId, ModuleSpec,
-    wire::agent_to_all::{Presence, health},
+    wire::agent_to_all::{Presence, health, presence_flags},
 };
 use std::collections::BTreeMap;
 
@@ -20,6 +20,14 @@ pub struct Member {
     pub epoch_seen: u64,
     /// Leader it follows.
     pub leader_seen: ModuleId,
+    /// Leaving (graceful detach accepted): not a leader candidate.
+    pub leaving: bool,
+}
+
+/// The identity a presence announces.
+pub fn spec_of(p: &Presence) -> ModuleSpec {
+    let hand = if p.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+    ModuleSpec { id: p.id, cell: Cell::new(p.cell_q, p.cell_r), hand }
 }
 
 /// Decodes a presence's health fields.
@@ -41,15 +49,22 @@ pub struct Membership {
 impl Membership {
     /// Records a presence received at mission time `now_s`.
     pub fn observe(&mut self, p: &Presence, now_s: f64) {
-        let hand = if p.kappa == 2 { Hand::Cw } else { Hand::Ccw };
-        let spec = ModuleSpec { id: p.id, cell: Cell::new(p.cell_q, p.cell_r), hand };
-        self.members
-            .insert(p.id, Member { spec, health: health_of(p), last_seen_s: now_s, epoch_seen: p.epoch_seen, leader_seen: p.leader_seen });
+        let spec = spec_of(p);
+        let leaving = p.flags & presence_flags::LEAVING != 0;
+        self.members.insert(
+            p.id,
+            Member { spec, health: health_of(p), last_seen_s: now_s, epoch_seen: p.epoch_seen, leader_seen: p.leader_seen, leaving },
+        );
     }
 
     /// Records this agent itself (always live to itself).
-    pub fn observe_self(&mut self, spec: ModuleSpec, health: MotorHealth, now_s: f64, epoch_seen: u64, leader_seen: ModuleId) {
-        self.members.insert(spec.id, Member { spec, health, last_seen_s: now_s, epoch_seen, leader_seen });
+    pub fn observe_self(&mut self, me: Member) {
+        self.members.insert(me.spec.id, me);
+    }
+
+    /// The member `id`, if known.
+    pub fn get(&self, id: ModuleId) -> Option<&Member> {
+        self.members.get(&id)
     }
 
     /// Members whose presence is fresher than `timeout_s` at `now_s`, ascending id.

@@ -8,7 +8,11 @@ use anyhow::{Context, Result};
 use mrfa_shared::{
     channels::{Channel, Inbox},
     transport::Transport,
-    wire::{agent_to_all::Event, agent_to_all::Presence, coordinator_to_agent::ArrayCommand},
+    wire::{
+        agent_to_all::{Event, Presence},
+        coordinator_to_agent::ArrayCommand,
+        world::{WorldRequest, WorldResponse},
+    },
 };
 use std::{
     io::Write,
@@ -29,6 +33,10 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
     let mut command_sub = transport.subscriber::<ArrayCommand>(Channel::Command)?;
     let mut events = transport.publisher::<Event>(Channel::Events)?;
     let mut wake_agents = transport.notifier(Inbox::Agents)?;
+    let mut admin_sub = transport.subscriber::<WorldRequest>(Channel::Admin)?;
+    let mut admin_replies = transport.publisher::<WorldResponse>(Channel::AdminReply)?;
+    let mut admin_seen = transport.subscriber::<WorldResponse>(Channel::AdminReply)?;
+    let mut wake_monitor = transport.notifier(Inbox::Monitor)?;
     // Every agent wakes on sensor frames and on commands. Waking followers on commands only
     // halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare floor, N = 6):
     // a follower woken by the sensor frame is usually still running when the command lands.
@@ -49,7 +57,11 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
             core.advance_clock(f);
         }
         while let Some(p) = presence_sub.try_recv()? {
-            core.on_presence(&p);
+            core.on_presence(&p, &mut out);
+        }
+        if core.wants_liveness() {
+            let alive = transport.live_agents();
+            core.on_liveness(alive.as_deref());
         }
         if let Some(frame) = frame {
             mission_running = true;
@@ -62,7 +74,20 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
         while let Some(c) = command_sub.try_recv()? {
             core.on_command(&c, &mut out);
         }
+        while let Some(r) = admin_seen.try_recv()? {
+            core.on_admin_reply(&r);
+        }
+        while let Some(req) = admin_sub.try_recv()? {
+            core.on_admin(&req, &mut out);
+        }
+        for r in out.replies.drain(..) {
+            admin_replies.publish(&r)?;
+            wake_monitor.notify()?;
+        }
         flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
+        if core.has_left() {
+            break; // detach committed: the plant has released this module
+        }
     }
     Ok(core)
 }

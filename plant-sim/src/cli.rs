@@ -41,6 +41,9 @@ pub struct Args {
     /// Lockstep guard: longest wait for one tick's setpoints [ms].
     #[arg(long, default_value_t = 200)]
     pub guard_ms: u64,
+    /// Pause before each scheduled scenario event and announce it for the launcher.
+    #[arg(long)]
+    pub events: bool,
 }
 
 /// Entry point of the binary.
@@ -76,6 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         wait_start: args.wait_start,
         out: args.out,
         lockstep_guard: Duration::from_millis(args.guard_ms),
+        scheduled_events: args.events,
         duration_s,
     };
     let transport = Iceoryx::new(&instance, &node_name("plant", 0))?;

@@ -237,6 +237,13 @@ impl RigidPlant {
         Ok(())
     }
 
+    /// Freezes a motor's output at `u` (a stuck ESC or a jammed throttle).
+    pub fn stick(&mut self, id: ModuleId, u: f64) -> Result<(), DockError> {
+        let m = self.motors.iter_mut().find(|m| m.spec.id == id).ok_or(DockError::UnknownModule(id))?;
+        m.output = u.clamp(0.0, 1.0);
+        self.set_fault(id, MotorFault::Stuck)
+    }
+
     /// Docks a module at a free cell adjacent to the array; it moves with the array.
     pub fn attach(&mut self, spec: ModuleSpec) -> Result<(), DockError> {
         if self.motors.iter().any(|m| m.spec.id == spec.id) {
@@ -438,7 +445,8 @@ impl World for RigidPlant {
                 self.rate_rad_s.y + n(noise.rate_rad_s),
                 self.rate_rad_s.z + n(noise.rate_rad_s),
             ],
-            esc_output: m.output,
+            // Telemetry reports the delivered output (a degraded motor spins slower).
+            esc_output: if let MotorFault::Degraded(eta) = m.fault { m.output * eta } else { m.output },
             esc_failsafe: !fresh,
         }
     }

@@ -12,16 +12,18 @@ use crate::{
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
+    Cell, Hand, ModuleSpec,
     array::ArrayConfig,
     channels::{Channel, Inbox},
     scenario::Scenario,
     transport::Transport,
     wire::{
         Frame, Header, MAX_MODULES, Reject, RejectCounts,
-        agent_to_plant::MotorSetpoint,
+        agent_to_all::{Event, event_kind},
+        agent_to_plant::{MotorSetpoint, hold},
         coordinator_to_agent::ArrayCommand,
         name_hash,
-        plant_to_agent::{ModuleReading, SensorFrame},
+        plant_to_agent::{ModuleReading, SensorFrame, frame_flags},
         world::{WorldRequest, WorldResponse, kind},
     },
 };
@@ -57,6 +59,9 @@ pub struct ServerConfig {
     pub lockstep_guard: Duration,
     /// Mission duration [s] (infinite: until STOP).
     pub duration_s: f64,
+    /// Pause before each scheduled scenario event and announce it (EVENT_DUE) for the
+    /// launcher, which executes it and resumes the clock.
+    pub scheduled_events: bool,
 }
 
 /// What a run measured (written as plant.json).
@@ -133,7 +138,10 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
         RigidPlant::new(&cfg.array.modules, &cfg.array.params, sc.environment.clone(), cfg.seed, sc.initial.z_m, sc.initial.on_ground);
     plant.set_euler(Vector3::new(sc.initial.roll_deg.to_radians(), sc.initial.pitch_deg.to_radians(), sc.initial.yaw_deg.to_radians()));
     let ids: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
+    let schedule = if cfg.scheduled_events { sc.schedule(cfg.seed, &ids) } else { Vec::new() };
+    let mut next_event = 0usize;
     let mut logs = Logs::create(&cfg.out, &ids)?;
+    let mut events_pub = transport.publisher::<Event>(Channel::Events)?;
     let mut sensors = transport.publisher::<SensorFrame>(Channel::Sensors)?;
     let mut setpoints = transport.subscriber::<MotorSetpoint>(Channel::Motor)?;
     let mut commands = transport.subscriber::<ArrayCommand>(Channel::Command)?;
@@ -152,6 +160,8 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
     let mut report = ServerReport::default();
     let (mut started, mut paused, mut stop) = (!cfg.wait_start, false, false);
     let mut seq = 0u64;
+    // Modules not waited for in lockstep (silent since a guard miss, stopped or killed by
+    // the launcher, or docked without a setpoint yet) until a setpoint of theirs arrives.
     let mut dead: BTreeSet<u16> = BTreeSet::new();
     let mut wall0 = Instant::now();
     let mut k = 0u64;
@@ -165,6 +175,9 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
                     continue;
                 }
                 let (ok, msg) = handle_request(&req, &mut plant, &mut started, &mut paused, &mut stop, &mut wall0, k, dt);
+                if ok && (req.kind == kind::RESUME || req.kind == kind::ATTACH) && req.id != 0 {
+                    dead.insert(req.id); // the launcher froze, killed or just docked it
+                }
                 seq += 1;
                 responses.publish(&WorldResponse::new(Header::new(hash, 0, seq), req.request_id, ok, &msg))?;
                 wake_monitor.notify()?;
@@ -182,6 +195,25 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             continue;
         }
         let t_k = k as f64 * dt;
+        if next_event < schedule.len() && schedule[next_event].t_s <= t_k + 1e-9 {
+            let ev = &schedule[next_event];
+            paused = true;
+            seq += 1;
+            let text = format!("event {next_event} due at t = {t_k:.3} s: {} {}", ev.action.kind(), ev.action.id());
+            events_pub.publish(&Event::new(
+                Header::new(hash, 0, seq),
+                t_k,
+                event_kind::EVENT_DUE,
+                ev.action.id(),
+                0,
+                k,
+                next_event as f64,
+                &text,
+            ))?;
+            wake_monitor.notify()?;
+            next_event += 1;
+            continue;
+        }
         if !cfg.lockstep {
             // Never burst to catch up: a tick that starts more than one period late re-anchors
             // the schedule (the lost wall time is dropped, and counted as a deadline miss), so
@@ -213,17 +245,28 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
         frame.tick = k;
         frame.t_s = t_k;
         frame.count = count as u32;
+        frame.flags = if cfg.lockstep { frame_flags::LOCKSTEP } else { 0 };
         sensors.publish(&frame)?;
         wake_agents.notify()?;
         let published = Instant::now();
         let docked: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
         let mut held: BTreeSet<u16> = BTreeSet::new();
+        // Lockstep: agents that acknowledged frame k, and the members named by commands of k.
+        let mut acked: BTreeSet<u16> = BTreeSet::new();
+        let mut commanded: BTreeSet<u16> = BTreeSet::new();
         let mut complete = false;
         let deadline = if cfg.lockstep { published + cfg.lockstep_guard } else { wall0 + Duration::from_secs_f64((k + 1) as f64 * dt) };
         loop {
             while let Some(sp) = setpoints.try_recv()? {
                 if let Err(r) = sp.check(hash) {
                     report.rejects.count(r);
+                    continue;
+                }
+                if sp.tick >= k {
+                    acked.insert(sp.id);
+                }
+                if sp.hold == hold::ACK {
+                    dead.remove(&sp.id);
                     continue;
                 }
                 if !plant.set_motor(sp.id, t_k, sp.u) {
@@ -243,12 +286,23 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             }
             while let Some(c) = commands.try_recv()? {
                 if c.check(hash).is_ok() {
+                    if c.tick == k {
+                        commanded.extend(c.members().iter().copied());
+                    }
                     let members: Vec<String> = c.members().iter().map(|m| m.to_string()).collect();
                     writeln!(logs.commands, "{},{},{},{},{}", c.tick, c.epoch, c.leader_id, c.membership_version, members.join(";"))?;
                 }
             }
             serve_requests!();
-            if !complete && docked.iter().all(|id| held.contains(id) || dead.contains(id)) {
+            let answered = if cfg.lockstep {
+                // Every live agent has seen frame k (a leader acknowledges after its command),
+                // and every member named by a command of k has applied it.
+                docked.iter().all(|id| acked.contains(id) || dead.contains(id))
+                    && commanded.iter().all(|id| held.contains(id) || dead.contains(id) || !docked.contains(id))
+            } else {
+                docked.iter().all(|id| held.contains(id) || dead.contains(id))
+            };
+            if !complete && answered {
                 complete = true;
                 report.latencies_us.push(published.elapsed().as_secs_f64() * 1e6);
                 if cfg.lockstep {
@@ -259,11 +313,9 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             if now >= deadline {
                 if !complete {
                     report.deadline_misses += 1;
-                    // Whoever is silent and not alive per the transport is not waited for again
-                    // (until a setpoint of theirs arrives).
-                    if let Some(alive) = transport.live_agents() {
-                        dead = docked.iter().copied().filter(|id| !alive.contains(id) && !held.contains(id)).collect();
-                    }
+                    // Whoever stayed silent is not waited for again (until a setpoint of
+                    // theirs arrives): a dead or hung agent costs one guard, not one per tick.
+                    dead.extend(docked.iter().copied().filter(|id| !held.contains(id)));
                 }
                 break;
             }
@@ -293,8 +345,13 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             t.com_in_lattice_m.y,
             t.grounded as u8
         )?;
-        for w in &t.motor_output {
-            write!(logs.truth, ",{w:.9}")?;
+        // Motor outputs of the modules docked at start (attached ones are not columns here).
+        let now_ids: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
+        for id in &ids {
+            match now_ids.iter().position(|m| m == id) {
+                Some(i) => write!(logs.truth, ",{:.9}", t.motor_output[i])?,
+                None => write!(logs.truth, ",")?,
+            }
         }
         writeln!(logs.truth)?;
         if report.crash.is_none()
@@ -354,10 +411,18 @@ fn handle_request(
             (true, "stopping".into())
         }
         kind::FAULT => {
+            if req.fault == 2 {
+                if !(0.0..=1.0).contains(&req.value) {
+                    return (false, format!("stuck value {} must be in [0, 1]", req.value));
+                }
+                return match plant.stick(req.id, req.value) {
+                    Ok(()) => (true, format!("module {}: motor stuck at {}", req.id, req.value)),
+                    Err(e) => (false, e.to_string()),
+                };
+            }
             let fault = match req.fault {
                 0 => MotorFault::None,
                 1 => MotorFault::Off,
-                2 => MotorFault::Stuck,
                 3 if req.value > 0.0 && req.value <= 1.0 => MotorFault::Degraded(req.value),
                 3 => return (false, format!("degradation factor {} must be in (0, 1]", req.value)),
                 other => return (false, format!("unknown fault code {other}")),
@@ -371,9 +436,18 @@ fn handle_request(
             plant.push(Vector3::new(req.value, 0.0, 0.0), plant.time_s() + 0.1);
             (true, format!("gust of {} N along x for 0.1 s", req.value))
         }
-        kind::ATTACH | kind::DETACH => {
-            (false, "not yet: docking in flight needs the agents' reconfiguration protocol, which is not built yet".into())
+        kind::ATTACH => {
+            let hand = if req.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+            let spec = ModuleSpec { id: req.id, cell: Cell::new(req.cell_q, req.cell_r), hand };
+            match plant.attach(spec) {
+                Ok(()) => (true, format!("module {} docked at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r)),
+                Err(e) => (false, format!("attach refused: {e}")),
+            }
         }
+        kind::DETACH => match plant.detach(req.id) {
+            Ok(()) => (true, format!("module {} released", req.id)),
+            Err(e) => (false, format!("detach refused: {e}")),
+        },
         other => (false, format!("unknown request kind {other}")),
     }
 }

@@ -89,6 +89,24 @@ pub fn validate_name(name: &str) -> Result<(), String> {
 }
 
 impl ArrayConfig {
+    /// The same array with `modules` instead (after attaches and detaches), as TOML that
+    /// [`ArrayConfig::from_str`] reads back; the origin is kept when still docked.
+    pub fn with_modules_toml(&self, modules: &[ModuleSpec]) -> String {
+        let p = &self.params;
+        let mut t = format!("# {} as docked now (written by the launcher)\nname = \"{}\"\n", self.name, self.name);
+        if modules.iter().any(|m| m.id == self.origin) {
+            t += &format!("origin = {}\n", self.origin);
+        }
+        t += &format!(
+            "\n[module]\nmass_kg = {}\nside_m = {}\nthickness_m = {}\nkf_n = {}\nktau_nm = {}\ngravity_m_s2 = {}\n",
+            p.mass_kg, p.side_m, p.thickness_m, p.kf_n, p.ktau_nm, p.gravity_m_s2
+        );
+        for m in modules {
+            t += &format!("\n[[modules]]\nid = {}\ncell = [{}, {}]\nhand = \"{}\"\n", m.id, m.cell.q, m.cell.r, m.hand);
+        }
+        t
+    }
+
     /// Loads and validates an array file.
     pub fn from_file(path: &Path) -> Result<Self, ArrayError> {
         let file = path.display().to_string();

@@ -22,6 +22,14 @@ pub enum Channel {
     WorldResponse,
     /// Anyone → log: `Event`.
     Events,
+    /// Launcher → agents: `WorldRequest` with an `admin` kind (the leader answers).
+    Admin,
+    /// Leader → launcher: `WorldResponse`.
+    AdminReply,
+    /// CLI (`mrfa kill | fault | attach | detach`) → launcher: `WorldRequest`.
+    Supervisor,
+    /// Launcher → CLI: `WorldResponse`.
+    SupervisorReply,
 }
 
 /// Who is woken by an inbox event service.
@@ -39,7 +47,7 @@ pub enum Inbox {
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Channel; 7] = [
+    pub const ALL: [Channel; 11] = [
         Channel::Sensors,
         Channel::Presence,
         Channel::Command,
@@ -47,6 +55,10 @@ impl Channel {
         Channel::WorldRequest,
         Channel::WorldResponse,
         Channel::Events,
+        Channel::Admin,
+        Channel::AdminReply,
+        Channel::Supervisor,
+        Channel::SupervisorReply,
     ];
 
     /// Last path segment.
@@ -59,6 +71,10 @@ impl Channel {
             Channel::WorldRequest => "world/request",
             Channel::WorldResponse => "world/response",
             Channel::Events => "events",
+            Channel::Admin => "admin/request",
+            Channel::AdminReply => "admin/response",
+            Channel::Supervisor => "supervisor/request",
+            Channel::SupervisorReply => "supervisor/response",
         }
     }
 

@@ -16,6 +16,7 @@
 
 pub mod array;
 pub mod channels;
+pub mod events;
 pub mod lattice;
 pub mod model;
 pub mod params;

@@ -2,6 +2,7 @@
 //! coordinator's options. Unknown keys are rejected; every error names the file and field.
 
 use crate::{
+    events::{RawEvent, Soak, TimedEvent},
     model::ModelKind,
     profile::{Channel, Profile},
 };
@@ -195,6 +196,10 @@ struct RawScenario {
     disturbance: Disturbance,
     #[serde(default)]
     environment: Environment,
+    #[serde(default)]
+    events: Vec<RawEvent>,
+    #[serde(default)]
+    soak: Option<Soak>,
 }
 
 /// A validated scenario.
@@ -224,6 +229,10 @@ pub struct Scenario {
     pub disturbance: Disturbance,
     /// Rigid-plant environment.
     pub environment: Environment,
+    /// Timed events (`[[events]]`), sorted by time.
+    pub events: Vec<TimedEvent>,
+    /// Seeded random incidents (`[soak]`).
+    pub soak: Option<Soak>,
     /// Source file.
     pub source: String,
 }
@@ -306,6 +315,18 @@ impl Scenario {
         ] {
             ch.validate().map_err(|e| err(format!("field `{field}`: {e}")))?;
         }
+        let mut events = Vec::with_capacity(raw.events.len());
+        for (i, e) in raw.events.iter().enumerate() {
+            let ev = e.parse().map_err(|p| err(format!("events[{i}]: {p}")))?;
+            if ev.t_s > raw.duration_s {
+                return Err(err(format!("events[{i}]: t_s = {} is after the end of the flight (duration_s = {})", ev.t_s, raw.duration_s)));
+            }
+            events.push(ev);
+        }
+        events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        if let Some(s) = &raw.soak {
+            s.validate().map_err(err)?;
+        }
         Ok(Self {
             name: raw.name,
             description: raw.description,
@@ -319,6 +340,8 @@ impl Scenario {
             initial: raw.initial,
             disturbance: raw.disturbance,
             environment: raw.environment,
+            events,
+            soak: raw.soak,
             source: file.to_string(),
         })
     }
@@ -326,6 +349,11 @@ impl Scenario {
     /// Control period [s].
     pub fn control_dt_s(&self) -> f64 {
         1.0 / self.control.rate_hz
+    }
+    /// Every timed action of this flight for `seed` (events and soak incidents) over the
+    /// modules `ids` present at start.
+    pub fn schedule(&self, seed: u64, ids: &[crate::ModuleId]) -> Vec<TimedEvent> {
+        crate::events::schedule(&self.events, self.soak.as_ref(), seed, ids)
     }
     /// Number of control ticks.
     pub fn ticks(&self) -> u64 {

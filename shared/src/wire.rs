@@ -9,7 +9,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Wire version of every frame in this module.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 
 /// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
 pub const MAX_MODULES: usize = 64;
@@ -177,16 +177,23 @@ pub mod plant_to_agent {
         pub t_s: f64,
         /// Number of valid entries in `modules`.
         pub count: u32,
-        /// Padding.
-        pub _pad: u32,
+        /// Flags ([`frame_flags`]).
+        pub flags: u32,
         /// Readings, ascending id.
         pub modules: [ModuleReading; MAX_MODULES],
     }
 
     impl Default for SensorFrame {
         fn default() -> Self {
-            Self { header: Header::default(), tick: 0, t_s: 0.0, count: 0, _pad: 0, modules: [ModuleReading::default(); MAX_MODULES] }
+            Self { header: Header::default(), tick: 0, t_s: 0.0, count: 0, flags: 0, modules: [ModuleReading::default(); MAX_MODULES] }
         }
+    }
+
+    /// Sensor-frame flags.
+    pub mod frame_flags {
+        /// The plant runs in lockstep: every agent acknowledges each frame (a setpoint with
+        /// `hold` = `agent_to_plant::hold::ACK`) after it has published what the frame caused.
+        pub const LOCKSTEP: u32 = 1;
     }
 
     impl SensorFrame {
@@ -249,8 +256,8 @@ pub mod agent_to_all {
         pub cell_r: i32,
         /// Leader this module currently follows (0: none yet).
         pub leader_seen: u16,
-        /// Padding.
-        pub _pad: u16,
+        /// Flags ([`presence_flags`]).
+        pub flags: u16,
         /// Health value (stuck u or degradation η).
         pub health_value: f64,
         /// Module mass [kg].
@@ -270,6 +277,13 @@ pub mod agent_to_all {
         }
     }
 
+    /// Presence flags.
+    pub mod presence_flags {
+        /// The module is leaving (graceful detach accepted): not a leader candidate, its column
+        /// is dropped while its mass stays until the plant releases it.
+        pub const LEAVING: u16 = 1;
+    }
+
     /// Event kinds on the events channel.
     pub mod event_kind {
         /// A module claimed leadership (value = epoch).
@@ -284,6 +298,21 @@ pub mod agent_to_all {
         pub const READY: u16 = 5;
         /// An agent started holding its setpoint (no valid command).
         pub const HOLDING: u16 = 6;
+        /// The leader's membership lost module `id` (value: 1 = transport says dead, 0 = stale).
+        pub const MEMBER_LOST: u16 = 7;
+        /// The leader's membership (re)gained module `id`.
+        pub const MEMBER_JOINED: u16 = 8;
+        /// A module's own agent changed its motor health (value: health code).
+        pub const HEALTH: u16 = 9;
+        /// What the live motors can still do after a reallocation (value: ACAI; text says
+        /// "full control", "yaw lost, landing" or "uncontrollable …").
+        pub const CONTROL: u16 = 10;
+        /// Plant: a scheduled scenario event is due; the mission clock is paused (value: index).
+        pub const EVENT_DUE: u16 = 11;
+        /// Launcher: an action was executed (value: 1 done, 0 refused; text: what).
+        pub const ACTION: u16 = 12;
+        /// A request was refused by the leader (value: request id; text: why).
+        pub const REFUSED: u16 = 13;
     }
 
     /// Something worth logging.
@@ -406,6 +435,18 @@ pub mod coordinator_to_agent {
 pub mod agent_to_plant {
     use super::*;
 
+    /// `MotorSetpoint::hold` codes.
+    pub mod hold {
+        /// From a command of the leader.
+        pub const COMMAND: u8 = 0;
+        /// No valid command: the agent holds the average of its recent setpoints.
+        pub const HOLD: u8 = 1;
+        /// Hold timed out: failing safe (ramp down).
+        pub const FAILSAFE: u8 = 2;
+        /// Lockstep acknowledgement of a sensor frame; not a setpoint (the ESC ignores it).
+        pub const ACK: u8 = 3;
+    }
+
     /// One motor's setpoint.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
@@ -424,7 +465,7 @@ pub mod agent_to_plant {
         pub id: u16,
         /// Leader of that epoch.
         pub leader_id: u16,
-        /// 1 when the agent is holding (no valid command), 2 when failing safe.
+        /// What this is ([`hold`]).
         pub hold: u8,
         /// Padding.
         pub _pad: [u8; 3],
@@ -462,6 +503,20 @@ pub mod world {
         pub const FAULT: u8 = 7;
         /// Apply a gust (`value` = force N along x for 0.1 s).
         pub const GUST: u8 = 8;
+        /// Supervisor only: signal an agent (`fault` = signal code of `events::Signal`).
+        pub const KILL: u8 = 9;
+        /// Supervisor only: start a killed agent again.
+        pub const RESTART: u8 = 10;
+    }
+
+    /// Request kinds on the admin channel (launcher → agents; the leader answers).
+    pub mod admin {
+        /// May module `id` dock at (`cell_q`, `cell_r`) with `kappa`? (The leader validates.)
+        pub const CHECK_ATTACH: u8 = 1;
+        /// Graceful detach of `id`, phase 1: check ACAI without it, drop its column.
+        pub const PREPARE_DETACH: u8 = 2;
+        /// Phase 2: the plant released the body; everyone forgets the module.
+        pub const COMMIT_DETACH: u8 = 3;
     }
 
     /// A request to the world.

@@ -145,7 +145,7 @@ impl Iceoryx {
     ) -> Result<(String, iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>), TransportError> {
         let name = channel.name(&self.array);
         let buffer = match channel {
-            Channel::Events => 64,
+            Channel::Events => 256,
             Channel::Sensors => 4,
             _ => 16,
         };
@@ -267,7 +267,7 @@ impl Transport for Iceoryx {
     fn subscriber<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
         let (name, svc) = self.pubsub::<T>(channel)?;
         let buffer = match channel {
-            Channel::Events => 64,
+            Channel::Events => 256,
             Channel::Sensors => 4,
             _ => 16,
         };

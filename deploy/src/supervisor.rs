@@ -1,0 +1,571 @@
+//! The launcher's supervisor: executes fault-injection and reconfiguration actions
+//! (ARCHITECTURE.md §4) — scheduled ones while plant-sim holds the mission clock at the
+//! event's tick, live ones (`mrfa kill | fault | attach | detach`) as they come.
+//!
+//! Every action goes through the components that own the decision: the leader validates
+//! attaches and detaches (admin channel), the plant docks and releases bodies and injects motor
+//! faults (world channel), and the supervisor only starts and signals processes.
+
+use crate::launcher::{Launch, Running, role_command, spawn};
+use anyhow::{Result, anyhow, bail};
+use mrfa_shared::{
+    ModuleId, ModuleSpec,
+    array::ArrayConfig,
+    channels::{Channel, Inbox},
+    events::{Action, Signal},
+    lattice::disconnected_cells,
+    transport::{Listener, Notifier, Publisher, Subscriber, Transport},
+    wire::{
+        Header,
+        agent_to_all::{Event, Presence, event_kind},
+        plant_to_agent::SensorFrame,
+        world::{WorldRequest, WorldResponse, admin, kind},
+    },
+};
+use serde::Serialize;
+use std::{
+    path::{Path, PathBuf},
+    sync::mpsc,
+    time::{Duration, Instant},
+};
+
+/// How long the supervisor waits for an answer of the plant or the leader (wall time).
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a (re)started agent may take to open its ports.
+const READY_TIMEOUT: Duration = Duration::from_secs(20);
+/// Mission time a leaving module's motor gets to spin down before the plant releases it
+/// (five motor time constants).
+const SPIN_DOWN_S: f64 = 0.1;
+
+/// One executed action (summary.json and events.jsonl).
+#[derive(Debug, Clone, Serialize)]
+pub struct ActionRecord {
+    /// Mission time it took effect [s].
+    pub t_s: f64,
+    /// Kind (`kill`, `hang`, `resume`, `restart`, `fault`, `attach`, `detach`, `gust`).
+    pub kind: String,
+    /// Module.
+    pub id: ModuleId,
+    /// Done (false: refused, with the reason in `message`).
+    pub ok: bool,
+    /// What happened.
+    pub message: String,
+    /// Scheduled by the scenario (false: a live CLI request).
+    pub scheduled: bool,
+    /// The action.
+    #[serde(skip)]
+    pub action: Option<Action>,
+}
+
+/// The ports the supervisor uses.
+pub struct Ports {
+    /// World requests to the plant.
+    pub requests: Box<dyn Publisher<WorldRequest>>,
+    /// The plant's answers.
+    pub responses: Box<dyn Subscriber<WorldResponse>>,
+    /// Admin requests to the agents.
+    pub admin: Box<dyn Publisher<WorldRequest>>,
+    /// The leader's answers.
+    pub admin_replies: Box<dyn Subscriber<WorldResponse>>,
+    /// Sensor frames (mission time).
+    pub sensors: Box<dyn Subscriber<SensorFrame>>,
+    /// Presences.
+    pub presence: Box<dyn Subscriber<Presence>>,
+    /// Events.
+    pub events: Box<dyn Subscriber<Event>>,
+    /// Wakes the plant.
+    pub wake_plant: Box<dyn Notifier>,
+    /// Wakes the agents.
+    pub wake_agents: Box<dyn Notifier>,
+    /// Our inbox.
+    pub inbox: Box<dyn Listener>,
+}
+
+impl Ports {
+    /// Opens every port on `t`.
+    pub fn open(t: &impl Transport) -> Result<Self> {
+        Ok(Self {
+            requests: t.publisher(Channel::WorldRequest)?,
+            responses: t.subscriber(Channel::WorldResponse)?,
+            admin: t.publisher(Channel::Admin)?,
+            admin_replies: t.subscriber(Channel::AdminReply)?,
+            sensors: t.subscriber(Channel::Sensors)?,
+            presence: t.subscriber(Channel::Presence)?,
+            events: t.subscriber(Channel::Events)?,
+            wake_plant: t.notifier(Inbox::Plant)?,
+            wake_agents: t.notifier(Inbox::Agents)?,
+            inbox: t.listener(Inbox::Monitor)?,
+        })
+    }
+}
+
+/// The supervisor of one flight.
+pub struct Supervisor {
+    /// Ports.
+    pub ports: Ports,
+    hash: u32,
+    instance: String,
+    out: PathBuf,
+    base: ArrayConfig,
+    /// Modules docked now, ascending id.
+    pub docked: Vec<ModuleSpec>,
+    agent_launch: Launch,
+    scenario_file: PathBuf,
+    gains_file: PathBuf,
+    /// Child processes (plant first).
+    pub children: Vec<Running>,
+    ready_tx: mpsc::Sender<u32>,
+    ready_rx: mpsc::Receiver<u32>,
+    request_id: u64,
+    /// Every event received so far.
+    pub events: Vec<Event>,
+    /// Newest mission time seen [s].
+    pub t_s: f64,
+    /// Newest presence per module: (mission time of the sender, leader it follows).
+    pub presence: std::collections::BTreeMap<ModuleId, Presence>,
+    /// The mission clock is held by a scheduled event.
+    pub paused: bool,
+    /// Actions executed.
+    pub log: Vec<ActionRecord>,
+    array_files: usize,
+}
+
+/// What the supervisor is started with.
+pub struct SupervisorSetup {
+    /// Instance name.
+    pub instance: String,
+    /// Run folder.
+    pub out: PathBuf,
+    /// The array at start.
+    pub array: ArrayConfig,
+    /// How agents are started.
+    pub agent_launch: Launch,
+    /// Scenario file in the run folder.
+    pub scenario_file: PathBuf,
+    /// Gains file in the run folder.
+    pub gains_file: PathBuf,
+}
+
+impl Supervisor {
+    /// A supervisor over `ports`.
+    pub fn new(setup: SupervisorSetup, ports: Ports, ready: (mpsc::Sender<u32>, mpsc::Receiver<u32>)) -> Self {
+        let hash = mrfa_shared::wire::name_hash(&setup.instance);
+        Self {
+            ports,
+            hash,
+            docked: setup.array.modules.clone(),
+            instance: setup.instance,
+            out: setup.out,
+            base: setup.array,
+            agent_launch: setup.agent_launch,
+            scenario_file: setup.scenario_file,
+            gains_file: setup.gains_file,
+            children: Vec::new(),
+            ready_tx: ready.0,
+            ready_rx: ready.1,
+            request_id: 0,
+            events: Vec::new(),
+            t_s: 0.0,
+            presence: Default::default(),
+            paused: false,
+            log: Vec::new(),
+            array_files: 0,
+        }
+    }
+
+    /// A sender for readiness lines of new children.
+    pub fn ready_sender(&self) -> mpsc::Sender<u32> {
+        self.ready_tx.clone()
+    }
+
+    /// Waits for `n` readiness lines.
+    pub fn wait_ready(&mut self, n: usize, timeout: Duration) -> Result<()> {
+        let deadline = Instant::now() + timeout;
+        let mut ready = 0;
+        while ready < n {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.ready_rx.recv_timeout(left.min(Duration::from_millis(100))) {
+                Ok(_) => ready += 1,
+                Err(_) if Instant::now() >= deadline => {
+                    bail!("only {ready} of {n} processes became ready within {timeout:?} (logs in {}/logs)", self.out.display())
+                }
+                Err(_) => {
+                    for c in self.children.iter_mut() {
+                        if let Ok(Some(status)) = c.child.try_wait()
+                            && !c.exited
+                        {
+                            c.exited = true;
+                            bail!(
+                                "{} {:?} exited during start-up ({status}); see {}/logs",
+                                c.info.role,
+                                c.info.module_id,
+                                self.out.display()
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Drains sensor frames, presences and events.
+    pub fn poll(&mut self) -> Result<()> {
+        while let Some(f) = self.ports.sensors.try_recv()? {
+            if f.header.array_hash == self.hash {
+                self.t_s = self.t_s.max(f.t_s);
+            }
+        }
+        while let Some(p) = self.ports.presence.try_recv()? {
+            if p.header.array_hash == self.hash {
+                self.presence.insert(p.id, p);
+            }
+        }
+        while let Some(e) = self.ports.events.try_recv()? {
+            if e.header.array_hash == self.hash {
+                self.events.push(e);
+            }
+        }
+        Ok(())
+    }
+
+    fn next_request(&mut self, kind: u8, id: ModuleId) -> WorldRequest {
+        self.request_id += 1;
+        WorldRequest { header: Header::new(self.hash, 0, self.request_id), request_id: self.request_id, kind, id, ..Default::default() }
+    }
+
+    /// Sends a request to the plant and waits for its answer.
+    pub fn plant(&mut self, req: WorldRequest) -> Result<(bool, String)> {
+        self.ports.requests.publish(&req)?;
+        self.ports.wake_plant.notify()?;
+        let deadline = Instant::now() + ANSWER_TIMEOUT;
+        loop {
+            while let Some(r) = self.ports.responses.try_recv()? {
+                if r.request_id == req.request_id && r.header.array_hash == self.hash {
+                    return Ok((r.ok == 1, r.message().to_string()));
+                }
+            }
+            self.poll()?;
+            if Instant::now() >= deadline {
+                bail!("plant-sim did not answer request {} (kind {}) within {ANSWER_TIMEOUT:?}", req.request_id, req.kind);
+            }
+            self.ports.inbox.wait(Duration::from_millis(5))?;
+        }
+    }
+
+    /// Sends a fire-and-forget request to the plant (pause, resume, start, stop).
+    pub fn send(&mut self, kind: u8, id: ModuleId) -> Result<u64> {
+        let req = self.next_request(kind, id);
+        self.ports.requests.publish(&req)?;
+        self.ports.wake_plant.notify()?;
+        Ok(req.request_id)
+    }
+
+    /// Sends an admin request and waits for the leader's answer: (code, text) with code 1
+    /// done, 0 refused, 2 ask again (hand-over).
+    fn leader(&mut self, req: WorldRequest) -> Result<(u8, String)> {
+        self.ports.admin.publish(&req)?;
+        self.ports.wake_agents.notify()?;
+        let deadline = Instant::now() + ANSWER_TIMEOUT;
+        loop {
+            while let Some(r) = self.ports.admin_replies.try_recv()? {
+                if r.request_id == req.request_id && r.header.array_hash == self.hash {
+                    return Ok((r.ok, r.message().to_string()));
+                }
+            }
+            self.poll()?;
+            if Instant::now() >= deadline {
+                bail!("no leader answered within {ANSWER_TIMEOUT:?} (is a leader elected?)");
+            }
+            self.ports.inbox.wait(Duration::from_millis(5))?;
+        }
+    }
+
+    /// Resumes a clock held by a scheduled event; `silent` is a module the plant should not
+    /// wait for in lockstep (it was just killed or stopped).
+    pub fn resume(&mut self, silent: ModuleId) -> Result<()> {
+        if self.paused {
+            self.paused = false;
+            self.send(kind::RESUME, silent)?;
+        }
+        Ok(())
+    }
+
+    /// Waits until the mission clock reaches `t_s` (bounded by `timeout` wall time).
+    fn wait_mission(&mut self, t_s: f64, timeout: Duration) -> Result<()> {
+        let deadline = Instant::now() + timeout;
+        while self.t_s < t_s {
+            if Instant::now() >= deadline {
+                bail!("the mission clock did not reach t = {t_s:.3} s within {timeout:?}");
+            }
+            self.ports.inbox.wait(Duration::from_millis(2))?;
+            self.poll()?;
+        }
+        Ok(())
+    }
+
+    fn child_of(&mut self, id: ModuleId) -> Option<&mut Running> {
+        self.children.iter_mut().rev().find(|c| c.info.module_id == Some(id) && !c.exited)
+    }
+
+    /// Writes the array as docked now; returns its path (for agents started from now on).
+    fn array_file(&mut self) -> Result<PathBuf> {
+        self.array_files += 1;
+        let p = self.out.join(format!("config/array-{}.toml", self.array_files));
+        std::fs::write(&p, self.base.with_modules_toml(&self.docked))?;
+        Ok(p)
+    }
+
+    fn start_agent(&mut self, id: ModuleId) -> Result<()> {
+        let array_file = self.array_file()?;
+        let mut agent = role_command(&self.agent_launch, "module-agent");
+        agent
+            .arg("--array")
+            .arg(&array_file)
+            .args(["--id", &id.to_string()])
+            .arg("--scenario")
+            .arg(&self.scenario_file)
+            .arg("--gains")
+            .arg(&self.gains_file)
+            .args(["--instance", &self.instance]);
+        let n = self.children.iter().filter(|c| c.info.module_id == Some(id)).count();
+        let log = self.out.join(format!("logs/agent-{id}{}.log", if n == 0 { String::new() } else { format!(".{n}") }));
+        let running = spawn(agent, "module-agent", Some(id), &log, self.ready_sender())?;
+        self.children.push(running);
+        self.wait_ready(1, READY_TIMEOUT)
+    }
+
+    /// Starts the agents of the modules docked at start.
+    pub fn start_agents(&mut self, array_file: &Path) -> Result<()> {
+        for m in self.docked.clone() {
+            let mut agent = role_command(&self.agent_launch, "module-agent");
+            agent
+                .arg("--array")
+                .arg(array_file)
+                .args(["--id", &m.id.to_string()])
+                .arg("--scenario")
+                .arg(&self.scenario_file)
+                .arg("--gains")
+                .arg(&self.gains_file)
+                .args(["--instance", &self.instance]);
+            let log = self.out.join(format!("logs/agent-{}.log", m.id));
+            let running = spawn(agent, "module-agent", Some(m.id), &log, self.ready_sender())?;
+            self.children.push(running);
+        }
+        Ok(())
+    }
+
+    /// Executes `action`; returns the module the plant should stop waiting for and the text.
+    fn run_action(&mut self, action: &Action) -> Result<(ModuleId, String)> {
+        use nix::sys::signal::Signal as Sig;
+        match *action {
+            Action::Kill { id, signal } => {
+                let child = self.child_of(id).ok_or_else(|| anyhow!("module {id} has no running agent"))?;
+                let pid = nix::unistd::Pid::from_raw(child.info.pid as i32);
+                let sig = match signal {
+                    Signal::Kill => Sig::SIGKILL,
+                    Signal::Stop => Sig::SIGSTOP,
+                    Signal::Cont => Sig::SIGCONT,
+                };
+                nix::sys::signal::kill(pid, sig).map_err(|e| anyhow!("kill {sig} of module {id} (pid {pid}): {e}"))?;
+                if signal == Signal::Kill {
+                    let _ = child.child.wait(); // reaped: the transport sees it dead at once
+                    child.exited = true;
+                }
+                let silent = if signal == Signal::Cont { 0 } else { id };
+                Ok((silent, format!("module {id}: {sig} sent to pid {pid}")))
+            }
+            Action::Restart { id } => {
+                if !self.docked.iter().any(|m| m.id == id) {
+                    bail!("module {id} is not docked");
+                }
+                if self.child_of(id).is_some_and(|c| !matches!(c.child.try_wait(), Ok(Some(_)))) {
+                    bail!("module {id}'s agent is still running (kill it first)");
+                }
+                self.start_agent(id)?;
+                Ok((0, format!("module {id}: agent restarted")))
+            }
+            Action::Fault { id, fault } => {
+                let (code, value) = fault.code();
+                let mut req = self.next_request(kind::FAULT, id);
+                req.fault = code;
+                req.value = value;
+                let (ok, msg) = self.plant(req)?;
+                if !ok {
+                    bail!("{msg}");
+                }
+                Ok((0, msg))
+            }
+            Action::Gust { force_n } => {
+                let mut req = self.next_request(kind::GUST, 0);
+                req.value = force_n;
+                let (ok, msg) = self.plant(req)?;
+                if !ok {
+                    bail!("{msg}");
+                }
+                Ok((0, msg))
+            }
+            Action::Attach { spec } => {
+                let mut req = self.next_request(admin::CHECK_ATTACH, spec.id);
+                (req.cell_q, req.cell_r, req.kappa) = (spec.cell.q, spec.cell.r, spec.hand.kappa());
+                let (code, msg) = self.leader(req)?;
+                if code != 1 {
+                    bail!("{msg}");
+                }
+                let mut dock = self.next_request(kind::ATTACH, spec.id);
+                (dock.cell_q, dock.cell_r, dock.kappa) = (spec.cell.q, spec.cell.r, spec.hand.kappa());
+                let (ok, plant_msg) = self.plant(dock)?;
+                if !ok {
+                    bail!("{plant_msg}");
+                }
+                let at = self.docked.partition_point(|m| m.id < spec.id);
+                self.docked.insert(at, spec);
+                self.start_agent(spec.id)?;
+                Ok((0, format!("{msg}; {plant_msg}; agent started")))
+            }
+            Action::Detach { id } => self.detach(id),
+        }
+    }
+
+    fn detach(&mut self, id: ModuleId) -> Result<(ModuleId, String)> {
+        if !self.docked.iter().any(|m| m.id == id) {
+            bail!("detach refused: module {id} is not docked");
+        }
+        let rest: Vec<_> = self.docked.iter().filter(|m| m.id != id).map(|m| m.cell).collect();
+        if !disconnected_cells(&rest).is_empty() {
+            bail!("detach refused: without module {id} the array would split in two");
+        }
+        let mut handed_over = false;
+        let msg = loop {
+            let req = self.next_request(admin::PREPARE_DETACH, id);
+            let (code, msg) = self.leader(req)?;
+            match code {
+                1 => break msg,
+                2 if !handed_over => {
+                    // The leader leaves: let the clock run until another module leads.
+                    handed_over = true;
+                    self.resume(0)?;
+                    let t0 = self.t_s;
+                    self.wait_mission(t0 + 0.05, ANSWER_TIMEOUT)?;
+                }
+                2 => bail!("detach of the leader {id}: no other module took over"),
+                _ => bail!("{msg}"),
+            }
+        };
+        // Column dropped: the motor spins down, then the plant releases the body.
+        self.resume(0)?;
+        let t0 = self.t_s;
+        self.wait_mission(t0 + SPIN_DOWN_S, ANSWER_TIMEOUT)?;
+        let release = self.next_request(kind::DETACH, id);
+        let (ok, plant_msg) = self.plant(release)?;
+        if !ok {
+            bail!("{plant_msg}");
+        }
+        let commit = self.next_request(admin::COMMIT_DETACH, id);
+        let _ = self.leader(commit);
+        self.docked.retain(|m| m.id != id);
+        // The agent exits by itself on the commit; make sure.
+        let deadline = Instant::now() + Duration::from_secs(3);
+        if let Some(c) = self.child_of(id) {
+            while !matches!(c.child.try_wait(), Ok(Some(_))) {
+                if Instant::now() >= deadline {
+                    let _ = c.child.kill();
+                    let _ = c.child.wait();
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2)); // reaping a child, not a control path
+            }
+            c.exited = true;
+        }
+        Ok((0, format!("{msg}; {plant_msg}; agent exited")))
+    }
+
+    /// Executes an action and records it. Scheduled actions run with the clock held; it is
+    /// resumed afterwards.
+    pub fn execute(&mut self, action: &Action, scheduled_at: Option<f64>) -> ActionRecord {
+        self.poll().ok();
+        let scheduled = scheduled_at.is_some();
+        let t_s = scheduled_at.unwrap_or(self.t_s);
+        let (ok, message, silent) = match self.run_action(action) {
+            Ok((silent, m)) => (true, m, silent),
+            Err(e) => (false, format!("{e:#}"), 0),
+        };
+        if scheduled {
+            let _ = self.resume(silent);
+        }
+        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled, action: Some(*action) };
+        self.log.push(rec.clone());
+        let ev = Event::new(
+            Header::new(self.hash, 0, 0),
+            t_s,
+            event_kind::ACTION,
+            action.id(),
+            0,
+            0,
+            if ok { 1.0 } else { 0.0 },
+            &format!("{}: {}", action.kind(), rec.message),
+        );
+        self.events.push(ev);
+        rec
+    }
+
+    /// Answers a `mrfa kill | fault | attach | detach` request.
+    pub fn serve(&mut self, req: &WorldRequest, replies: &mut dyn Publisher<WorldResponse>) -> Result<()> {
+        let action = match action_of(req) {
+            Ok(a) => a,
+            Err(why) => {
+                replies.publish(&WorldResponse::new(Header::new(self.hash, 0, 0), req.request_id, false, &why))?;
+                return Ok(());
+            }
+        };
+        let rec = self.execute(&action, None);
+        replies.publish(&WorldResponse::new(Header::new(self.hash, 0, 0), req.request_id, rec.ok, &rec.message))?;
+        Ok(())
+    }
+}
+
+/// The action a supervisor request asks for.
+pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
+    use mrfa_shared::{Cell, Hand, events::FaultSpec};
+    let id = req.id;
+    Ok(match req.kind {
+        kind::KILL => Action::Kill { id, signal: Signal::from_code(req.fault).ok_or(format!("unknown signal code {}", req.fault))? },
+        kind::RESTART => Action::Restart { id },
+        kind::FAULT => Action::Fault {
+            id,
+            fault: match req.fault {
+                0 => FaultSpec::Clear,
+                1 => FaultSpec::Off,
+                2 => FaultSpec::Stuck(req.value),
+                3 => FaultSpec::Degrade(req.value),
+                c => return Err(format!("unknown fault code {c}")),
+            },
+        },
+        kind::ATTACH => Action::Attach {
+            spec: ModuleSpec { id, cell: Cell::new(req.cell_q, req.cell_r), hand: if req.kappa == 2 { Hand::Cw } else { Hand::Ccw } },
+        },
+        kind::DETACH => Action::Detach { id },
+        kind::GUST => Action::Gust { force_n: req.value },
+        k => return Err(format!("unknown supervisor request kind {k}")),
+    })
+}
+
+/// The request for `action` (what `mrfa kill | fault | attach | detach` send).
+pub fn request_of(action: &Action, header: Header, request_id: u64) -> WorldRequest {
+    let mut r = WorldRequest { header, request_id, id: action.id(), ..Default::default() };
+    match *action {
+        Action::Kill { signal, .. } => (r.kind, r.fault) = (kind::KILL, signal.code()),
+        Action::Restart { .. } => r.kind = kind::RESTART,
+        Action::Fault { fault, .. } => {
+            r.kind = kind::FAULT;
+            (r.fault, r.value) = fault.code();
+        }
+        Action::Attach { spec } => {
+            r.kind = kind::ATTACH;
+            (r.cell_q, r.cell_r, r.kappa) = (spec.cell.q, spec.cell.r, spec.hand.kappa());
+        }
+        Action::Detach { .. } => r.kind = kind::DETACH,
+        Action::Gust { force_n } => (r.kind, r.value) = (kind::GUST, force_n),
+    }
+    r
+}

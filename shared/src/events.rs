@@ -1,0 +1,365 @@
+//! Fault injection and reconfiguration actions: what `mrfa kill | fault | attach | detach`
+//! request and what a scenario's `[[events]]` schedule (ARCHITECTURE.md §4, §6), plus the
+//! seeded random `[soak]` schedule. Pure: parsing, validation and generation only.
+
+use crate::{Cell, Hand, ModuleId, ModuleSpec, rng::Rng};
+use serde::{Deserialize, Serialize};
+
+/// A signal sent to an agent process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "UPPERCASE")]
+pub enum Signal {
+    /// SIGKILL: the process dies.
+    Kill,
+    /// SIGSTOP: the process hangs.
+    Stop,
+    /// SIGCONT: a hung process resumes.
+    Cont,
+}
+
+impl Signal {
+    /// Parses `KILL`, `STOP`, `CONT` (any case).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s.to_ascii_uppercase().as_str() {
+            "KILL" => Ok(Self::Kill),
+            "STOP" => Ok(Self::Stop),
+            "CONT" => Ok(Self::Cont),
+            _ => Err(format!("unknown signal {s:?} (expected KILL, STOP or CONT)")),
+        }
+    }
+    /// Wire code.
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Kill => 0,
+            Self::Stop => 1,
+            Self::Cont => 2,
+        }
+    }
+    /// From the wire code.
+    pub fn from_code(c: u8) -> Option<Self> {
+        [Self::Kill, Self::Stop, Self::Cont].into_iter().find(|s| s.code() == c)
+    }
+}
+
+/// A motor fault to inject in the plant (MATH.md §14).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "lowercase", tag = "fault", content = "value")]
+pub enum FaultSpec {
+    /// Output goes to 0.
+    Off,
+    /// Output frozen at this PWM.
+    Stuck(f64),
+    /// Thrust scaled by this factor η ∈ (0, 1].
+    Degrade(f64),
+    /// Back to normal.
+    Clear,
+}
+
+impl FaultSpec {
+    /// Parses `off`, `stuck=U`, `degrade=ETA`, `clear`, naming what is wrong.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (name, value) = match s.split_once('=') {
+            Some((n, v)) => (n, Some(v)),
+            None => (s, None),
+        };
+        let number = |what: &str, lo_open: bool| -> Result<f64, String> {
+            let v = value.ok_or_else(|| format!("fault {name:?} needs a value: {name}={what}"))?;
+            let x: f64 = v.trim().parse().map_err(|_| format!("fault {name}: {v:?} is not a number"))?;
+            let ok = x.is_finite() && x <= 1.0 && if lo_open { x > 0.0 } else { x >= 0.0 };
+            if ok { Ok(x) } else { Err(format!("fault {name}={x}: must be in {}, 1]", if lo_open { "(0" } else { "[0" })) }
+        };
+        match name.trim() {
+            "off" if value.is_none() => Ok(Self::Off),
+            "clear" if value.is_none() => Ok(Self::Clear),
+            "stuck" => Ok(Self::Stuck(number("U", false)?)),
+            "degrade" => Ok(Self::Degrade(number("ETA", true)?)),
+            other => Err(format!("unknown fault {other:?} (expected off, stuck=U, degrade=ETA or clear)")),
+        }
+    }
+    /// (wire code, value): 0 clear, 1 off, 2 stuck, 3 degraded.
+    pub fn code(self) -> (u8, f64) {
+        match self {
+            Self::Clear => (0, 0.0),
+            Self::Off => (1, 0.0),
+            Self::Stuck(u) => (2, u),
+            Self::Degrade(eta) => (3, eta),
+        }
+    }
+}
+
+impl std::fmt::Display for FaultSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Off => write!(f, "off"),
+            Self::Clear => write!(f, "clear"),
+            Self::Stuck(u) => write!(f, "stuck={u}"),
+            Self::Degrade(eta) => write!(f, "degrade={eta}"),
+        }
+    }
+}
+
+/// One reconfiguration or fault-injection action.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "lowercase", tag = "kind")]
+pub enum Action {
+    /// Signal an agent process.
+    Kill {
+        /// Module.
+        id: ModuleId,
+        /// Signal.
+        signal: Signal,
+    },
+    /// Start a (killed) module's agent again, same id and cell.
+    Restart {
+        /// Module.
+        id: ModuleId,
+    },
+    /// Motor fault in the plant.
+    Fault {
+        /// Module.
+        id: ModuleId,
+        /// Fault.
+        fault: FaultSpec,
+    },
+    /// Dock a new module and start its agent.
+    Attach {
+        /// The new module.
+        spec: ModuleSpec,
+    },
+    /// Graceful leave.
+    Detach {
+        /// Module.
+        id: ModuleId,
+    },
+    /// A push along x for 0.1 s.
+    Gust {
+        /// Force [N].
+        force_n: f64,
+    },
+}
+
+impl Action {
+    /// Short kind name (as in scenario files and summary.json).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Kill { signal: Signal::Kill, .. } => "kill",
+            Self::Kill { signal: Signal::Stop, .. } => "hang",
+            Self::Kill { signal: Signal::Cont, .. } => "resume",
+            Self::Restart { .. } => "restart",
+            Self::Fault { .. } => "fault",
+            Self::Attach { .. } => "attach",
+            Self::Detach { .. } => "detach",
+            Self::Gust { .. } => "gust",
+        }
+    }
+    /// The module it concerns (0 for a gust).
+    pub fn id(&self) -> ModuleId {
+        match *self {
+            Self::Kill { id, .. } | Self::Restart { id } | Self::Fault { id, .. } | Self::Detach { id } => id,
+            Self::Attach { spec } => spec.id,
+            Self::Gust { .. } => 0,
+        }
+    }
+}
+
+/// An action at a mission time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimedEvent {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// What happens.
+    #[serde(flatten)]
+    pub action: Action,
+}
+
+/// `[[events]]` as written in a scenario file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawEvent {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// kill | restart | fault | attach | detach | gust.
+    pub kind: String,
+    /// Module.
+    #[serde(default)]
+    pub id: Option<ModuleId>,
+    /// kill: KILL (default), STOP or CONT.
+    #[serde(default)]
+    pub signal: Option<String>,
+    /// fault: off | stuck=U | degrade=ETA | clear.
+    #[serde(default)]
+    pub fault: Option<String>,
+    /// attach: [q, r].
+    #[serde(default)]
+    pub cell: Option<[i32; 2]>,
+    /// attach: cw | ccw.
+    #[serde(default)]
+    pub hand: Option<String>,
+    /// gust: force [N].
+    #[serde(default)]
+    pub force_n: Option<f64>,
+}
+
+impl RawEvent {
+    /// Validates one event; the error names the field and value (the caller adds file and index).
+    pub fn parse(&self) -> Result<TimedEvent, String> {
+        if !(self.t_s.is_finite() && self.t_s >= 0.0) {
+            return Err(format!("t_s = {} must be finite and >= 0", self.t_s));
+        }
+        let id = || self.id.filter(|&i| i > 0).ok_or_else(|| format!("kind = {:?} needs `id` (a module id > 0)", self.kind));
+        let action = match self.kind.as_str() {
+            "kill" => Action::Kill { id: id()?, signal: Signal::parse(self.signal.as_deref().unwrap_or("KILL"))? },
+            "restart" => Action::Restart { id: id()? },
+            "fault" => {
+                let f = self.fault.as_deref().ok_or("kind = \"fault\" needs `fault` (off, stuck=U, degrade=ETA or clear)")?;
+                Action::Fault { id: id()?, fault: FaultSpec::parse(f)? }
+            }
+            "attach" => {
+                let [q, r] = self.cell.ok_or("kind = \"attach\" needs `cell` = [q, r]")?;
+                let h = self.hand.as_deref().ok_or("kind = \"attach\" needs `hand` (cw or ccw)")?;
+                let hand = Hand::parse(h).ok_or_else(|| format!("hand = {h:?}: expected cw or ccw"))?;
+                Action::Attach { spec: ModuleSpec { id: id()?, cell: Cell::new(q, r), hand } }
+            }
+            "detach" => Action::Detach { id: id()? },
+            "gust" => {
+                let f = self.force_n.ok_or("kind = \"gust\" needs `force_n`")?;
+                if !f.is_finite() {
+                    return Err(format!("force_n = {f} must be finite"));
+                }
+                Action::Gust { force_n: f }
+            }
+            other => return Err(format!("kind = {other:?}: expected kill, restart, fault, attach, detach or gust")),
+        };
+        Ok(TimedEvent { t_s: self.t_s, action })
+    }
+}
+
+/// `[soak]`: seeded random incidents (kill + restart, hang + resume, motor fault + clear),
+/// one at a time so that at most one module is out at any moment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Soak {
+    /// First incident not before [s].
+    pub start_s: f64,
+    /// No incident after [s].
+    pub end_s: f64,
+    /// Mean quiet time between incidents [s].
+    pub mean_gap_s: f64,
+}
+
+impl Default for Soak {
+    fn default() -> Self {
+        Self { start_s: 5.0, end_s: 110.0, mean_gap_s: 3.0 }
+    }
+}
+
+impl Soak {
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.start_s.is_finite() && self.start_s >= 0.0 && self.end_s.is_finite() && self.end_s > self.start_s) {
+            return Err(format!("soak: start_s = {} and end_s = {} must satisfy 0 <= start_s < end_s", self.start_s, self.end_s));
+        }
+        if !(self.mean_gap_s.is_finite() && self.mean_gap_s > 0.0) {
+            return Err(format!("soak.mean_gap_s = {} must be finite and > 0", self.mean_gap_s));
+        }
+        Ok(())
+    }
+
+    /// The incidents for `seed` over modules `ids`, sorted by time.
+    pub fn generate(&self, seed: u64, ids: &[ModuleId]) -> Vec<TimedEvent> {
+        let mut rng = Rng::new(seed, 0x50a4);
+        let mut out = Vec::new();
+        if ids.is_empty() {
+            return out;
+        }
+        let mut t = self.start_s;
+        let between = |rng: &mut Rng, lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
+        loop {
+            t += between(&mut rng, 0.5, 1.5) * self.mean_gap_s;
+            if t > self.end_s {
+                break;
+            }
+            let id = ids[(rng.next_u64() % ids.len() as u64) as usize];
+            let t0 = (t * 1000.0).round() / 1000.0; // on a 1 ms tick
+            let (first, second, dur) = match rng.next_u64() % 5 {
+                0 => (Action::Kill { id, signal: Signal::Kill }, Action::Restart { id }, between(&mut rng, 0.5, 2.0)),
+                1 => (Action::Kill { id, signal: Signal::Stop }, Action::Kill { id, signal: Signal::Cont }, between(&mut rng, 0.05, 0.4)),
+                2 => (
+                    Action::Fault { id, fault: FaultSpec::Off },
+                    Action::Fault { id, fault: FaultSpec::Clear },
+                    between(&mut rng, 1.0, 3.0),
+                ),
+                3 => {
+                    let u = (between(&mut rng, 0.25, 0.35) * 1000.0).round() / 1000.0;
+                    (
+                        Action::Fault { id, fault: FaultSpec::Stuck(u) },
+                        Action::Fault { id, fault: FaultSpec::Clear },
+                        between(&mut rng, 1.0, 3.0),
+                    )
+                }
+                _ => {
+                    let eta = (between(&mut rng, 0.5, 0.85) * 100.0).round() / 100.0;
+                    (
+                        Action::Fault { id, fault: FaultSpec::Degrade(eta) },
+                        Action::Fault { id, fault: FaultSpec::Clear },
+                        between(&mut rng, 1.0, 3.0),
+                    )
+                }
+            };
+            let t1 = ((t0 + dur) * 1000.0).round() / 1000.0;
+            out.push(TimedEvent { t_s: t0, action: first });
+            out.push(TimedEvent { t_s: t1, action: second });
+            t = t1;
+        }
+        out
+    }
+}
+
+/// The full schedule of a scenario: its `[[events]]` and, with a `[soak]`, the incidents for
+/// `seed` over `ids`; sorted by time (stable: file order for equal times).
+pub fn schedule(events: &[TimedEvent], soak: Option<&Soak>, seed: u64, ids: &[ModuleId]) -> Vec<TimedEvent> {
+    let mut all = events.to_vec();
+    if let Some(s) = soak {
+        all.extend(s.generate(seed, ids));
+    }
+    all.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    all
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_parse_and_name_bad_values() {
+        assert_eq!(FaultSpec::parse("off"), Ok(FaultSpec::Off));
+        assert_eq!(FaultSpec::parse("stuck=0.4"), Ok(FaultSpec::Stuck(0.4)));
+        assert_eq!(FaultSpec::parse("degrade=0.5"), Ok(FaultSpec::Degrade(0.5)));
+        assert!(FaultSpec::parse("degrade=0").unwrap_err().contains("(0, 1]"));
+        assert!(FaultSpec::parse("stuck=1.5").unwrap_err().contains("stuck=1.5"));
+        assert!(FaultSpec::parse("stuck").unwrap_err().contains("needs a value"));
+        assert!(FaultSpec::parse("melt").unwrap_err().contains("melt"));
+    }
+
+    #[test]
+    fn soak_is_seeded_sequential_and_pairs_every_incident() {
+        let s = Soak::default();
+        let a = s.generate(1, &[1, 2, 3, 4, 5, 6]);
+        assert_eq!(a, s.generate(1, &[1, 2, 3, 4, 5, 6]));
+        assert_ne!(a, s.generate(2, &[1, 2, 3, 4, 5, 6]));
+        assert!(a.len() >= 20 && a.len() % 2 == 0);
+        for pair in a.chunks(2) {
+            assert_eq!(pair[0].action.id(), pair[1].action.id());
+            assert!(pair[1].t_s > pair[0].t_s);
+        }
+        assert!(a.windows(2).all(|w| w[1].t_s >= w[0].t_s), "one incident at a time");
+    }
+
+    #[test]
+    fn raw_events_name_missing_fields() {
+        let e = RawEvent { t_s: 1.0, kind: "attach".into(), id: Some(7), signal: None, fault: None, cell: None, hand: None, force_n: None };
+        assert!(e.parse().unwrap_err().contains("cell"));
+        let e = RawEvent { kind: "kill".into(), signal: Some("HUP".into()), cell: None, ..e };
+        assert!(e.parse().unwrap_err().contains("HUP"));
+    }
+}
