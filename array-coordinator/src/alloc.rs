@@ -175,7 +175,7 @@ impl Allocator {
         let gram = &b_live * b_live.transpose();
         let gram = Matrix4::from_iterator(gram.iter().copied());
         let gram_inv = if rank < 4 { None } else { gram.try_inverse() };
-        if gram_inv.is_none() && !(allow_rank_deficient && !live.is_empty()) {
+        if gram_inv.is_none() && (!allow_rank_deficient || live.is_empty()) {
             return Err(AllocError::RankDeficient { rank: rank.min(3), lost_axis });
         }
         Ok(Self { live, b_live, gram_inv, stuck_wrench, fixed_u })

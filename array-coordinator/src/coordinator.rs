@@ -97,6 +97,11 @@ pub fn classify(model: &ArrayModel, health: &[MotorHealth]) -> Controllability {
     }
 }
 
+/// How long the live motors must stay short of full control before the coordinator commits
+/// to an emergency landing: a member that is only late (a real-time hiccup) comes back within
+/// tens of milliseconds, and a landing, once begun, is flown to the ground.
+pub const LANDING_DEBOUNCE_S: f64 = 0.1;
+
 /// Descent rate of an emergency landing: the minimum-jerk segment lasts 2.5 s per metre
 /// (peak ≈ 0.75 m/s), at least 2 s.
 const LANDING_S_PER_M: f64 = 2.5;
@@ -114,6 +119,9 @@ pub struct Coordinator {
     landed: bool,
     controllability: Controllability,
     landing: Landing,
+    /// Since when (mission time) control is short of full; None while full.
+    short_since: Option<f64>,
+    short_pending: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -164,6 +172,8 @@ impl Coordinator {
             landed: false,
             controllability,
             landing: Landing::No,
+            short_since: None,
+            short_pending: false,
         };
         c.land_unless_full();
         Ok(c)
@@ -200,9 +210,14 @@ impl Coordinator {
         self.controllability
     }
 
+    /// Notes whether control is full; the landing starts once it has been short for
+    /// [`LANDING_DEBOUNCE_S`] (checked on every tick).
     fn land_unless_full(&mut self) {
-        if !matches!(self.controllability, Controllability::Full(_)) {
-            self.land();
+        if matches!(self.controllability, Controllability::Full(_)) {
+            self.short_since = None;
+            self.short_pending = false;
+        } else if self.short_since.is_none() {
+            self.short_pending = true; // the clock starts at the next tick
         }
     }
 
@@ -242,6 +257,13 @@ impl Coordinator {
     /// One control tick at mission time `t_s`.
     pub fn tick(&mut self, t_s: f64, m: &Measurement) -> TickOutput {
         let state = self.estimate(m);
+        if self.short_pending {
+            self.short_pending = false;
+            self.short_since = Some(t_s);
+        }
+        if self.short_since.is_some_and(|t0| t_s - t0 >= LANDING_DEBOUNCE_S - 1e-9) {
+            self.land();
+        }
         if self.landing == Landing::Requested {
             self.begin_landing(t_s, &state);
         }

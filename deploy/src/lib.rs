@@ -9,6 +9,7 @@ pub mod event_metrics;
 pub mod files;
 pub mod flight;
 pub mod launcher;
+pub mod live;
 pub mod plots;
 pub mod report;
 pub mod sim;

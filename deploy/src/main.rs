@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 use mrfa::{analysis, files, plots, sim};
 use mrfa_shared::{
     ModuleId,
+    events::Action,
     model::ModelKind,
     scenario::{ControllerKind, Environment, PlantKind},
 };
@@ -188,6 +189,57 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Signal a module's agent process of a running array (KILL: it dies; STOP: it hangs; CONT: it resumes).
+    Kill {
+        /// Array instance name.
+        array: String,
+        /// Module id.
+        #[arg(long)]
+        id: ModuleId,
+        /// KILL, STOP or CONT.
+        #[arg(long, default_value = "KILL")]
+        signal: String,
+    },
+    /// Start a killed module's agent again (same id and cell).
+    Restart {
+        /// Array instance name.
+        array: String,
+        /// Module id.
+        #[arg(long)]
+        id: ModuleId,
+    },
+    /// Inject a motor fault in the plant: off, stuck=U, degrade=ETA or clear.
+    Fault {
+        /// Array instance name.
+        array: String,
+        /// Module id.
+        #[arg(long)]
+        id: ModuleId,
+        /// off | stuck=U | degrade=ETA | clear.
+        fault: String,
+    },
+    /// Dock a new module at a free adjacent cell and start its agent (the leader validates cell and id).
+    Attach {
+        /// Array instance name.
+        array: String,
+        /// New module id.
+        #[arg(long)]
+        id: ModuleId,
+        /// Cell Q,R (axial lattice coordinates, e.g. -1,1).
+        #[arg(long, allow_hyphen_values = true)]
+        cell: String,
+        /// Propeller handedness: cw or ccw.
+        #[arg(long)]
+        hand: String,
+    },
+    /// Graceful leave: the leader checks ACAI without the module, reallocates, the plant releases it, its agent exits.
+    Detach {
+        /// Array instance name.
+        array: String,
+        /// Module id.
+        #[arg(long)]
+        id: ModuleId,
+    },
     /// Live membership, leader, epoch and motor commands of a running array.
     Status {
         /// Array instance name.
@@ -286,6 +338,12 @@ impl From<PlantArg> for PlantKind {
     }
 }
 
+fn live(array: &str, action: Action) -> Result<()> {
+    let answer = mrfa::live::request(array, &action)?;
+    println!("{answer}");
+    Ok(())
+}
+
 fn emit<T: Serialize>(json: bool, value: &T, human: impl FnOnce(&T) -> String) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(value)?);
@@ -328,6 +386,22 @@ fn run(cli: Cli) -> Result<()> {
             mrfa::commands::fly(&opts, false)
         }
         Some(Command::Status { array, json }) => mrfa::commands::status(&array, json),
+        Some(Command::Kill { array, id, signal }) => {
+            let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
+            live(&array, Action::Kill { id, signal })
+        }
+        Some(Command::Restart { array, id }) => live(&array, Action::Restart { id }),
+        Some(Command::Fault { array, id, fault }) => {
+            let fault = mrfa_shared::events::FaultSpec::parse(&fault).map_err(|e| anyhow::anyhow!("{e}"))?;
+            live(&array, Action::Fault { id, fault })
+        }
+        Some(Command::Attach { array, id, cell, hand }) => {
+            let parsed: Vec<i32> = cell.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().unwrap_or_default();
+            let [q, r] = parsed[..] else { bail!("--cell {cell:?}: expected Q,R (two integers, e.g. -1,1)") };
+            let hand = mrfa_shared::Hand::parse(&hand).with_context(|| format!("--hand {hand:?}: expected cw or ccw"))?;
+            live(&array, Action::Attach { spec: mrfa_shared::ModuleSpec { id, cell: mrfa_shared::Cell::new(q, r), hand } })
+        }
+        Some(Command::Detach { array, id }) => live(&array, Action::Detach { id }),
         Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport: _, json } }) => {
             mrfa::bench::bench_loop(modules, rate, ticks, json)
         }

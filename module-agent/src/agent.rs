@@ -345,8 +345,21 @@ impl AgentCore {
         if self.now_s - self.liveness_checked_s < t.liveness_every_s {
             return false;
         }
+        self.late_members().next().is_some()
+    }
+
+    /// Members whose presence is late enough to ask the transport about: any member for the
+    /// leader (it reallocates), only the leader for a follower (it would elect) — so one
+    /// look-up per late member, not one per agent.
+    fn late_members(&self) -> impl Iterator<Item = ModuleId> + '_ {
         let me = self.cfg.me.id;
-        self.live_members().iter().any(|m| m.spec.id != me && self.now_s - m.last_seen_s >= t.liveness_after_s)
+        let leading = self.claimed.is_some();
+        let followed = self.fencing.leader;
+        let after = self.cfg.tuning.liveness_after_s;
+        self.live_members()
+            .into_iter()
+            .filter(move |m| m.spec.id != me && (leading || m.spec.id == followed) && self.now_s - m.last_seen_s >= after)
+            .map(|m| m.spec.id)
     }
 
     /// The transport's answer: `alive` agent ids (None: the transport cannot tell). A late
@@ -354,12 +367,7 @@ impl AgentCore {
     pub fn on_liveness(&mut self, alive: Option<&[ModuleId]>) {
         self.liveness_checked_s = self.now_s;
         let Some(alive) = alive else { return };
-        let late: Vec<ModuleId> = self
-            .live_members()
-            .iter()
-            .filter(|m| m.spec.id != self.cfg.me.id && self.now_s - m.last_seen_s >= self.cfg.tuning.liveness_after_s)
-            .map(|m| m.spec.id)
-            .collect();
+        let late: Vec<ModuleId> = self.late_members().collect();
         for id in late {
             if !alive.contains(&id) {
                 self.transport_dead.insert(id);
@@ -437,17 +445,15 @@ impl AgentCore {
                 let why = format!("epoch {} > {mine} has been claimed", self.highest_epoch);
                 self.stand_down(out, &why);
             }
-        } else if best == Some(me) && !incumbent {
-            if self.now_s >= self.yield_until_s {
-                let term = term_of(self.highest_epoch) + 1;
-                let epoch = epoch_of(term, me);
-                self.claimed = Some(epoch);
-                self.highest_epoch = epoch;
-                self.role = None;
-                self.last_live = None;
-                let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
-                out.events.push(e);
-            }
+        } else if best == Some(me) && !incumbent && self.now_s >= self.yield_until_s {
+            let term = term_of(self.highest_epoch) + 1;
+            let epoch = epoch_of(term, me);
+            self.claimed = Some(epoch);
+            self.highest_epoch = epoch;
+            self.role = None;
+            self.last_live = None;
+            let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
+            out.events.push(e);
         }
     }
 

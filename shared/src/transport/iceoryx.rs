@@ -26,6 +26,16 @@ const PORTS: usize = MAX_MODULES + 8;
 /// Nodes per service.
 const NODES: usize = MAX_MODULES + 16;
 
+/// Samples a subscriber keeps per publisher. Sensor frames: only the newest matters. Commands:
+/// the plant logs every one for the S3 check, and may be descheduled for tens of milliseconds.
+fn buffer_of(channel: Channel) -> usize {
+    match channel {
+        Channel::Sensors => 4,
+        Channel::Events | Channel::Command => 256,
+        _ => 16,
+    }
+}
+
 /// An iceoryx2 node of one process in one array namespace.
 pub struct Iceoryx {
     node: Node<ipc::Service>,
@@ -144,11 +154,7 @@ impl Iceoryx {
         channel: Channel,
     ) -> Result<(String, iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>), TransportError> {
         let name = channel.name(&self.array);
-        let buffer = match channel {
-            Channel::Events => 256,
-            Channel::Sensors => 4,
-            _ => 16,
-        };
+        let buffer = buffer_of(channel);
         let svc = self
             .node
             .service_builder(&self.service_name(&name)?)
@@ -266,11 +272,7 @@ impl Transport for Iceoryx {
 
     fn subscriber<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
         let (name, svc) = self.pubsub::<T>(channel)?;
-        let buffer = match channel {
-            Channel::Events => 256,
-            Channel::Sensors => 4,
-            _ => 16,
-        };
+        let buffer = buffer_of(channel);
         let port = svc.subscriber_builder().buffer_size(buffer).create().map_err(|e| open_err(format!("subscriber on {name}"), e))?;
         Ok(Box::new(IoxSubscriber { name, port }))
     }

@@ -1,0 +1,53 @@
+//! `mrfa kill | fault | attach | detach | restart`: requests to the supervisor of a running
+//! array (`mrfa up` / `mrfa fly`), which executes them through the leader and the plant
+//! ([`crate::supervisor`]) and answers with what happened or why it was refused.
+
+use crate::supervisor::request_of;
+use anyhow::{Result, bail};
+use mrfa_shared::{
+    channels::{Channel, Inbox, node_name},
+    events::Action,
+    transport::{Transport, iceoryx},
+    wire::{
+        Header, name_hash,
+        world::{WorldRequest, WorldResponse},
+    },
+};
+use std::time::{Duration, Instant};
+
+/// Longest wait for the supervisor's answer (an attach starts a process).
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Sends `action` to the supervisor of `array`; returns its answer, or an error naming why the
+/// action was refused.
+pub fn request(array: &str, action: &Action) -> Result<String> {
+    mrfa_shared::array::validate_name(array).map_err(|e| anyhow::anyhow!("array name {e}"))?;
+    let nodes = iceoryx::live_nodes(array)?;
+    if !nodes.iter().any(|(n, _)| n == "launcher") {
+        bail!("array {array:?} is not running (no launcher in its namespace; start it with `mrfa up {array}`)");
+    }
+    let me = std::process::id();
+    let t = iceoryx::Iceoryx::new(array, &node_name(&format!("cli{me}"), 0))?;
+    let mut requests = t.publisher::<WorldRequest>(Channel::Supervisor)?;
+    let mut replies = t.subscriber::<WorldResponse>(Channel::SupervisorReply)?;
+    let mut wake = t.notifier(Inbox::Monitor)?;
+    let mut inbox = t.listener(Inbox::Monitor)?;
+    let hash = name_hash(array);
+    // Unique enough across concurrent CLIs: pid in the high bits, time in the low bits.
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    let request_id = ((me as u64) << 32) | nanos as u64;
+    requests.publish(&request_of(action, Header::new(hash, 0, 1), request_id))?;
+    wake.notify()?;
+    let deadline = Instant::now() + ANSWER_TIMEOUT;
+    loop {
+        while let Some(r) = replies.try_recv()? {
+            if r.request_id == request_id && r.header.array_hash == hash {
+                return if r.ok == 1 { Ok(r.message().to_string()) } else { bail!("{}", r.message()) };
+            }
+        }
+        if Instant::now() >= deadline {
+            bail!("the supervisor of {array:?} did not answer within {ANSWER_TIMEOUT:?}");
+        }
+        inbox.wait(Duration::from_millis(20))?;
+    }
+}
