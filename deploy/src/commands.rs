@@ -31,12 +31,14 @@ pub fn fly(opts: &launcher::FlyOptions, json: bool) -> Result<()> {
     Ok(())
 }
 
-/// `cargo run --release` with no arguments: MRFA-1 flies the flyable profile as 7 processes.
+/// `cargo run --release` with no arguments: MRFA-1 flies the flagship scenario as 7 processes.
 pub fn default_flight() -> Result<()> {
-    println!("MRFA-1 flies the `flyable` profile (MATH.md §15) as 7 processes over iceoryx2: plant-sim + 6 module agents.");
+    println!("MRFA-1 flies the `flagship` scenario as 7 processes over iceoryx2: plant-sim + 6 module agents.");
+    println!("The `flyable` profile (MATH.md §15) with a follower killed at 4 s (restarted at 8 s) and the leader killed");
+    println!("at 11.7 s (failover to the next most central module in a higher epoch; restarted at 14 s).");
     println!("(In-process alternatives: `mrfa sim`, `mrfa report`; everything else: `mrfa --help`.)");
     let opts = launcher::FlyOptions {
-        scenario: "flyable".into(),
+        scenario: "flagship".into(),
         array: Some("mrfa-1".into()),
         instance: None,
         lockstep: false,

@@ -136,6 +136,7 @@ pub fn metrics(
             }
             let control = events
                 .iter()
+                .filter(|_| a.ok)
                 .rev()
                 .find(|e| e.t_s >= t0 - 1e-9 && e.t_s <= t0 + EXCURSION_WINDOW_S && e.kind == event_kind::CONTROL)
                 .map(|e| e.text().to_string());

@@ -10,123 +10,12 @@ use mrfa_shared::{
 };
 use serde_json::Value;
 use std::{
-    path::PathBuf,
     process::{Child, Command, Stdio},
-    sync::{Mutex, atomic::AtomicUsize},
     time::{Duration, Instant},
 };
 
-/// Real-time runs share two cores: one distributed test at a time keeps them honest.
-static SERIAL: Mutex<()> = Mutex::new(());
-static COUNTER: AtomicUsize = AtomicUsize::new(0);
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    exe.parent().unwrap().parent().unwrap().join(name)
-}
-
-fn unique(tag: &str) -> String {
-    format!("t-{tag}-{}-{}", std::process::id(), COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
-}
-
-/// A run folder removed on drop (unless the test failed, to keep the logs).
-struct RunDir(PathBuf);
-impl RunDir {
-    fn new(name: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("mrfa-dist-{name}"));
-        let _ = std::fs::remove_dir_all(&p);
-        Self(p)
-    }
-}
-impl Drop for RunDir {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// Processes whose command line names this instance.
-fn processes_of(instance: &str) -> Vec<u32> {
-    let needle = format!("--instance\0{instance}\0");
-    let mut pids = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
-            && String::from_utf8_lossy(&cmd).contains(&needle)
-        {
-            pids.push(pid);
-        }
-    }
-    pids
-}
-
-fn send(pid: u32, sig: nix::sys::signal::Signal) {
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), sig).unwrap_or_else(|e| panic!("signal {sig} to {pid}: {e}"));
-}
-
-fn assert_nothing_left(instance: &str) {
-    assert!(processes_of(instance).is_empty(), "processes of {instance} still running: {:?}", processes_of(instance));
-    assert!(iceoryx::live_nodes(instance).unwrap().is_empty(), "live iceoryx2 nodes in {instance}");
-    assert!(iceoryx::namespace_files(instance).is_empty(), "shared memory left: {:?}", iceoryx::namespace_files(instance));
-}
-
-/// Waits for a child with a watchdog; on timeout kills it and everything of the instance.
-fn wait_with_watchdog(mut child: Child, instance: &str, limit: Duration) -> std::process::Output {
-    let deadline = Instant::now() + limit;
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            for pid in processes_of(instance) {
-                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL);
-            }
-            let _ = iceoryx::remove_namespace(instance);
-            panic!("watchdog: {instance} still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn fly(args: &[&str], instance: &str, out: &RunDir) -> Value {
-    let child = Command::new(bin("mrfa"))
-        .arg("fly")
-        .args(args)
-        .args(["--name", instance, "--json", "--out"])
-        .arg(&out.0)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let o = wait_with_watchdog(child, instance, Duration::from_secs(180));
-    assert!(o.status.success(), "mrfa fly {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
-}
-
-fn f(v: &Value) -> f64 {
-    v.as_f64().unwrap()
-}
-
-fn assert_flew(s: &Value, leader: u64, what: &str) {
-    assert_eq!(s["crashed"], false, "{what}: crashed: {}", s["crash_reason"]);
-    for k in ["S1", "S2", "S3"] {
-        assert_eq!(s["invariants"][k], true, "{what}: {k} broken: {}", s["invariants"]["violations"]);
-    }
-    assert_eq!(s["elections"][0]["leader"].as_u64(), Some(leader), "{what}: first leader");
-    let e = &s["tracking"]["max_abs_error"];
-    assert!(f(&e["z"]) <= 0.01, "{what}: altitude error {} m", e["z"]);
-    assert!(f(&e["psi"]).to_degrees() <= 1.0, "{what}: yaw error {} rad", e["psi"]);
-    assert!(f(&e["phi"]).to_degrees() <= 4.0 && f(&e["theta"]).to_degrees() <= 4.0, "{what}: attitude {e}");
-    let agents = s["processes"].as_array().unwrap().iter().filter(|p| p["role"] == "module-agent").count();
-    assert!(agents >= 6, "{what}: {agents} agent processes");
-    assert!(s["processes"].as_array().unwrap().iter().all(|p| p["pid"].as_u64().unwrap() > 0));
-}
+mod common;
+use common::*;
 
 #[test]
 fn mrfa1_flies_flyable_as_seven_processes_and_module_4_leads() {
