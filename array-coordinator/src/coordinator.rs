@@ -205,6 +205,15 @@ impl Coordinator {
         self.landing != Landing::No
     }
 
+    /// Reclassifies with `long_term` health instead of the allocation's: a lost module's
+    /// motor is allocated as still spinning (its ESC holds, then decays), but what the array
+    /// can do from now on is decided as if it were already dead.
+    pub fn classify_as(&mut self, long_term: &[MotorHealth]) -> Controllability {
+        self.controllability = classify(&self.model, long_term);
+        self.land_unless_full();
+        self.controllability
+    }
+
     /// What the live motors can do.
     pub fn controllability(&self) -> Controllability {
         self.controllability

@@ -4,6 +4,7 @@
 
 pub mod analysis;
 pub mod bench;
+pub mod bench_reconfig;
 pub mod commands;
 pub mod event_metrics;
 pub mod files;

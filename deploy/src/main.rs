@@ -272,6 +272,16 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Reconfiguration targets on real processes in lockstep: detection, failover, excursions
+    /// against the no-fault run, and the 15 double losses of MRFA-1.
+    Reconfig {
+        /// Seeds per case.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Tick latency of the real runtime against the bare-iceoryx2 floor of the same hops.
     Loop {
         /// Number of modules (6 = MRFA-1, 19 = hex-19, otherwise a compact hexagonal blob).
@@ -402,6 +412,7 @@ fn run(cli: Cli) -> Result<()> {
             live(&array, Action::Attach { spec: mrfa_shared::ModuleSpec { id, cell: mrfa_shared::Cell::new(q, r), hand } })
         }
         Some(Command::Detach { array, id }) => live(&array, Action::Detach { id }),
+        Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
         Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport: _, json } }) => {
             mrfa::bench::bench_loop(modules, rate, ticks, json)
         }

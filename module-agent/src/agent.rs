@@ -640,9 +640,12 @@ impl AgentCore {
                 }
             };
             match result {
-                Ok(class) => {
+                Ok(_) => {
                     self.membership_version += 1;
+                    let long_term: Vec<MotorHealth> =
+                        slots.iter().map(|(_, slot)| if let Slot::Live(h) = slot { *h } else { MotorHealth::Dead }).collect();
                     let role = self.role.as_mut().expect("built above");
+                    let class = role.coordinator.classify_as(&long_term);
                     role.ids = ids;
                     role.key = key;
                     let live_motors = health.iter().filter(|h| !matches!(h, MotorHealth::Dead | MotorHealth::Stuck(_))).count();
