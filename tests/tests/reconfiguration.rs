@@ -16,15 +16,19 @@ use common::*;
 /// Flies `scenario` in lockstep and checks what every run must satisfy.
 fn fly_scenario(scenario: &str, tag: &str, extra: &[&str]) -> Value {
     let name = unique(tag);
-    let out = RunDir::new(&name);
+    fly_in(scenario, &name, extra, &RunDir::new(&name))
+}
+
+/// The same as instance `name` into `out` (kept by the caller to read the logs).
+fn fly_in(scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> Value {
     let mut args = vec![scenario, "--lockstep"];
     args.extend_from_slice(extra);
-    let s = fly(&args, &name, &out);
+    let s = fly(&args, name, out);
     assert_eq!(s["crashed"], false, "{scenario}: crashed: {}", s["crash_reason"]);
     for k in ["S1", "S2", "S3"] {
         assert_eq!(s["invariants"][k], true, "{scenario}: {k} broken: {}", s["invariants"]["violations"]);
     }
-    assert_nothing_left(&name);
+    assert_nothing_left(name);
     s
 }
 
@@ -71,8 +75,22 @@ fn a_killed_leader_fails_over_to_the_next_most_central_module_in_a_higher_epoch(
 #[test]
 fn a_hung_leader_is_replaced_and_rejoins_as_a_follower_when_it_resumes() {
     let _g = serial();
-    let s = fly_scenario("hang-leader", "hl", &[]);
+    let name = unique("hl");
+    let out = RunDir::new(&name);
+    let s = fly_in("hang-leader", &name, &[], &out);
     assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "no election after the resume: #4 follows");
+    // The resumed #4 never commanded again with its old epoch (the plant logs every command).
+    let old_epoch = s["elections"][0]["epoch"].as_u64().unwrap();
+    let commands = std::fs::read_to_string(out.0.join("commands.csv")).unwrap();
+    let late_old: Vec<&str> = commands
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            f[0].parse::<u64>().unwrap() >= 5000 && f[1].parse::<u64>().unwrap() == old_epoch
+        })
+        .collect();
+    assert!(late_old.is_empty(), "commands of the old epoch after the hang: {:?}", &late_old[..late_old.len().min(3)]);
     let hang = &events(&s)[0];
     assert!(f(&hang["detection_ms"]) <= 15.0, "staleness: {hang}");
     let resume = &events(&s)[1];
