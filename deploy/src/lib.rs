@@ -6,6 +6,7 @@ pub mod analysis;
 pub mod bench;
 pub mod bench_reconfig;
 pub mod commands;
+pub mod echo;
 pub mod event_metrics;
 pub mod files;
 pub mod flight;

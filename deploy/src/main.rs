@@ -240,6 +240,19 @@ enum Command {
         #[arg(long)]
         id: ModuleId,
     },
+    /// Print the decoded frames of one channel of a running array as JSON lines.
+    Echo {
+        /// Array instance name.
+        array: String,
+        /// Channel: sensors, presence, command, motor, events, world/request, world/response, admin/request, …
+        channel: String,
+        /// Stop after this many frames.
+        #[arg(long)]
+        count: Option<usize>,
+        /// Stop after this many seconds.
+        #[arg(long, default_value_t = 3600.0)]
+        duration: f64,
+    },
     /// Live membership, leader, epoch and motor commands of a running array.
     Status {
         /// Array instance name.
@@ -396,6 +409,7 @@ fn run(cli: Cli) -> Result<()> {
             mrfa::commands::fly(&opts, false)
         }
         Some(Command::Status { array, json }) => mrfa::commands::status(&array, json),
+        Some(Command::Echo { array, channel, count, duration }) => mrfa::echo::echo(&array, &channel, count, duration),
         Some(Command::Kill { array, id, signal }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
             live(&array, Action::Kill { id, signal })

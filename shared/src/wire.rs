@@ -612,6 +612,13 @@ mod tests {
         assert_eq!(core::mem::size_of::<plant_to_agent::ModuleReading>(), 80);
         assert_eq!(core::mem::size_of::<plant_to_agent::SensorFrame>(), 16 + 24 + 64 * 80);
         assert_eq!(core::mem::size_of::<agent_to_plant::MotorSetpoint>(), 56);
+        // docs/wire.md states these sizes and offsets.
+        assert_eq!(core::mem::size_of::<Header>(), 16);
+        assert_eq!(core::mem::size_of::<agent_to_all::Presence>(), 64);
+        assert_eq!(core::mem::size_of::<agent_to_all::Event>(), 144);
+        assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 696);
+        assert_eq!(core::mem::size_of::<world::WorldRequest>(), 48);
+        assert_eq!(core::mem::size_of::<world::WorldResponse>(), 152);
     }
 
     #[test]

@@ -246,6 +246,15 @@ fn live_commands_reach_a_running_array_and_refusals_fail_with_the_reason() {
     assert!(!ok && msg.contains("module 9"), "{msg}");
     let (ok, msg) = mrfa(&["detach", &name, "--id", "7"]);
     assert!(ok && msg.contains("agent exited"), "{msg}");
+    // `mrfa echo` decodes a channel as JSON lines.
+    let o = Command::new(bin("mrfa")).args(["echo", &name, "command", "--count", "3", "--duration", "10"]).output().unwrap();
+    let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3, "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        lines.iter().all(|c| c["ids"].as_array().unwrap().len() == c["count"].as_u64().unwrap() as usize && c["epoch"].as_u64() > Some(0))
+    );
+    let (ok, msg) = mrfa(&["echo", &name, "nonsense"]);
+    assert!(!ok && msg.contains("unknown channel"), "{msg}");
     send(child.id(), nix::sys::signal::Signal::SIGINT);
     let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
