@@ -16,7 +16,7 @@ use array_coordinator::{
 use mrfa_shared::{
     Cell, Hand, ModuleId, ModuleSpec,
     array::ArrayConfig,
-    model::ArrayModel,
+    model::{ArrayModel, ModelKind},
     scenario::Scenario,
     wire::{
         Frame, Header, MAX_MODULES, Reject, RejectCounts,
@@ -121,6 +121,7 @@ struct Role {
     coordinator: Coordinator,
     ids: Vec<ModuleId>,
     key: Vec<(ModuleId, Slot)>,
+    kind: ModelKind,
 }
 
 /// The agent core.
@@ -621,9 +622,15 @@ impl AgentCore {
         let key: Vec<(ModuleId, Slot)> = slots.iter().map(|(s, slot)| (s.id, *slot)).collect();
         let ids: Vec<ModuleId> = slots.iter().map(|(s, _)| s.id).collect();
         let health: Vec<MotorHealth> = slots.iter().map(|(s, slot)| self.slot_health(s.id, *slot)).collect();
-        if self.role.as_ref().is_none_or(|r| r.key != key) {
+        // An emergency landing flies on the CoM-aware model (MATH.md §16): at a corner of the
+        // box (MRFA-1 without #2 and #6) the origin model's gravity compensation pins the total
+        // thrust to the weight, and the array could not descend.
+        let kind =
+            if self.role.as_ref().is_some_and(|r| r.coordinator.landing()) { ModelKind::Com } else { self.cfg.scenario.control.model };
+        let switching = self.role.as_ref().is_some_and(|r| r.kind != kind);
+        if self.role.as_ref().is_none_or(|r| r.key != key || r.kind != kind) {
             let specs: Vec<ModuleSpec> = slots.iter().map(|(s, _)| *s).collect();
-            let model = ArrayModel::new(&specs, &self.cfg.array.params, me, self.cfg.scenario.control.model).map_err(|e| e.to_string());
+            let model = ArrayModel::new(&specs, &self.cfg.array.params, me, kind).map_err(|e| e.to_string());
             let result = match (model, self.role.as_mut()) {
                 (Err(e), _) => Err(e),
                 (Ok(model), Some(role)) => role.coordinator.reconfigure(model, health.clone(), me).map_err(|e| e.to_string()),
@@ -633,7 +640,7 @@ impl AgentCore {
                     Coordinator::new(model, health.clone(), controller, sc.profile.clone(), sc.control.clone(), me)
                         .map(|c| {
                             let class = c.controllability();
-                            self.role = Some(Role { coordinator: c, ids: Vec::new(), key: Vec::new() });
+                            self.role = Some(Role { coordinator: c, ids: Vec::new(), key: Vec::new(), kind });
                             class
                         })
                         .map_err(|e| e.to_string())
@@ -648,6 +655,11 @@ impl AgentCore {
                     let class = role.coordinator.classify_as(&long_term);
                     role.ids = ids;
                     role.key = key;
+                    role.kind = kind;
+                    if switching {
+                        let e = self.event(event_kind::REALLOCATED, self.membership_version as f64, "landing on the CoM-aware model");
+                        out.events.push(e);
+                    }
                     let live_motors = health.iter().filter(|h| !matches!(h, MotorHealth::Dead | MotorHealth::Stuck(_))).count();
                     let text = format!("model of {} modules about module {me}, {live_motors} driven motors", slots.len());
                     let e = self.event(event_kind::REALLOCATED, self.membership_version as f64, &text);

@@ -144,6 +144,14 @@ fn a_cascade_of_losses_ends_with_acai_saying_stop_and_a_landing() {
 }
 
 #[test]
+fn the_corner_double_loss_is_reported_as_yaw_lost_and_lands() {
+    let _g = serial();
+    let s = fly_scenario(concat!(env!("CARGO_MANIFEST_DIR"), "/data/double-loss-2-6.toml"), "dl26", &[]);
+    let last = events(&s).last().unwrap();
+    assert_eq!(last["control"].as_str().map(|c| c.starts_with("yaw lost, landing")), Some(true), "{last}");
+}
+
+#[test]
 fn the_soak_survives_random_kills_hangs_restarts_and_motor_faults_for_three_seeds() {
     let _g = serial();
     for seed in ["1", "2", "3"] {
