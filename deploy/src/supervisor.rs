@@ -121,7 +121,7 @@ pub struct Supervisor {
     pub events: Vec<Event>,
     /// Newest mission time seen [s].
     pub t_s: f64,
-    /// Newest presence per module: (mission time of the sender, leader it follows).
+    /// Newest presence per module.
     pub presence: std::collections::BTreeMap<ModuleId, Presence>,
     /// The mission clock is held by a scheduled event.
     pub paused: bool,
