@@ -316,18 +316,23 @@ impl Supervisor {
         Ok(p)
     }
 
-    fn start_agent(&mut self, id: ModuleId) -> Result<()> {
-        let array_file = self.array_file()?;
+    fn agent_command(&self, array_file: &Path, id: ModuleId) -> std::process::Command {
         let mut agent = role_command(&self.agent_launch, "module-agent");
         agent
             .arg("--array")
-            .arg(&array_file)
+            .arg(array_file)
             .args(["--id", &id.to_string()])
             .arg("--scenario")
             .arg(&self.scenario_file)
             .arg("--gains")
             .arg(&self.gains_file)
             .args(["--instance", &self.instance]);
+        agent
+    }
+
+    fn start_agent(&mut self, id: ModuleId) -> Result<()> {
+        let array_file = self.array_file()?;
+        let agent = self.agent_command(&array_file, id);
         let n = self.children.iter().filter(|c| c.info.module_id == Some(id)).count();
         let log = self.out.join(format!("logs/agent-{id}{}.log", if n == 0 { String::new() } else { format!(".{n}") }));
         let running = spawn(agent, "module-agent", Some(id), &log, self.ready_sender())?;
@@ -338,16 +343,7 @@ impl Supervisor {
     /// Starts the agents of the modules docked at start.
     pub fn start_agents(&mut self, array_file: &Path) -> Result<()> {
         for m in self.docked.clone() {
-            let mut agent = role_command(&self.agent_launch, "module-agent");
-            agent
-                .arg("--array")
-                .arg(array_file)
-                .args(["--id", &m.id.to_string()])
-                .arg("--scenario")
-                .arg(&self.scenario_file)
-                .arg("--gains")
-                .arg(&self.gains_file)
-                .args(["--instance", &self.instance]);
+            let agent = self.agent_command(array_file, m.id);
             let log = self.out.join(format!("logs/agent-{}.log", m.id));
             let running = spawn(agent, "module-agent", Some(m.id), &log, self.ready_sender())?;
             self.children.push(running);

@@ -9,10 +9,7 @@ use mrfa_shared::{
     wire::{Header, WIRE_VERSION, agent_to_plant::MotorSetpoint, coordinator_to_agent::ArrayCommand, name_hash},
 };
 use serde_json::Value;
-use std::{
-    process::{Child, Command, Stdio},
-    time::{Duration, Instant},
-};
+use std::{process::Command, time::Duration};
 
 mod common;
 use common::*;
@@ -102,23 +99,6 @@ fn a_real_time_flight_holds_the_invariants() {
     assert!(f(&s["tracking"]["max_abs_error"]["z"]) < 0.05, "real-time hover altitude error {}", s["tracking"]["max_abs_error"]["z"]);
     assert!(f(&s["tick_latency_us"]["p50"]) > 0.0);
     assert_nothing_left(&name);
-}
-
-fn start_up(instance: &str, out: &RunDir) -> Child {
-    let child = Command::new(bin("mrfa"))
-        .args(["up", "mrfa-1", "--name", instance, "--out"])
-        .arg(&out.0)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Ready when the plant is ticking: the truth log grows.
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < 10_000 {
-        assert!(Instant::now() < deadline, "mrfa up {instance} did not start flying");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    child
 }
 
 #[test]

@@ -5,10 +5,7 @@
 //! nothing is left behind.
 
 use serde_json::Value;
-use std::{
-    process::{Command, Stdio},
-    time::{Duration, Instant},
-};
+use std::{process::Command, time::Duration};
 
 mod common;
 use common::*;
@@ -226,18 +223,7 @@ fn live_commands_reach_a_running_array_and_refusals_fail_with_the_reason() {
     let _g = serial();
     let name = unique("live");
     let out = RunDir::new(&name);
-    let child = Command::new(bin("mrfa"))
-        .args(["up", "mrfa-1", "--name", &name, "--out"])
-        .arg(&out.0)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < 10_000 {
-        assert!(Instant::now() < deadline, "mrfa up {name} did not start flying");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let child = start_up(&name, &out);
     let mrfa = |args: &[&str]| {
         let o = Command::new(bin("mrfa")).args(args).output().unwrap();
         (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))

@@ -123,3 +123,21 @@ pub fn assert_flew(s: &Value, leader: u64, what: &str) {
     assert!(agents >= 6, "{what}: {agents} agent processes");
     assert!(s["processes"].as_array().unwrap().iter().all(|p| p["pid"].as_u64().unwrap() > 0));
 }
+
+/// Starts `mrfa up mrfa-1` as `instance`; returns once the plant is ticking (truth.csv grows).
+pub fn start_up(instance: &str, out: &RunDir) -> Child {
+    let child = Command::new(bin("mrfa"))
+        .args(["up", "mrfa-1", "--name", instance, "--out"])
+        .arg(&out.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Ready when the plant is ticking: the truth log grows.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < 10_000 {
+        assert!(Instant::now() < deadline, "mrfa up {instance} did not start flying");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child
+}
