@@ -305,8 +305,10 @@ impl AgentCore {
             return;
         }
         if let Some(&gone) = self.departed.get(&p.id) {
-            if p.t_s <= gone {
-                return; // a late presence of a module that has left
+            // A late presence of a module that has left (clocks of agents differ by a few
+            // ticks in real time): ignored unless it is clearly newer than the departure.
+            if p.t_s <= gone + 2.0 * self.cfg.tuning.member_timeout_s {
+                return;
             }
             self.departed.remove(&p.id);
         }
