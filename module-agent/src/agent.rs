@@ -421,8 +421,23 @@ impl AgentCore {
         // Fewer than four live modules cannot control thrust, roll, pitch and yaw: nobody leads
         // (the agents hold, then fail safe). The O(n²) centrality is recomputed only when the
         // live set changes (every agent runs this every tick).
-        // Leaving modules are not candidates.
-        let candidates: Vec<Member> = live.iter().filter(|m| !self.is_leaving(m)).copied().collect();
+        // Candidates: leaving modules are not; a member that is merely late (up to two member
+        // timeouts, and not reported dead by the transport) still is, so that a scheduling
+        // hiccup of the most central module does not hand the array to the next one for good
+        // (leadership is sticky). The leader being replaced is judged by the plain timeout.
+        let timeout = self.cfg.tuning.member_timeout_s;
+        let candidates: Vec<Member> = self
+            .membership
+            .live(self.now_s, 2.0 * timeout)
+            .into_iter()
+            .filter(|m| {
+                let fresh = self.now_s - m.last_seen_s <= timeout;
+                self.docked.contains_key(&m.spec.id)
+                    && !self.transport_dead.contains(&m.spec.id)
+                    && !self.is_leaving(m)
+                    && (fresh || m.spec.id != self.fencing.leader)
+            })
+            .collect();
         let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
         let best = match &self.election_cache {
             Some((cached, best)) if *cached == ids => *best,
@@ -439,8 +454,8 @@ impl AgentCore {
         let followed = self.fencing.leader;
         let incumbent = followed != 0
             && followed != me
-            && self.now_s - self.last_cmd_s <= self.cfg.tuning.member_timeout_s
-            && candidates.iter().any(|m| m.spec.id == followed);
+            && self.now_s - self.last_cmd_s <= timeout
+            && live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m));
         // An incumbent keeps leading whatever the live count (holding would be worse); fewer
         // than four live modules only keep a new leader from claiming.
         if let Some(mine) = self.claimed {
