@@ -146,8 +146,10 @@ fn killing_the_leader_elects_the_next_most_central_module() {
     let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
     let leaders: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["leader"].as_u64().unwrap()).collect();
     assert_eq!(leaders.first(), Some(&4));
-    // Without #4, modules 1 and 5 are equally central: the lower id leads.
-    assert_eq!(leaders.last(), Some(&1), "elections {leaders:?}");
+    // Without #4, modules 1 and 5 are equally central: the lower id wins the tie. In real time
+    // #5 may win it when #1 is stalled for more than two member timeouts at that moment (the
+    // lockstep test `a_killed_leader_fails_over_…` pins #1 exactly).
+    assert!(matches!(leaders.last(), Some(&1) | Some(&5)), "elections {leaders:?}");
     assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);
     for k in ["S1", "S2", "S3"] {
         assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
