@@ -16,6 +16,7 @@
 
 pub mod array;
 pub mod channels;
+pub mod codec;
 pub mod events;
 pub mod lattice;
 pub mod model;

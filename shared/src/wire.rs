@@ -39,7 +39,7 @@ pub fn leader_of(epoch: u64) -> u16 {
 
 /// Common frame header.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 pub struct Header {
     /// [`WIRE_VERSION`] of the sender.
     pub wire_version: u16,
@@ -145,13 +145,14 @@ pub mod plant_to_agent {
 
     /// What one module's IMU, altimeter and ESC report.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
     pub struct ModuleReading {
         /// Module id.
         pub id: u16,
         /// 1 when the ESC timed out and commands 0.
         pub esc_failsafe: u8,
         /// Padding.
+        #[serde(skip)]
         pub _pad: [u8; 5],
         /// Height of the module's centre [m].
         pub z_m: f64,
@@ -240,7 +241,7 @@ pub mod agent_to_all {
 
     /// A module announcing itself (≥ 100 Hz).
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
     pub struct Presence {
         /// Header (sender = module id).
         pub header: Header,
@@ -449,7 +450,7 @@ pub mod agent_to_plant {
 
     /// One motor's setpoint.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
     pub struct MotorSetpoint {
         /// Header (sender = module id).
         pub header: Header,
@@ -468,6 +469,7 @@ pub mod agent_to_plant {
         /// What this is ([`hold`]).
         pub hold: u8,
         /// Padding.
+        #[serde(skip)]
         pub _pad: [u8; 3],
     }
 
@@ -521,7 +523,7 @@ pub mod world {
 
     /// A request to the world.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
     pub struct WorldRequest {
         /// Header.
         pub header: Header,
@@ -542,6 +544,7 @@ pub mod world {
         /// Fault code: 0 clear, 1 off, 2 stuck, 3 degraded.
         pub fault: u8,
         /// Padding.
+        #[serde(skip)]
         pub _pad: [u8; 3],
     }
 
