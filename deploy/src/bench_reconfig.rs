@@ -89,22 +89,16 @@ fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flight::FlySumm
     Ok((flight::summarize(&run, &sc, true)?, run.out.clone(), sc))
 }
 
-/// Worst excursion of a no-fault run in the 2 s after `t_s`, from its truth log.
+/// Worst excursion of a no-fault run in the 2 s after `t_s`, measured as the flight summary
+/// measures events ([`flight::tracked`], in flight only): (altitude m, attitude deg).
 fn window(run_dir: &Path, sc: &mrfa_shared::scenario::Scenario, t_s: f64) -> Result<(f64, f64)> {
     let truth = flight::read_truth(&run_dir.join("truth.csv"))?;
-    let array = files::load_array("mrfa-1")?;
+    let array = files::load_array(&sc.array)?;
     let centre = array.module(4).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
     let (mut z, mut a) = (0.0f64, 0.0f64);
-    for r in truth.iter().filter(|r| r.t_s >= t_s && r.t_s <= t_s + 2.0) {
-        let com_l = nalgebra::Vector3::new(r.com_lattice[0], r.com_lattice[1], 0.0);
-        let zz = (r.com + r.q * (centre - com_l)).z;
-        let (roll, pitch, yaw) = r.q.euler_angles();
-        let refs = sc.profile.at(r.t_s);
-        z = z.max((zz - refs[0].value).abs());
-        a = a
-            .max((roll - refs[1].value).abs().to_degrees())
-            .max((pitch - refs[2].value).abs().to_degrees())
-            .max(array_coordinator::control::ftsmc::wrap_angle(yaw - refs[3].value).abs().to_degrees());
+    for t in flight::tracked(&truth, sc, centre).iter().filter(|t| t.in_flight && t.t_s >= t_s && t.t_s <= t_s + 2.0) {
+        z = z.max(t.error[0]);
+        a = a.max(t.error[1].max(t.error[2]).max(t.error[3]).to_degrees());
     }
     Ok((z, a))
 }

@@ -240,6 +240,50 @@ pub fn elections(events: &[Event]) -> Vec<Election> {
         .collect()
 }
 
+/// One truth row against the profile, at the point the tracking is measured.
+#[derive(Debug, Clone, Copy)]
+pub struct Tracked {
+    /// Time [s].
+    pub t_s: f64,
+    /// [z (m), φ, θ, ψ (rad)] flown.
+    pub actual: [f64; 4],
+    /// The same of the reference profile.
+    pub reference: [f64; 4],
+    /// |actual − reference| (yaw wrapped).
+    pub error: [f64; 4],
+    /// Armed, off the ground and not yet landed.
+    pub in_flight: bool,
+}
+
+/// Tracking of `truth` against `scenario`'s profile at the lattice point `centre` (the centre
+/// of the first leader's module).
+pub fn tracked(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) -> Vec<Tracked> {
+    let mut landed = false;
+    truth
+        .iter()
+        .map(|r| {
+            let com_l = Vector3::new(r.com_lattice[0], r.com_lattice[1], 0.0);
+            let z = (r.com + r.q * (centre - com_l)).z;
+            let (roll, pitch, yaw) = r.q.euler_angles();
+            let actual = [z, roll, pitch, yaw];
+            let reference = scenario.profile.at(r.t_s).map(|p| p.value);
+            // After landing has begun the coordinator disarms at touchdown height and the
+            // array drops the last few centimetres: that drop is not tracking.
+            if scenario.control.land_after_s.is_some_and(|t| r.t_s >= t)
+                && (r.grounded || z <= array_coordinator::coordinator::TOUCHDOWN_HEIGHT_M)
+            {
+                landed = true;
+            }
+            let in_flight = !r.grounded && r.t_s >= scenario.control.arm_s && !landed;
+            let error = std::array::from_fn(|c| {
+                let e = actual[c] - reference[c];
+                if c == 3 { wrap_angle(e).abs() } else { e.abs() }
+            });
+            Tracked { t_s: r.t_s, actual, reference, error, in_flight }
+        })
+        .collect()
+}
+
 /// Builds summary.json and the plots for a finished flight.
 pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result<FlySummary> {
     let plant: serde_json::Value = serde_json::from_str(
@@ -251,38 +295,21 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let leader = elections.first().map(|e| e.leader).unwrap_or(array.origin);
     let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
     let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
-    let mut landed = false;
     let mut errors: Vec<event_metrics::ErrorRow> = Vec::new();
     let mut series: [Vec<(f64, f64)>; 4] = Default::default();
     let mut refs: [Vec<(f64, f64)>; 4] = Default::default();
-    for r in &truth {
-        let com_l = Vector3::new(r.com_lattice[0], r.com_lattice[1], 0.0);
-        let z = (r.com + r.q * (centre - com_l)).z;
-        let (roll, pitch, yaw) = r.q.euler_angles();
-        let actual = [z, roll, pitch, yaw];
-        let reference = scenario.profile.at(r.t_s);
-        // After landing has begun the coordinator disarms at touchdown height and the array
-        // drops the last few centimetres: that drop is not tracking.
-        if scenario.control.land_after_s.is_some_and(|t| r.t_s >= t)
-            && (r.grounded || z <= array_coordinator::coordinator::TOUCHDOWN_HEIGHT_M)
-        {
-            landed = true;
-        }
-        let in_flight = !r.grounded && r.t_s >= scenario.control.arm_s && !landed;
-        let mut err = [0.0; 4];
+    for t in tracked(&truth, scenario, centre) {
         for c in 0..4 {
-            let e = if c == 3 { wrap_angle(actual[c] - reference[c].value) } else { actual[c] - reference[c].value };
-            err[c] = e.abs();
-            acc[c] += e.abs();
-            if in_flight {
-                max[c] = max[c].max(e.abs());
+            acc[c] += t.error[c];
+            if t.in_flight {
+                max[c] = max[c].max(t.error[c]);
             }
             let k = if c == 0 { 1.0 } else { 57.29577951308232 };
-            series[c].push((r.t_s, actual[c] * k));
-            refs[c].push((r.t_s, reference[c].value * k));
+            series[c].push((t.t_s, t.actual[c] * k));
+            refs[c].push((t.t_s, t.reference[c] * k));
         }
-        if in_flight {
-            errors.push((r.t_s, err[0], err[1].to_degrees(), err[2].to_degrees(), err[3].to_degrees()));
+        if t.in_flight {
+            errors.push((t.t_s, t.error[0], t.error[1].to_degrees(), t.error[2].to_degrees(), t.error[3].to_degrees()));
         }
     }
     let dt = scenario.control_dt_s();

@@ -52,9 +52,6 @@ pub struct ActionRecord {
     pub message: String,
     /// Scheduled by the scenario (false: a live CLI request).
     pub scheduled: bool,
-    /// The action.
-    #[serde(skip)]
-    pub action: Option<Action>,
 }
 
 /// The ports the supervisor uses.
@@ -489,7 +486,7 @@ impl Supervisor {
         if scheduled {
             let _ = self.resume(silent);
         }
-        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled, action: Some(*action) };
+        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled };
         self.log.push(rec.clone());
         let ev = Event::new(
             Header::new(self.hash, 0, 0),

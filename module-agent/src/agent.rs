@@ -254,14 +254,6 @@ impl AgentCore {
     pub fn has_left(&self) -> bool {
         self.left
     }
-    /// Motor health this agent reports.
-    pub fn own_health(&self) -> MotorHealth {
-        self.own_health
-    }
-    /// What this agent believes is docked.
-    pub fn docked(&self) -> impl Iterator<Item = &ModuleSpec> {
-        self.docked.values()
-    }
 
     fn event(&mut self, kind: u16, value: f64, text: &str) -> Event {
         let h = self.header();

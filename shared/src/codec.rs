@@ -54,6 +54,10 @@ fn to_vec<T: Serialize>(v: &T) -> Vec<u8> {
     postcard::to_stdvec(v).expect("frames always serialize")
 }
 
+fn fits(frame: &'static str, len: usize) -> Result<(), CodecError> {
+    if len > MAX_MODULES { Err(CodecError::TooLong { frame, len, max: MAX_MODULES }) } else { Ok(()) }
+}
+
 fn from<'a, T: Deserialize<'a>>(frame: &'static str, bytes: &'a [u8]) -> Result<T, CodecError> {
     postcard::from_bytes(bytes).map_err(|e| CodecError::Malformed { frame, reason: e.to_string() })
 }
@@ -91,9 +95,7 @@ impl Codec for SensorFrame {
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
         let m: SensorMsg = from(Self::NAME, bytes)?;
-        if m.modules.len() > MAX_MODULES {
-            return Err(CodecError::TooLong { frame: Self::NAME, len: m.modules.len(), max: MAX_MODULES });
-        }
+        fits(Self::NAME, m.modules.len())?;
         let mut f =
             SensorFrame { header: m.header, tick: m.tick, t_s: m.t_s, count: m.modules.len() as u32, flags: m.flags, ..Default::default() };
         f.modules[..m.modules.len()].copy_from_slice(&m.modules);
@@ -128,9 +130,7 @@ impl Codec for ArrayCommand {
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
         let m: CommandMsg = from(Self::NAME, bytes)?;
-        if m.members.len() > MAX_MODULES {
-            return Err(CodecError::TooLong { frame: Self::NAME, len: m.members.len(), max: MAX_MODULES });
-        }
+        fits(Self::NAME, m.members.len())?;
         let mut c = ArrayCommand {
             header: m.header,
             epoch: m.epoch,

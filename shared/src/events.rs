@@ -87,17 +87,6 @@ impl FaultSpec {
     }
 }
 
-impl std::fmt::Display for FaultSpec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Off => write!(f, "off"),
-            Self::Clear => write!(f, "clear"),
-            Self::Stuck(u) => write!(f, "stuck={u}"),
-            Self::Degrade(eta) => write!(f, "degrade={eta}"),
-        }
-    }
-}
-
 /// One reconfiguration or fault-injection action.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "lowercase", tag = "kind")]
