@@ -1,10 +1,19 @@
 //! `mrfa bench loop`: tick latency of the real runtime (plant publishes tick k → plant holds
-//! every setpoint of tick k) and, in the same command, the same hops over bare iceoryx2 with
-//! the same processes and payload sizes (the physical floor); CPU time of all processes.
+//! every setpoint of tick k) and, in the same command, the same hops over the bare transport
+//! (iceoryx2, or Zenoh through the same hub) with the same processes and payload sizes (the
+//! physical floor); CPU time of all processes.
 
 use crate::{files, launcher};
 use anyhow::{Context, Result, bail};
-use mrfa_shared::{Hand, ModuleSpec, model::ArrayModel, params::ModuleParams, transport::iceoryx};
+use mrfa_shared::{
+    Hand, ModuleSpec,
+    model::ArrayModel,
+    params::ModuleParams,
+    transport::{
+        any::{TransportArgs, TransportKind},
+        iceoryx,
+    },
+};
 use nix::sys::resource::{UsageWho, getrusage};
 use serde::Serialize;
 use std::{
@@ -27,6 +36,8 @@ pub struct Percentiles {
 /// `mrfa bench loop --json`.
 #[derive(Debug, Serialize)]
 pub struct LoopReport {
+    /// Transport (iceoryx2 or zenoh).
+    pub transport: &'static str,
     /// Modules (agent processes).
     pub modules: usize,
     /// Control rate [Hz].
@@ -35,7 +46,7 @@ pub struct LoopReport {
     pub ticks: u64,
     /// The runtime's tick latency.
     pub tick_latency_us: Percentiles,
-    /// The bare-iceoryx2 floor of the same hops.
+    /// The bare-transport floor of the same hops.
     pub floor_latency_us: Percentiles,
     /// p50 over p50.
     pub ratio_to_floor: f64,
@@ -74,8 +85,19 @@ fn blob_array(n: usize) -> Result<String> {
     Ok(t)
 }
 
-fn floor_run(dir: &Path, instance: &str, array: &Path, scenario: &Path, gains: &Path, n: usize, leader: u16) -> Result<serde_json::Value> {
+struct FloorSetup<'a> {
+    array: &'a Path,
+    scenario: &'a Path,
+    gains: &'a Path,
+    modules: usize,
+    leader: u16,
+    transport: &'a TransportArgs,
+}
+
+fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
+    let FloorSetup { array, scenario, gains, modules: n, leader, .. } = *setup;
     std::fs::create_dir_all(dir.join("logs"))?;
+    let (targs, hub) = launcher::flight_transport(setup.transport, false)?;
     let (tx, rx) = mpsc::channel();
     let plant_launch = launcher::launch_of("plant-sim")?;
     let agent_launch = launcher::launch_of("module-agent")?;
@@ -85,7 +107,7 @@ fn floor_run(dir: &Path, instance: &str, array: &Path, scenario: &Path, gains: &
         for id in &ids {
             let mut c = launcher::role_command(&agent_launch, "module-agent");
             c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
-            c.args(["--instance", instance, "--floor-leader", &leader.to_string()]);
+            c.args(["--instance", instance, "--floor-leader", &leader.to_string()]).args(targs.to_args());
             children.push(launcher::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
         }
         for _ in 0..n {
@@ -93,7 +115,7 @@ fn floor_run(dir: &Path, instance: &str, array: &Path, scenario: &Path, gains: &
         }
         let mut c = launcher::role_command(&plant_launch, "plant-sim");
         c.arg("--array").arg(array).arg("--scenario").arg(scenario).args(["--instance", instance, "--out"]).arg(dir);
-        c.args(["--floor-modules", &n.to_string()]);
+        c.args(["--floor-modules", &n.to_string()]).args(targs.to_args());
         children.insert(0, launcher::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
         let status = children[0].child.wait()?;
         if !status.success() {
@@ -102,13 +124,16 @@ fn floor_run(dir: &Path, instance: &str, array: &Path, scenario: &Path, gains: &
         Ok(())
     })();
     launcher::stop_all(&mut children);
-    iceoryx::remove_namespace(instance)?;
+    drop(hub);
+    if targs.transport == TransportKind::Iceoryx2 {
+        iceoryx::remove_namespace(instance)?;
+    }
     result?;
     Ok(serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?)
 }
 
 /// Runs the benchmark and prints the report.
-pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool) -> Result<()> {
+pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: &TransportArgs) -> Result<()> {
     if !(4..=mrfa_shared::wire::MAX_MODULES).contains(&modules) {
         bail!("--modules {modules} must be in 4..={}", mrfa_shared::wire::MAX_MODULES);
     }
@@ -135,7 +160,8 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool) -> Result<(
     std::fs::write(&gains, files::GAINS.iter().find(|g| g.0 == "fly").unwrap().1)?;
     let instance = format!("bench{}", std::process::id());
     if !json {
-        eprintln!("bench loop: {modules} modules at {rate} Hz for {ticks} ticks: the runtime first, then the bare-iceoryx2 floor");
+        let t = transport.transport.as_str();
+        eprintln!("bench loop: {modules} modules at {rate} Hz for {ticks} ticks over {t}: the runtime first, then the bare-{t} floor");
     }
     let cpu0 = children_cpu_s();
     let opts = launcher::FlyOptions {
@@ -147,6 +173,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool) -> Result<(
         seed: None,
         duration_s: None,
         progress: false,
+        transport: transport.clone(),
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
     let cpu_run = children_cpu_s() - cpu0;
@@ -154,13 +181,15 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool) -> Result<(
     let cpu1 = children_cpu_s();
     let t_floor = Instant::now();
     let leader = run.events.iter().find(|e| e.kind == mrfa_shared::wire::agent_to_all::event_kind::ELECTED).map(|e| e.id).unwrap_or(1);
-    let floor = floor_run(&dir.join("floor"), &format!("{instance}f"), &array, &scenario, &gains, modules, leader)?;
+    let setup = FloorSetup { array: &array, scenario: &scenario, gains: &gains, modules, leader, transport };
+    let floor = floor_run(&dir.join("floor"), &format!("{instance}f"), &setup)?;
     let cpu_floor = children_cpu_s() - cpu1;
     let floor_wall = t_floor.elapsed().as_secs_f64();
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(0.0);
     let misses = plant["deadline_misses"].as_u64().unwrap_or(0);
     let flown = plant["ticks"].as_u64().unwrap_or(0);
     let report = LoopReport {
+        transport: transport.transport.as_str(),
         modules,
         rate_hz: rate,
         ticks: flown,
@@ -192,7 +221,8 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool) -> Result<(
             r.tick_latency_us.p50, r.tick_latency_us.p99, r.tick_latency_us.max
         );
         println!(
-            "| bare iceoryx2 floor, same hops and payloads | {:.0} | {:.0} | {:.0} |",
+            "| bare {} floor, same hops and payloads | {:.0} | {:.0} | {:.0} |",
+            r.transport,
             r.floor_latency_us.p50, r.floor_latency_us.p99, r.floor_latency_us.max
         );
         println!(

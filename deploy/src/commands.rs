@@ -3,8 +3,8 @@
 use crate::{files, flight, launcher};
 use anyhow::Result;
 use mrfa_shared::{
-    channels::{Channel, node_name},
-    transport::{Transport, iceoryx},
+    channels::Channel,
+    transport::{Transport, any::TransportArgs},
     wire::{agent_to_all::Presence, coordinator_to_agent::ArrayCommand},
 };
 use serde::Serialize;
@@ -46,6 +46,7 @@ pub fn default_flight() -> Result<()> {
         seed: None,
         duration_s: None,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        transport: Default::default(),
     };
     fly(&opts, false)
 }
@@ -76,8 +77,8 @@ pub struct MemberStatus {
 pub struct Status {
     /// Instance.
     pub array: String,
-    /// Live processes (node name, pid).
-    pub processes: Vec<(String, u32)>,
+    /// Live processes (node names).
+    pub processes: Vec<String>,
     /// Members heard from.
     pub members: Vec<MemberStatus>,
     /// Leader of the latest command.
@@ -89,13 +90,8 @@ pub struct Status {
 }
 
 /// Prints the live state of a running array (listens for 300 ms).
-pub fn status(array: &str, json: bool) -> Result<()> {
-    mrfa_shared::array::validate_name(array).map_err(|e| anyhow::anyhow!("array name {e}"))?;
-    let processes = iceoryx::live_nodes(array)?;
-    if processes.is_empty() {
-        anyhow::bail!("array {array:?} is not running (no live process in its namespace)");
-    }
-    let t = iceoryx::Iceoryx::new(array, &node_name(&format!("status{}", std::process::id()), 0))?;
+pub fn status(array: &str, json: bool, targs: &TransportArgs) -> Result<()> {
+    let (t, processes) = crate::live::open_running(array, "status", targs)?;
     let mut presence = t.subscriber::<Presence>(Channel::Presence)?;
     let mut commands = t.subscriber::<ArrayCommand>(Channel::Command)?;
     let mut seen: BTreeMap<u16, Presence> = BTreeMap::new();

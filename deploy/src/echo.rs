@@ -3,10 +3,10 @@
 
 use anyhow::{Result, bail};
 use mrfa_shared::{
-    channels::{Channel, Inbox, node_name},
-    transport::{Subscriber, Transport, iceoryx},
+    channels::{Channel, Inbox},
+    transport::{Subscriber, Transport, any::TransportArgs},
     wire::{
-        Frame, Header,
+        Header,
         agent_to_all::{Event, Presence},
         agent_to_plant::MotorSetpoint,
         coordinator_to_agent::ArrayCommand,
@@ -75,7 +75,7 @@ pub fn response_json(r: &WorldResponse) -> Value {
     json!({ "header": header(&r.header), "request_id": r.request_id, "ok": r.ok, "message": r.message() })
 }
 
-fn drain<T: Frame>(sub: &mut dyn Subscriber<T>, hash: u32, to_json: fn(&T) -> Value, out: &mut impl Write, limit: usize) -> Result<usize> {
+fn drain<T: mrfa_shared::codec::Codec>(sub: &mut dyn Subscriber<T>, hash: u32, to_json: fn(&T) -> Value, out: &mut impl Write, limit: usize) -> Result<usize> {
     let mut n = 0;
     while n < limit
         && let Some(f) = sub.try_recv()?
@@ -90,16 +90,12 @@ fn drain<T: Frame>(sub: &mut dyn Subscriber<T>, hash: u32, to_json: fn(&T) -> Va
 
 /// Prints frames of `channel` (a segment: sensors, presence, command, motor, events, …) of the
 /// running array `array` as JSON lines until `count` frames or `duration_s` have passed.
-pub fn echo(array: &str, channel: &str, count: Option<usize>, duration_s: f64) -> Result<()> {
-    mrfa_shared::array::validate_name(array).map_err(|e| anyhow::anyhow!("array name {e}"))?;
+pub fn echo(array: &str, channel: &str, count: Option<usize>, duration_s: f64, targs: &TransportArgs) -> Result<()> {
     let Some(ch) = Channel::parse(channel) else {
         let names: Vec<&str> = Channel::ALL.iter().map(|c| c.segment()).collect();
         bail!("unknown channel {channel:?}; channels: {}", names.join(", "));
     };
-    if iceoryx::live_nodes(array)?.is_empty() {
-        bail!("array {array:?} is not running (no live process in its namespace)");
-    }
-    let t = iceoryx::Iceoryx::new(array, &node_name(&format!("echo{}", std::process::id()), 0))?;
+    let (t, _) = crate::live::open_running(array, "echo", targs)?;
     let hash = name_hash(array);
     let mut inbox = t.listener(Inbox::Monitor)?;
     let stdout = std::io::stdout();

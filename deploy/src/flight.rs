@@ -70,7 +70,7 @@ pub struct Tracking {
 /// summary.json of a distributed flight.
 #[derive(Debug, Clone, Serialize)]
 pub struct FlySummary {
-    /// "iceoryx2".
+    /// "iceoryx2" or "zenoh".
     pub transport: String,
     /// Lockstep mode.
     pub lockstep: bool,
@@ -321,7 +321,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);
     let crash = plant["crash"].as_str().map(str::to_string);
     let summary = FlySummary {
-        transport: "iceoryx2".into(),
+        transport: run.transport.into(),
         lockstep,
         instance: run.instance.clone(),
         scenario: scenario.name.clone(),
@@ -363,7 +363,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         .collect();
     plots::draw(
         &run.out.join("tracking.png"),
-        &format!("{} on {} ({} processes, iceoryx2)", scenario.name, run.instance, run.processes.len()),
+        &format!("{} on {} ({} processes, {})", scenario.name, run.instance, run.processes.len(), run.transport),
         "t [s]",
         &panels,
     )?;

@@ -1,6 +1,6 @@
 //! `mrfa fly` / `mrfa up`: start plant-sim and one module-agent per module as separate OS
-//! processes on one iceoryx2 namespace, wait for readiness and an elected leader, fly, and
-//! stop everything cleanly — no process and no shared-memory file left behind.
+//! processes on one iceoryx2 namespace (or one Zenoh hub), wait for readiness and an elected
+//! leader, fly, and stop everything cleanly — no process and no shared-memory file left behind.
 
 use crate::{
     files,
@@ -9,7 +9,12 @@ use crate::{
 use anyhow::{Context, Result, anyhow, bail};
 use mrfa_shared::{
     channels::{Channel, Inbox, node_name},
-    transport::{Transport, iceoryx},
+    transport::{
+        Transport,
+        any::{TransportArgs, TransportKind},
+        iceoryx,
+        zenoh::Router,
+    },
     wire::{
         agent_to_all::{Event, event_kind},
         name_hash,
@@ -49,6 +54,22 @@ pub struct FlyOptions {
     pub duration_s: Option<f64>,
     /// Progress line on stderr.
     pub progress: bool,
+    /// Transport (Zenoh without a config or endpoint: a hub router on a free loopback port).
+    pub transport: TransportArgs,
+}
+
+/// The transport of a flight: its arguments for every process, and the hub router the launcher
+/// runs for a Zenoh array on this host (none when the user's config or endpoints route it). The
+/// hub listens on `--zenoh-listen`, else on a free loopback port (`fly`) or on 7447, where
+/// `mrfa echo | status | kill …` look by default (`up`).
+pub fn flight_transport(args: &TransportArgs, fixed_port: bool) -> Result<(TransportArgs, Option<Router>)> {
+    if args.transport != TransportKind::Zenoh || args.zenoh_config.is_some() || !args.zenoh_connect.is_empty() {
+        return Ok((args.clone(), None));
+    }
+    let listen = if args.zenoh_listen.is_empty() && fixed_port { vec!["tcp/127.0.0.1:7447".to_string()] } else { args.zenoh_listen.clone() };
+    let hub = Router::loopback_hub(&listen)?;
+    let args = TransportArgs { zenoh_connect: hub.listen.clone(), zenoh_listen: Vec::new(), ..args.clone() };
+    Ok((args, Some(hub)))
 }
 
 /// One child process.
@@ -66,6 +87,8 @@ pub struct ProcessInfo {
 pub struct FlightRun {
     /// Run folder.
     pub out: PathBuf,
+    /// Transport ("iceoryx2" or "zenoh").
+    pub transport: &'static str,
     /// Instance name.
     pub instance: String,
     /// Children that ran.
@@ -216,18 +239,31 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     let array = files::load_array(opts.array.as_deref().unwrap_or(&sc.array))?;
     let instance = opts.instance.clone().unwrap_or(array.name.clone());
     mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow!("--name {e}"))?;
-    if !iceoryx::live_nodes(&instance)?.is_empty() {
-        bail!("array instance {instance:?} is already running (see `mrfa status {instance}`); pick another --name");
+    let iox = opts.transport.transport == TransportKind::Iceoryx2;
+    if iox {
+        if !iceoryx::live_nodes(&instance)?.is_empty() {
+            bail!("array instance {instance:?} is already running (see `mrfa status {instance}`); pick another --name");
+        }
+        // A run after a SIGKILLed run starts clean (TRANSPORT.md pitfall 7).
+        iceoryx::remove_namespace(&instance)?;
     }
-    // A run after a SIGKILLed run starts clean (TRANSPORT.md pitfall 7).
-    iceoryx::remove_namespace(&instance)?;
     let out = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{instance}-{}", sc.name)));
     std::fs::create_dir_all(out.join("logs")).with_context(|| format!("failed to create {}", out.display()))?;
+    let (targs, hub) = flight_transport(&opts.transport, opts.duration_s == Some(f64::INFINITY))?;
+    if let Some(hub) = &hub {
+        std::fs::write(out.join("zenoh-hub.txt"), format!("{}\n", hub.listen.join("\n")))?;
+        if opts.progress {
+            eprintln!("  zenoh hub on {}", hub.listen.join(", "));
+        }
+    }
     let (array_file, scenario_file, gains_file) = write_config(&out, opts)?;
     let seed = opts.seed.unwrap_or(sc.seed);
     let ids: Vec<u16> = array.modules.iter().map(|m| m.id).collect();
     let schedule = sc.schedule(seed, &ids);
-    let transport = iceoryx::Iceoryx::new(&instance, &node_name("launcher", 0))?;
+    let transport = targs.open(&instance, &node_name("launcher", 0))?;
+    if !iox && hub.is_none() && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
+        bail!("array instance {instance:?} is already running on this Zenoh network; pick another --name");
+    }
     let hash = name_hash(&instance);
     let mut cli_requests = transport.subscriber::<WorldRequest>(Channel::Supervisor)?;
     let mut cli_replies = transport.publisher::<WorldResponse>(Channel::SupervisorReply)?;
@@ -239,6 +275,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         agent_launch: launch_of("module-agent")?,
         scenario_file: scenario_file.clone(),
         gains_file,
+        transport_args: targs.to_args(),
     };
     let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
     let result = (|| -> Result<(f64, bool)> {
@@ -251,7 +288,8 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             .arg(&scenario_file)
             .args(["--instance", &instance, "--wait-start", "--out"])
             .arg(&out)
-            .args(["--seed", &seed.to_string()]);
+            .args(["--seed", &seed.to_string()])
+            .args(targs.to_args());
         if opts.lockstep {
             plant.arg("--lockstep");
         }
@@ -359,10 +397,13 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     drop(sup);
     drop((cli_requests, cli_replies, wake_monitors));
     drop(transport);
-    iceoryx::remove_namespace(&instance)?;
+    drop(hub);
+    if iox {
+        iceoryx::remove_namespace(&instance)?;
+    }
     let (wall_time_s, interrupted) = result?;
     write_events(&out.join("events.jsonl"), &events)?;
-    Ok(FlightRun { out, instance, processes, events, actions, wall_time_s, interrupted, seed })
+    Ok(FlightRun { out, transport: opts.transport.transport.as_str(), instance, processes, events, actions, wall_time_s, interrupted, seed })
 }
 
 fn write_events(path: &Path, events: &[Event]) -> Result<()> {

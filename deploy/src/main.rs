@@ -1,6 +1,7 @@
 //! `mrfa`: check arrays, allocate, simulate, reproduce the paper, plot.
 //! With no arguments it runs the embedded default: the paper reproduction on MRFA-1.
 
+use mrfa_shared::transport::any::TransportArgs;
 use anyhow::{Context, Result, bail};
 use array_coordinator::control::laws::{QKind, RKind, ReachingGains};
 use clap::{Parser, Subcommand};
@@ -145,7 +146,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Fly a scenario as real processes: plant-sim and one module-agent per module over iceoryx2.
+    /// Fly a scenario as real processes: plant-sim and one module-agent per module over iceoryx2 or Zenoh.
     Fly {
         /// Scenario file or shipped name.
         #[arg(default_value = "flyable")]
@@ -156,9 +157,8 @@ enum Command {
         /// Instance name: the channel namespace (default: the array's name). Two arrays with different names fly side by side.
         #[arg(long)]
         name: Option<String>,
-        /// Transport (iceoryx2: shared memory on this host).
-        #[arg(long, value_enum, default_value = "iceoryx2")]
-        transport: TransportArg,
+        #[command(flatten)]
+        transport: TransportArgs,
         /// Step the plant as soon as every setpoint is in (deterministic, faster than real time).
         #[arg(long)]
         lockstep: bool,
@@ -182,9 +182,8 @@ enum Command {
         /// Instance name (default: the array's name).
         #[arg(long)]
         name: Option<String>,
-        /// Transport.
-        #[arg(long, value_enum, default_value = "iceoryx2")]
-        transport: TransportArg,
+        #[command(flatten)]
+        transport: TransportArgs,
         /// Run folder.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -199,6 +198,8 @@ enum Command {
         /// KILL, STOP or CONT.
         #[arg(long, default_value = "KILL")]
         signal: String,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Start a killed module's agent again (same id and cell).
     Restart {
@@ -207,6 +208,8 @@ enum Command {
         /// Module id.
         #[arg(long)]
         id: ModuleId,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Inject a motor fault in the plant: off, stuck=U, degrade=ETA or clear.
     Fault {
@@ -217,6 +220,8 @@ enum Command {
         id: ModuleId,
         /// off | stuck=U | degrade=ETA | clear.
         fault: String,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Dock a new module at a free adjacent cell and start its agent (the leader validates cell and id).
     Attach {
@@ -231,6 +236,8 @@ enum Command {
         /// Propeller handedness: cw or ccw.
         #[arg(long)]
         hand: String,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Graceful leave: the leader checks ACAI without the module, reallocates, the plant releases it, its agent exits.
     Detach {
@@ -239,6 +246,8 @@ enum Command {
         /// Module id.
         #[arg(long)]
         id: ModuleId,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Print the decoded frames of one channel of a running array as JSON lines.
     Echo {
@@ -252,6 +261,8 @@ enum Command {
         /// Stop after this many seconds.
         #[arg(long, default_value_t = 3600.0)]
         duration: f64,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Live membership, leader, epoch and motor commands of a running array.
     Status {
@@ -260,6 +271,8 @@ enum Command {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        transport: TransportArgs,
     },
     /// Benchmarks of the distributed runtime.
     Bench {
@@ -306,19 +319,14 @@ enum BenchCommand {
         /// Ticks to measure.
         #[arg(long, default_value_t = 10_000)]
         ticks: u64,
-        /// Transport.
-        #[arg(long, value_enum, default_value = "iceoryx2")]
-        transport: TransportArg,
+        #[command(flatten)]
+        transport: TransportArgs,
         /// Print JSON.
         #[arg(long)]
         json: bool,
     },
 }
 
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum TransportArg {
-    Iceoryx2,
-}
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum ModelArg {
@@ -361,8 +369,8 @@ impl From<PlantArg> for PlantKind {
     }
 }
 
-fn live(array: &str, action: Action) -> Result<()> {
-    let answer = mrfa::live::request(array, &action)?;
+fn live(array: &str, action: Action, transport: &TransportArgs) -> Result<()> {
+    let answer = mrfa::live::request(array, &action, transport)?;
     println!("{answer}");
     Ok(())
 }
@@ -390,12 +398,13 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly { scenario, array, name, transport: _, lockstep, seed, out, json }) => {
+        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json }) => {
             let progress = !json && std::io::stderr().is_terminal();
-            let opts = mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress };
+            let opts =
+                mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress, transport };
             mrfa::commands::fly(&opts, json)
         }
-        Some(Command::Up { array, scenario, name, transport: _, out }) => {
+        Some(Command::Up { array, scenario, name, transport, out }) => {
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
                 array: Some(array),
@@ -405,30 +414,31 @@ fn run(cli: Cli) -> Result<()> {
                 seed: None,
                 duration_s: Some(f64::INFINITY),
                 progress: std::io::stderr().is_terminal(),
+                transport,
             };
             mrfa::commands::fly(&opts, false)
         }
-        Some(Command::Status { array, json }) => mrfa::commands::status(&array, json),
-        Some(Command::Echo { array, channel, count, duration }) => mrfa::echo::echo(&array, &channel, count, duration),
-        Some(Command::Kill { array, id, signal }) => {
+        Some(Command::Status { array, json, transport }) => mrfa::commands::status(&array, json, &transport),
+        Some(Command::Echo { array, channel, count, duration, transport }) => mrfa::echo::echo(&array, &channel, count, duration, &transport),
+        Some(Command::Kill { array, id, signal, transport }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
-            live(&array, Action::Kill { id, signal })
+            live(&array, Action::Kill { id, signal }, &transport)
         }
-        Some(Command::Restart { array, id }) => live(&array, Action::Restart { id }),
-        Some(Command::Fault { array, id, fault }) => {
+        Some(Command::Restart { array, id, transport }) => live(&array, Action::Restart { id }, &transport),
+        Some(Command::Fault { array, id, fault, transport }) => {
             let fault = mrfa_shared::events::FaultSpec::parse(&fault).map_err(|e| anyhow::anyhow!("{e}"))?;
-            live(&array, Action::Fault { id, fault })
+            live(&array, Action::Fault { id, fault }, &transport)
         }
-        Some(Command::Attach { array, id, cell, hand }) => {
+        Some(Command::Attach { array, id, cell, hand, transport }) => {
             let parsed: Vec<i32> = cell.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().unwrap_or_default();
             let [q, r] = parsed[..] else { bail!("--cell {cell:?}: expected Q,R (two integers, e.g. -1,1)") };
             let hand = mrfa_shared::Hand::parse(&hand).with_context(|| format!("--hand {hand:?}: expected cw or ccw"))?;
-            live(&array, Action::Attach { spec: mrfa_shared::ModuleSpec { id, cell: mrfa_shared::Cell::new(q, r), hand } })
+            live(&array, Action::Attach { spec: mrfa_shared::ModuleSpec { id, cell: mrfa_shared::Cell::new(q, r), hand } }, &transport)
         }
-        Some(Command::Detach { array, id }) => live(&array, Action::Detach { id }),
+        Some(Command::Detach { array, id, transport }) => live(&array, Action::Detach { id }, &transport),
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
-        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport: _, json } }) => {
-            mrfa::bench::bench_loop(modules, rate, ticks, json)
+        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json } }) => {
+            mrfa::bench::bench_loop(modules, rate, ticks, json, &transport)
         }
         Some(Command::Agent(args)) => module_agent::cli::run(args),
         Some(Command::PlantSim(args)) => plant_sim::cli::run(args),

@@ -107,6 +107,7 @@ pub struct Supervisor {
     /// Modules docked now, ascending id.
     pub docked: Vec<ModuleSpec>,
     agent_launch: Launch,
+    transport_args: Vec<std::ffi::OsString>,
     scenario_file: PathBuf,
     gains_file: PathBuf,
     /// Child processes (plant first).
@@ -141,6 +142,8 @@ pub struct SupervisorSetup {
     pub scenario_file: PathBuf,
     /// Gains file in the run folder.
     pub gains_file: PathBuf,
+    /// Transport arguments every started agent gets.
+    pub transport_args: Vec<std::ffi::OsString>,
 }
 
 impl Supervisor {
@@ -155,6 +158,7 @@ impl Supervisor {
             out: setup.out,
             base: setup.array,
             agent_launch: setup.agent_launch,
+            transport_args: setup.transport_args,
             scenario_file: setup.scenario_file,
             gains_file: setup.gains_file,
             children: Vec::new(),
@@ -323,7 +327,8 @@ impl Supervisor {
             .arg(&self.scenario_file)
             .arg("--gains")
             .arg(&self.gains_file)
-            .args(["--instance", &self.instance]);
+            .args(["--instance", &self.instance])
+            .args(&self.transport_args);
         agent
     }
 

@@ -3,7 +3,7 @@
 use crate::agent::{AgentConfig, AgentTuning};
 use anyhow::{Context, Result};
 use clap::Parser;
-use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::iceoryx::Iceoryx};
+use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::any::TransportArgs};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone)]
@@ -36,6 +36,9 @@ pub struct Args {
     /// Member timeout on the mission clock [ms].
     #[arg(long, default_value_t = 12.0)]
     pub member_timeout_ms: f64,
+    /// Transport.
+    #[command(flatten)]
+    pub transport: TransportArgs,
 }
 
 /// Entry point of the binary.
@@ -60,7 +63,7 @@ pub fn run(args: Args) -> Result<()> {
     mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow::anyhow!("--instance {e}"))?;
     let tuning = AgentTuning { member_timeout_s: args.member_timeout_ms / 1e3, ..AgentTuning::default() };
     let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
-    let transport = Iceoryx::new(&instance, &node_name("agent", me.id))?;
+    let transport = args.transport.open(&instance, &node_name("agent", me.id))?;
     if let Some(leader) = args.floor_leader {
         return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);
     }

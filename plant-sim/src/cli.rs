@@ -3,7 +3,7 @@
 use crate::server::{ServerConfig, run as serve};
 use anyhow::{Context, Result};
 use clap::Parser;
-use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::iceoryx::Iceoryx};
+use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::any::TransportArgs};
 use std::{path::PathBuf, time::Duration};
 
 #[derive(Parser, Debug, Clone)]
@@ -44,6 +44,9 @@ pub struct Args {
     /// Pause before each scheduled scenario event and announce it for the launcher.
     #[arg(long)]
     pub events: bool,
+    /// Transport.
+    #[command(flatten)]
+    pub transport: TransportArgs,
 }
 
 /// Entry point of the binary.
@@ -82,7 +85,7 @@ pub fn run(args: Args) -> Result<()> {
         scheduled_events: args.events,
         duration_s,
     };
-    let transport = Iceoryx::new(&instance, &node_name("plant", 0))?;
+    let transport = args.transport.open(&instance, &node_name("plant", 0))?;
     if let Some(modules) = args.floor_modules {
         let ticks = (cfg.duration_s * cfg.scenario.control.rate_hz).round() as u64;
         let r = crate::floor::run(&instance, modules, cfg.scenario.control.rate_hz, ticks, &cfg.out, &transport, &shutdown)?;

@@ -48,6 +48,10 @@ pub trait Codec: Frame + Sized {
     fn encode(&self) -> Vec<u8>;
     /// From postcard bytes.
     fn decode(bytes: &[u8]) -> Result<Self, CodecError>;
+    /// The module a per-module stream's frame comes from (its key is `…/{segment}/{id}`).
+    fn source_module(&self) -> Option<u16> {
+        None
+    }
 }
 
 fn to_vec<T: Serialize>(v: &T) -> Vec<u8> {
@@ -63,7 +67,7 @@ fn from<'a, T: Deserialize<'a>>(frame: &'static str, bytes: &'a [u8]) -> Result<
 }
 
 macro_rules! plain {
-    ($ty:ty, $name:literal) => {
+    ($ty:ty, $name:literal $(, $source:ident)?) => {
         impl Codec for $ty {
             const NAME: &'static str = $name;
             fn encode(&self) -> Vec<u8> {
@@ -72,11 +76,14 @@ macro_rules! plain {
             fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
                 from(Self::NAME, bytes)
             }
+            $(fn source_module(&self) -> Option<u16> {
+                Some(self.$source)
+            })?
         }
     };
 }
-plain!(Presence, "Presence");
-plain!(MotorSetpoint, "MotorSetpoint");
+plain!(Presence, "Presence", id);
+plain!(MotorSetpoint, "MotorSetpoint", id);
 plain!(WorldRequest, "WorldRequest");
 
 #[derive(Serialize, Deserialize)]

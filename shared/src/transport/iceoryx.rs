@@ -8,6 +8,7 @@
 use super::{Listener, Notifier, Publisher, Subscriber, Transport, TransportError};
 use crate::{
     channels::{Channel, Inbox, agent_id_of},
+    codec::Codec,
     wire::{Frame, MAX_MODULES, name_hash},
 };
 use iceoryx2::{
@@ -28,7 +29,7 @@ const NODES: usize = MAX_MODULES + 16;
 
 /// Samples a subscriber keeps per publisher. Sensor frames: only the newest matters. Commands:
 /// the plant logs every one for the S3 check, and may be descheduled for tens of milliseconds.
-fn buffer_of(channel: Channel) -> usize {
+pub(crate) fn buffer_of(channel: Channel) -> usize {
     match channel {
         Channel::Sensors => 4,
         Channel::Events | Channel::Command => 256,
@@ -195,7 +196,7 @@ struct IoxPublisher<T: Frame> {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
 }
 
-impl<T: Frame> Publisher<T> for IoxPublisher<T> {
+impl<T: Codec> Publisher<T> for IoxPublisher<T> {
     fn publish(&mut self, frame: &T) -> Result<usize, TransportError> {
         self.port.send_copy(*frame).map_err(|e| TransportError::Send { channel: self.name.clone(), reason: format!("{e:?}") })
     }
@@ -206,7 +207,7 @@ struct IoxSubscriber<T: Frame> {
     port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
 }
 
-impl<T: Frame> Subscriber<T> for IoxSubscriber<T> {
+impl<T: Codec> Subscriber<T> for IoxSubscriber<T> {
     fn try_recv(&mut self) -> Result<Option<T>, TransportError> {
         match self.port.receive() {
             Ok(Some(sample)) => Ok(Some(*sample.payload())),
@@ -264,13 +265,13 @@ impl Listener for IoxInbox {
 }
 
 impl Transport for Iceoryx {
-    fn publisher<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError> {
+    fn publisher<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError> {
         let (name, svc) = self.pubsub::<T>(channel)?;
         let port = svc.publisher_builder().create().map_err(|e| open_err(format!("publisher on {name}"), e))?;
         Ok(Box::new(IoxPublisher { name, port }))
     }
 
-    fn subscriber<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+    fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
         let (name, svc) = self.pubsub::<T>(channel)?;
         let buffer = buffer_of(channel);
         let port = svc.subscriber_builder().buffer_size(buffer).create().map_err(|e| open_err(format!("subscriber on {name}"), e))?;

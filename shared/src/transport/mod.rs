@@ -2,13 +2,15 @@
 //! wake a waiting process, and transport-level liveness of the processes of an array.
 //!
 //! Processes are written against [`Transport`]; [`iceoryx::Iceoryx`] is the shared-memory
-//! backend for one host. Receivers always validate frames ([`crate::wire::Frame::check`]).
+//! backend for one host, [`zenoh::Zenoh`] the network backend, [`any::AnyTransport`] either. Receivers always validate frames ([`crate::wire::Frame::check`]).
 
+pub mod any;
 pub mod iceoryx;
+pub mod zenoh;
 
 use crate::{
     channels::{Channel, Inbox},
-    wire::Frame,
+    codec::Codec,
 };
 use std::time::Duration;
 
@@ -42,13 +44,13 @@ pub enum TransportError {
 }
 
 /// Sends frames of one channel.
-pub trait Publisher<T: Frame> {
+pub trait Publisher<T: Codec> {
     /// Sends one frame; returns how many receivers it reached.
     fn publish(&mut self, frame: &T) -> Result<usize, TransportError>;
 }
 
 /// Receives frames of one channel (unvalidated: the caller checks them).
-pub trait Subscriber<T: Frame> {
+pub trait Subscriber<T: Codec> {
     /// The next pending frame, if any.
     fn try_recv(&mut self) -> Result<Option<T>, TransportError>;
 }
@@ -73,9 +75,9 @@ pub trait Listener {
 /// A transport instance bound to one array (namespace) and one process role.
 pub trait Transport {
     /// Publisher of `channel`.
-    fn publisher<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError>;
+    fn publisher<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError>;
     /// Subscriber of `channel`.
-    fn subscriber<T: Frame>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError>;
+    fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError>;
     /// Notifier of `inbox`.
     fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError>;
     /// Listener of `inbox`.

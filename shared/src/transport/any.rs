@@ -1,0 +1,131 @@
+//! Either backend, chosen at run time (`--transport iceoryx2|zenoh`).
+
+use super::{
+    Listener, Notifier, Publisher, Subscriber, Transport, TransportError,
+    iceoryx::{self, Iceoryx},
+    zenoh::{Zenoh, ZenohOptions},
+};
+use crate::{
+    channels::{Channel, Inbox},
+    codec::Codec,
+};
+use std::{ffi::OsString, path::PathBuf, time::Duration};
+
+/// Which backend, and how to reach the others (Zenoh).
+#[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
+pub struct TransportArgs {
+    /// Transport between the processes: iceoryx2 (shared memory, one host) or zenoh (network).
+    #[arg(long, value_enum, default_value = "iceoryx2")]
+    pub transport: TransportKind,
+    /// Zenoh: json5 config file (default: deploy/zenoh/client.json5, built in).
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Zenoh: endpoint to connect to, replacing the config's (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+    /// Zenoh: endpoint to listen on, replacing the config's (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_listen: Vec<String>,
+}
+
+/// A transport backend.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum TransportKind {
+    /// Zero-copy shared memory on one host.
+    #[default]
+    Iceoryx2,
+    /// Zenoh sessions (TCP/TLS), on one host or across hosts.
+    Zenoh,
+}
+
+impl TransportKind {
+    /// As written on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TransportKind::Iceoryx2 => "iceoryx2",
+            TransportKind::Zenoh => "zenoh",
+        }
+    }
+}
+
+impl TransportArgs {
+    /// Zenoh options of these arguments.
+    pub fn zenoh(&self) -> ZenohOptions {
+        ZenohOptions { config: self.zenoh_config.clone(), connect: self.zenoh_connect.clone(), listen: self.zenoh_listen.clone() }
+    }
+
+    /// The same arguments for a child process.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut out: Vec<OsString> = vec!["--transport".into(), self.transport.as_str().into()];
+        if let Some(c) = &self.zenoh_config {
+            out.extend(["--zenoh-config".into(), c.clone().into_os_string()]);
+        }
+        for e in &self.zenoh_connect {
+            out.extend(["--zenoh-connect".into(), e.into()]);
+        }
+        for e in &self.zenoh_listen {
+            out.extend(["--zenoh-listen".into(), e.into()]);
+        }
+        out
+    }
+
+    /// Opens the transport of node `node_name` in `array`.
+    pub fn open(&self, array: &str, node_name: &str) -> Result<AnyTransport, TransportError> {
+        Ok(match self.transport {
+            TransportKind::Iceoryx2 => AnyTransport::Iceoryx(Iceoryx::new(array, node_name)?),
+            TransportKind::Zenoh => AnyTransport::Zenoh(Box::new(Zenoh::new(array, node_name, &self.zenoh())?)),
+        })
+    }
+}
+
+/// An open transport of either kind.
+pub enum AnyTransport {
+    /// iceoryx2.
+    Iceoryx(Iceoryx),
+    /// Zenoh.
+    Zenoh(Box<Zenoh>),
+}
+
+impl AnyTransport {
+    /// Node names of the array's live processes, this one included (Zenoh: a liveliness query
+    /// that waits up to 200 ms for answers).
+    pub fn live_nodes(&self, array: &str) -> Result<Vec<String>, TransportError> {
+        match self {
+            AnyTransport::Iceoryx(_) => Ok(iceoryx::live_nodes(array)?.into_iter().map(|(n, _)| n).collect()),
+            AnyTransport::Zenoh(z) => z.live_nodes(Duration::from_millis(200)),
+        }
+    }
+}
+
+impl Transport for AnyTransport {
+    fn publisher<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.publisher(channel),
+            AnyTransport::Zenoh(t) => t.publisher(channel),
+        }
+    }
+    fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.subscriber(channel),
+            AnyTransport::Zenoh(t) => t.subscriber(channel),
+        }
+    }
+    fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.notifier(inbox),
+            AnyTransport::Zenoh(t) => t.notifier(inbox),
+        }
+    }
+    fn listeners(&self, inboxes: &[Inbox]) -> Result<Box<dyn Listener>, TransportError> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.listeners(inboxes),
+            AnyTransport::Zenoh(t) => t.listeners(inboxes),
+        }
+    }
+    fn live_agents(&self) -> Option<Vec<u16>> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.live_agents(),
+            AnyTransport::Zenoh(t) => t.live_agents(),
+        }
+    }
+}

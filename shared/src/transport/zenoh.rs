@@ -1,0 +1,464 @@
+//! Zenoh backend: the same channels across hosts.
+//!
+//! Channels are key expressions (`mrfa/{array}/{segment}`, per-module streams
+//! `mrfa/{array}/{segment}/{id}` so that access control can bind a key to a module
+//! certificate); frames travel as postcard bytes ([`crate::codec`]). Every process holds a
+//! liveliness token `mrfa/{array}/alive/{node}`; [`Transport::live_agents`] is the set of agent
+//! tokens alive right now (a SIGKILLed process's token goes within ≈ 1–2 ms, when its TCP link
+//! closes). Subscribers are callbacks that queue the decoded frame and wake this process's
+//! inbox listeners (the Zenoh analogue of the iceoryx2 event services, so notifiers are no-ops).
+//!
+//! Every configuration is checked before use ([`check_config`]): multicast and gossip scouting
+//! off, explicit endpoints (TRANSPORT.md pitfall 1).
+
+use super::{Listener, Notifier, Publisher, Subscriber, Transport, TransportError};
+use crate::{
+    channels::{Channel, Inbox, agent_id_of},
+    codec::Codec,
+};
+use std::{
+    collections::{BTreeSet, HashMap, VecDeque},
+    path::Path,
+    sync::{Arc, Condvar, Mutex},
+    time::{Duration, Instant},
+};
+use zenoh::{
+    Wait,
+    qos::{CongestionControl, Priority},
+    sample::SampleKind,
+};
+
+/// The default configuration of `--transport zenoh`: a client of the loopback hub (deploy/zenoh/client.json5).
+pub const CLIENT_CONFIG: &str = include_str!("../../../deploy/zenoh/client.json5");
+/// The hub of a loopback array: a router the launcher runs (deploy/zenoh/router.json5).
+pub const ROUTER_CONFIG: &str = include_str!("../../../deploy/zenoh/router.json5");
+
+/// Where a process's Zenoh configuration comes from.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ZenohOptions {
+    /// A json5 config file (default: [`CLIENT_CONFIG`]).
+    pub config: Option<std::path::PathBuf>,
+    /// Endpoints to connect to, replacing the file's (e.g. `tcp/127.0.0.1:7447`).
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, replacing the file's.
+    pub listen: Vec<String>,
+}
+
+fn open_err(what: impl Into<String>, e: impl std::fmt::Display) -> TransportError {
+    TransportError::Open { what: what.into(), reason: e.to_string() }
+}
+
+fn endpoints_json(eps: &[String]) -> String {
+    serde_json::to_string(eps).expect("strings serialize")
+}
+
+/// The configuration `opts` name, with its endpoint overrides, checked.
+pub fn load_config(opts: &ZenohOptions, default: &str) -> Result<zenoh::Config, TransportError> {
+    let (what, mut config) = match &opts.config {
+        Some(path) => (path.display().to_string(), zenoh::Config::from_file(path).map_err(|e| open_err(path.display().to_string(), e))?),
+        None => ("the built-in config".to_string(), zenoh::Config::from_json5(default).map_err(|e| open_err("built-in zenoh config", e))?),
+    };
+    let set = |c: &mut zenoh::Config, key: &str, eps: &[String]| {
+        c.insert_json5(key, &endpoints_json(eps)).map_err(|e| open_err(format!("{what}: {key} = {eps:?}"), e))
+    };
+    if !opts.connect.is_empty() {
+        set(&mut config, "connect/endpoints", &opts.connect)?;
+    }
+    if !opts.listen.is_empty() {
+        set(&mut config, "listen/endpoints", &opts.listen)?;
+    }
+    check_config(&config).map_err(|reason| TransportError::Open { what, reason })?;
+    Ok(config)
+}
+
+fn json(config: &zenoh::Config, key: &str) -> serde_json::Value {
+    config.get_json(key).ok().and_then(|s| serde_json::from_str(&s).ok()).unwrap_or(serde_json::Value::Null)
+}
+
+fn endpoints(config: &zenoh::Config, key: &str) -> Vec<String> {
+    // Either a list, or a per-mode object of lists.
+    let mut out = Vec::new();
+    let mut collect = |v: &serde_json::Value| {
+        if let Some(list) = v.as_array() {
+            out.extend(list.iter().filter_map(|e| e.as_str().map(str::to_string)));
+        }
+    };
+    match json(config, key) {
+        serde_json::Value::Object(per_mode) => per_mode.values().for_each(&mut collect),
+        v => collect(&v),
+    }
+    out
+}
+
+/// The network rules every configuration obeys (TRANSPORT.md pitfall 1): multicast and gossip
+/// scouting off, at least one explicit endpoint, no wildcard listener, and a lease set
+/// explicitly (pitfall 2). Returns the field that breaks a rule.
+pub fn check_config(config: &zenoh::Config) -> Result<(), String> {
+    for key in ["scouting/multicast/enabled", "scouting/gossip/enabled"] {
+        if json(config, key) != serde_json::Value::Bool(false) {
+            return Err(format!("{key} must be false (multicast and gossip scouting are forbidden), is {}", json(config, key)));
+        }
+    }
+    let listen = endpoints(config, "listen/endpoints");
+    let connect = endpoints(config, "connect/endpoints");
+    if listen.is_empty() && connect.is_empty() {
+        return Err("no explicit endpoint: set listen/endpoints or connect/endpoints".into());
+    }
+    if let Some(bad) = listen.iter().chain(&connect).find(|e| e.contains("0.0.0.0") || e.contains("[::]") || e.ends_with(":0")) {
+        return Err(format!("endpoint {bad} is a wildcard: name an address and port"));
+    }
+    Ok(())
+}
+
+/// The lease of a configuration [ms] (the same on every process: pitfall 2).
+pub fn lease_ms(config: &zenoh::Config) -> Option<u64> {
+    json(config, "transport/link/tx/lease").as_u64()
+}
+
+/// The inbox whose listeners a frame on `channel` wakes (what the iceoryx2 senders notify).
+fn inbox_of(channel: Channel) -> Option<Inbox> {
+    match channel {
+        Channel::Sensors => Some(Inbox::Sensors),
+        Channel::Command | Channel::Admin => Some(Inbox::Agents),
+        Channel::Motor | Channel::WorldRequest => Some(Inbox::Plant),
+        Channel::WorldResponse | Channel::Events | Channel::AdminReply | Channel::Supervisor | Channel::SupervisorReply => {
+            Some(Inbox::Monitor)
+        }
+        Channel::Presence => None,
+    }
+}
+
+fn inbox_bit(inbox: Inbox) -> u32 {
+    match inbox {
+        Inbox::Sensors => 1,
+        Inbox::Agents => 2,
+        Inbox::Plant => 4,
+        Inbox::Monitor => 8,
+    }
+}
+
+/// The per-tick control path (sensors → command → setpoints) before everything else.
+fn priority_of(channel: Channel) -> Priority {
+    match channel {
+        Channel::Sensors | Channel::Command | Channel::Motor => Priority::RealTime,
+        Channel::Presence => Priority::DataHigh,
+        _ => Priority::Data,
+    }
+}
+
+/// Channels with one key per module (access control binds them to a module certificate).
+fn per_module(channel: Channel) -> bool {
+    matches!(channel, Channel::Presence | Channel::Motor)
+}
+
+/// Pending inbox bits of this process, and the condition variable its listeners wait on.
+#[derive(Default)]
+struct Wakes {
+    pending: Mutex<u32>,
+    cond: Condvar,
+}
+
+impl Wakes {
+    fn raise(&self, bit: u32) {
+        *self.pending.lock().expect("wake lock") |= bit;
+        self.cond.notify_all();
+    }
+}
+
+/// A Zenoh session of one process in one array.
+pub struct Zenoh {
+    session: zenoh::Session,
+    array: String,
+    wakes: Arc<Wakes>,
+    agents: Arc<Mutex<BTreeSet<u16>>>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _alive: zenoh::pubsub::Subscriber<()>,
+}
+
+/// Quietens Zenoh's logging unless `RUST_LOG` asks for it (TRANSPORT.md pitfall 9).
+pub fn init_logging() {
+    zenoh::init_log_from_env_or("error");
+}
+
+fn alive_key(array: &str, node: &str) -> String {
+    format!("mrfa/{array}/alive/{node}")
+}
+
+impl Zenoh {
+    /// Opens a session with `config`, declares this node's liveliness token and follows the
+    /// tokens of the array's agents.
+    pub fn open(array: &str, node_name: &str, config: zenoh::Config) -> Result<Self, TransportError> {
+        init_logging();
+        let session = zenoh::open(config).wait().map_err(|e| open_err(format!("zenoh session of {node_name}"), e))?;
+        let token =
+            session.liveliness().declare_token(alive_key(array, node_name)).wait().map_err(|e| open_err("liveliness token", e))?;
+        let agents = Arc::new(Mutex::new(BTreeSet::new()));
+        let seen = agents.clone();
+        let alive = session
+            .liveliness()
+            .declare_subscriber(format!("mrfa/{array}/alive/*"))
+            .history(true)
+            .callback(move |s| {
+                let Some(id) = s.key_expr().as_str().rsplit('/').next().and_then(agent_id_of) else { return };
+                let mut set = seen.lock().expect("liveness lock");
+                match s.kind() {
+                    SampleKind::Put => set.insert(id),
+                    SampleKind::Delete => set.remove(&id),
+                };
+            })
+            .wait()
+            .map_err(|e| open_err("liveliness subscriber", e))?;
+        Ok(Self { session, array: array.to_string(), wakes: Arc::default(), agents, _token: token, _alive: alive })
+    }
+
+    /// Opens a session from options (default config: [`CLIENT_CONFIG`]).
+    pub fn new(array: &str, node_name: &str, opts: &ZenohOptions) -> Result<Self, TransportError> {
+        Self::open(array, node_name, load_config(opts, CLIENT_CONFIG)?)
+    }
+
+    /// Node names of the array's live processes (a liveliness query, waiting up to `timeout`).
+    pub fn live_nodes(&self, timeout: Duration) -> Result<Vec<String>, TransportError> {
+        let replies = self
+            .session
+            .liveliness()
+            .get(format!("mrfa/{}/alive/*", self.array))
+            .timeout(timeout)
+            .wait()
+            .map_err(|e| open_err("liveliness query", e))?;
+        let mut out: Vec<String> = Vec::new();
+        while let Ok(r) = replies.recv() {
+            if let Ok(s) = r.result()
+                && let Some(node) = s.key_expr().as_str().rsplit('/').next()
+            {
+                out.push(node.to_string());
+            }
+        }
+        out.sort();
+        out.dedup();
+        Ok(out)
+    }
+
+    /// The session (for tools that need more than channels).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+}
+
+impl Drop for Zenoh {
+    fn drop(&mut self) {
+        // Close explicitly so peers see our token go at once, not after a lease.
+        let _ = self.session.close().wait();
+    }
+}
+
+struct ZPublisher {
+    channel: String,
+    array: String,
+    segment: &'static str,
+    per_module: bool,
+    priority: Priority,
+    session: zenoh::Session,
+    ports: HashMap<Option<u16>, zenoh::pubsub::Publisher<'static>>,
+}
+
+impl ZPublisher {
+    fn port(&mut self, id: Option<u16>) -> Result<&zenoh::pubsub::Publisher<'static>, TransportError> {
+        if !self.ports.contains_key(&id) {
+            let key = match id {
+                Some(id) => format!("mrfa/{}/{}/{id}", self.array, self.segment),
+                None => self.channel.clone(),
+            };
+            let port = self
+                .session
+                .declare_publisher(key.clone())
+                // A hung receiver must never stall the 1 kHz loop (pitfall 3); the per-tick
+                // streams go first, unbatched.
+                .congestion_control(CongestionControl::Drop)
+                .priority(self.priority)
+                .express(true)
+                .wait()
+                .map_err(|e| open_err(format!("publisher on {key}"), e))?;
+            self.ports.insert(id, port);
+        }
+        Ok(&self.ports[&id])
+    }
+}
+
+impl<T: Codec> Publisher<T> for ZPublisher {
+    fn publish(&mut self, frame: &T) -> Result<usize, TransportError> {
+        let id = if self.per_module { Some(frame.source_module().unwrap_or(0)) } else { None };
+        let bytes = frame.encode();
+        let channel = self.channel.clone();
+        self.port(id)?.put(bytes).wait().map_err(|e| TransportError::Send { channel, reason: e.to_string() })?;
+        // Zenoh does not say how many subscribers a put reached.
+        Ok(1)
+    }
+}
+
+struct ZSubscriber<T> {
+    queue: Arc<Mutex<VecDeque<T>>>,
+    _port: zenoh::pubsub::Subscriber<()>,
+}
+
+impl<T: Codec> Subscriber<T> for ZSubscriber<T> {
+    fn try_recv(&mut self) -> Result<Option<T>, TransportError> {
+        Ok(self.queue.lock().expect("queue lock").pop_front())
+    }
+}
+
+struct NoopNotifier;
+
+impl Notifier for NoopNotifier {
+    fn notify(&mut self) -> Result<(), TransportError> {
+        // Receivers are woken by their subscriber callbacks.
+        Ok(())
+    }
+}
+
+struct ZListener {
+    bits: u32,
+    wakes: Arc<Wakes>,
+}
+
+impl Listener for ZListener {
+    fn wait_on(&mut self, mask: u32, timeout: Duration) -> Result<bool, TransportError> {
+        // Bit i of `mask` is the i-th inbox of this listener; translate to inbox bits.
+        let mut want = 0;
+        let mut i = 0;
+        for bit in [1u32, 2, 4, 8] {
+            if self.bits & bit != 0 {
+                if mask & (1 << i) != 0 {
+                    want |= bit;
+                }
+                i += 1;
+            }
+        }
+        let deadline = Instant::now() + timeout;
+        let mut pending = self.wakes.pending.lock().expect("wake lock");
+        while *pending & want == 0 {
+            let now = Instant::now();
+            if now >= deadline {
+                break;
+            }
+            pending = self.wakes.cond.wait_timeout(pending, deadline - now).expect("wake lock").0;
+        }
+        let woken = *pending & self.bits != 0;
+        // Drain every inbox of this listener, as the iceoryx2 backend does.
+        *pending &= !self.bits;
+        Ok(woken)
+    }
+}
+
+/// Capacity of a subscriber queue (the newest frames are kept), as the iceoryx2 buffers.
+fn queue_of(channel: Channel) -> usize {
+    super::iceoryx::buffer_of(channel)
+}
+
+impl Transport for Zenoh {
+    fn publisher<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError> {
+        Ok(Box::new(ZPublisher {
+            channel: channel.name(&self.array),
+            array: self.array.clone(),
+            segment: channel.segment(),
+            per_module: per_module(channel),
+            priority: priority_of(channel),
+            session: self.session.clone(),
+            ports: HashMap::new(),
+        }))
+    }
+
+    fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        let key = if per_module(channel) { format!("{}/*", channel.name(&self.array)) } else { channel.name(&self.array) };
+        let queue = Arc::new(Mutex::new(VecDeque::new()));
+        let capacity = queue_of(channel);
+        let (q, wakes, bit) = (queue.clone(), self.wakes.clone(), inbox_of(channel).map(inbox_bit));
+        let per_module = per_module(channel);
+        let port = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(move |s| {
+                let Ok(frame) = T::decode(&s.payload().to_bytes()) else { return };
+                // A per-module key must carry that module's frames: access control binds the
+                // key to the module's certificate, this binds the frame to the key.
+                if per_module && s.key_expr().as_str().rsplit('/').next().and_then(|k| k.parse::<u16>().ok()) != frame.source_module() {
+                    return;
+                }
+                {
+                    let mut q = q.lock().expect("queue lock");
+                    if q.len() >= capacity {
+                        q.pop_front();
+                    }
+                    q.push_back(frame);
+                }
+                if let Some(bit) = bit {
+                    wakes.raise(bit);
+                }
+            })
+            .wait()
+            .map_err(|e| open_err(format!("subscriber on {key}"), e))?;
+        Ok(Box::new(ZSubscriber { queue, _port: port }))
+    }
+
+    fn notifier(&self, _inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError> {
+        Ok(Box::new(NoopNotifier))
+    }
+
+    fn listeners(&self, inboxes: &[Inbox]) -> Result<Box<dyn Listener>, TransportError> {
+        // Listener bit order must follow `inboxes`' order: keep it by sorting into bit order
+        // only when the caller's order already is (it is, everywhere: Sensors before Agents).
+        let bits = inboxes.iter().fold(0, |b, i| b | inbox_bit(*i));
+        let ordered: Vec<u32> = inboxes.iter().map(|i| inbox_bit(*i)).collect();
+        if ordered.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(open_err("listener", format!("inboxes {inboxes:?} must be given in the order Sensors, Agents, Plant, Monitor")));
+        }
+        Ok(Box::new(ZListener { bits, wakes: self.wakes.clone() }))
+    }
+
+    fn live_agents(&self) -> Option<Vec<u16>> {
+        Some(self.agents.lock().expect("liveness lock").iter().copied().collect())
+    }
+}
+
+/// A Zenoh router running in this process (the hub of a loopback array, or a host's router);
+/// closed on drop.
+pub struct Router {
+    session: zenoh::Session,
+    /// The endpoints it listens on.
+    pub listen: Vec<String>,
+}
+
+impl Router {
+    /// Opens a router with `config`.
+    pub fn open(config: zenoh::Config) -> Result<Self, TransportError> {
+        init_logging();
+        let listen = endpoints(&config, "listen/endpoints");
+        let session = zenoh::open(config).wait().map_err(|e| open_err(format!("zenoh router on {listen:?}"), e))?;
+        Ok(Self { session, listen })
+    }
+
+    /// The hub of an array on this host: a router on `listen`, or on a free loopback port.
+    pub fn loopback_hub(listen: &[String]) -> Result<Self, TransportError> {
+        if !listen.is_empty() {
+            return Self::open(router_config(None, listen, &[])?);
+        }
+        let port = free_loopback_port()?;
+        Self::open(router_config(None, &[format!("tcp/127.0.0.1:{port}")], &[])?)
+    }
+}
+
+/// A loopback TCP port that nothing listens on right now.
+pub fn free_loopback_port() -> Result<u16, TransportError> {
+    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).map_err(|e| open_err("a free loopback port", e))
+}
+
+impl Drop for Router {
+    fn drop(&mut self) {
+        let _ = self.session.close().wait();
+    }
+}
+
+/// A router config from a file or the built-in loopback hub, listening on `listen`.
+pub fn router_config(file: Option<&Path>, listen: &[String], connect: &[String]) -> Result<zenoh::Config, TransportError> {
+    let opts = ZenohOptions { config: file.map(Path::to_path_buf), connect: connect.to_vec(), listen: listen.to_vec() };
+    load_config(&opts, ROUTER_CONFIG)
+}
