@@ -3,7 +3,10 @@
 //! (iceoryx2, or Zenoh through the same hub) with the same processes and payload sizes (the
 //! physical floor); CPU time of all processes.
 
-use crate::{files, launcher};
+use crate::{
+    files,
+    launcher::{self, Slot},
+};
 use anyhow::{Context, Result, bail};
 use mrfa_shared::{
     Hand, ModuleSpec,
@@ -97,7 +100,10 @@ struct FloorSetup<'a> {
 fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
     let FloorSetup { array, scenario, gains, modules: n, leader, .. } = *setup;
     std::fs::create_dir_all(dir.join("logs"))?;
-    let (targs, hub) = launcher::flight_transport(setup.transport, false)?;
+    let mesh = launcher::FlightTransport::new(setup.transport, false)?;
+    // Agents start first and dial the lower ids; the plant comes last and dials them all.
+    let all: Vec<Slot> = (1..=n as u16).map(Slot::Agent).collect();
+    let lower = |id: u16| -> Vec<Slot> { (1..id).map(Slot::Agent).collect() };
     let (tx, rx) = mpsc::channel();
     let plant_launch = launcher::launch_of("plant-sim")?;
     let agent_launch = launcher::launch_of("module-agent")?;
@@ -107,7 +113,7 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
         for id in &ids {
             let mut c = launcher::role_command(&agent_launch, "module-agent");
             c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
-            c.args(["--instance", instance, "--floor-leader", &leader.to_string()]).args(targs.to_args());
+            c.args(["--instance", instance, "--floor-leader", &leader.to_string()]).args(mesh.args_for(Slot::Agent(*id), &lower(*id)).to_args());
             children.push(launcher::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
         }
         for _ in 0..n {
@@ -115,7 +121,7 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
         }
         let mut c = launcher::role_command(&plant_launch, "plant-sim");
         c.arg("--array").arg(array).arg("--scenario").arg(scenario).args(["--instance", instance, "--out"]).arg(dir);
-        c.args(["--floor-modules", &n.to_string()]).args(targs.to_args());
+        c.args(["--floor-modules", &n.to_string()]).args(mesh.args_for(Slot::Plant, &all).to_args());
         children.insert(0, launcher::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
         let status = children[0].child.wait()?;
         if !status.success() {
@@ -124,8 +130,7 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
         Ok(())
     })();
     launcher::stop_all(&mut children);
-    drop(hub);
-    if targs.transport == TransportKind::Iceoryx2 {
+    if setup.transport.transport == TransportKind::Iceoryx2 {
         iceoryx::remove_namespace(instance)?;
     }
     result?;

@@ -13,7 +13,6 @@ use mrfa_shared::{
         Transport,
         any::{TransportArgs, TransportKind},
         iceoryx,
-        zenoh::Router,
     },
     wire::{
         agent_to_all::{Event, event_kind},
@@ -58,18 +57,92 @@ pub struct FlyOptions {
     pub transport: TransportArgs,
 }
 
-/// The transport of a flight: its arguments for every process, and the hub router the launcher
-/// runs for a Zenoh array on this host (none when the user's config or endpoints route it). The
-/// hub listens on `--zenoh-listen`, else on a free loopback port (`fly`) or on 7447, where
-/// `mrfa echo | status | kill …` look by default (`up`).
-pub fn flight_transport(args: &TransportArgs, fixed_port: bool) -> Result<(TransportArgs, Option<Router>)> {
-    if args.transport != TransportKind::Zenoh || args.zenoh_config.is_some() || !args.zenoh_connect.is_empty() {
-        return Ok((args.clone(), None));
+/// A process's place in a flight's Zenoh mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot {
+    /// The launcher (port `base`: where `mrfa echo | status | kill …` connect as clients).
+    Launcher,
+    /// plant-sim (`base + 1`).
+    Plant,
+    /// The agent of a module (`base + 1 + id`).
+    Agent(u16),
+}
+
+/// Module ids whose mesh ports are checked free at launch (attached modules beyond it still
+/// get `base + 1 + id`, unchecked).
+const MESH_IDS: u16 = 64;
+
+/// The transport of a flight. iceoryx2, or Zenoh with the user's config (routed layouts): every
+/// process gets the same arguments. Zenoh on this host without a config: a mesh of peers on
+/// loopback, each listening on its slot's port and connecting to the others' — no hop, no router.
+#[derive(Debug, Clone)]
+pub enum FlightTransport {
+    /// The same arguments for every process.
+    Same(TransportArgs),
+    /// A loopback peer mesh from port `base`.
+    Mesh {
+        /// The user's arguments (transport zenoh).
+        args: TransportArgs,
+        /// Port of the launcher's slot.
+        base: u16,
+    },
+}
+
+impl FlightTransport {
+    /// For `fly` (`fixed_port` false: a free range) or `up` (the launcher on 7447, or on the port of
+    /// `--zenoh-listen tcp/127.0.0.1:PORT`).
+    pub fn new(args: &TransportArgs, fixed_port: bool) -> Result<Self> {
+        if args.transport != TransportKind::Zenoh || args.zenoh_config.is_some() || !args.zenoh_connect.is_empty() {
+            return Ok(Self::Same(args.clone()));
+        }
+        let asked = args.zenoh_listen.first().map(|e| {
+            e.strip_prefix("tcp/127.0.0.1:").and_then(|p| p.parse::<u16>().ok()).ok_or_else(|| anyhow!("--zenoh-listen {e}: the mesh needs tcp/127.0.0.1:PORT"))
+        });
+        let free = |base: u16| (0..=MESH_IDS + 1).all(|i| std::net::TcpListener::bind(("127.0.0.1", base + i)).is_ok());
+        let base = match asked {
+            Some(p) => p?,
+            None if fixed_port => 7447,
+            None => {
+                let seed = std::process::id() as u64 ^ std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_nanos() as u64;
+                (0..64u64).map(|k| 20_000 + ((seed.wrapping_mul(2654435761).wrapping_add(k * 7919)) % 40_000) as u16).find(|&b| free(b)).context("no free loopback port range for the Zenoh mesh")?
+            }
+        };
+        if !free(base) {
+            bail!("loopback ports {base}..{} are not all free (the Zenoh mesh of this array needs them); pick another --zenoh-listen", base + MESH_IDS + 1);
+        }
+        Ok(Self::Mesh { args: TransportArgs { zenoh_listen: Vec::new(), ..args.clone() }, base })
     }
-    let listen = if args.zenoh_listen.is_empty() && fixed_port { vec!["tcp/127.0.0.1:7447".to_string()] } else { args.zenoh_listen.clone() };
-    let hub = Router::loopback_hub(&listen)?;
-    let args = TransportArgs { zenoh_connect: hub.listen.clone(), zenoh_listen: Vec::new(), ..args.clone() };
-    Ok((args, Some(hub)))
+
+    fn port(base: u16, slot: Slot) -> u16 {
+        match slot {
+            Slot::Launcher => base,
+            Slot::Plant => base + 1,
+            Slot::Agent(id) => base + 1 + id,
+        }
+    }
+
+    /// The arguments of the process in `me`, whose peers are `others`.
+    pub fn args_for(&self, me: Slot, others: &[Slot]) -> TransportArgs {
+        match self {
+            Self::Same(a) => a.clone(),
+            Self::Mesh { args, base } => {
+                let ep = |s: Slot| format!("tcp/127.0.0.1:{}", Self::port(*base, s));
+                let mut a = args.clone();
+                a.zenoh_config = None;
+                a.zenoh_listen = vec![ep(me)];
+                a.zenoh_connect = others.iter().filter(|s| **s != me).map(|s| ep(*s)).collect();
+                a
+            }
+        }
+    }
+
+    /// Where tools reach the flight (the launcher's endpoint), if Zenoh.
+    pub fn tool_endpoint(&self) -> Option<String> {
+        match self {
+            Self::Mesh { base, .. } => Some(format!("tcp/127.0.0.1:{base}")),
+            Self::Same(_) => None,
+        }
+    }
 }
 
 /// One child process.
@@ -249,19 +322,20 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     }
     let out = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{instance}-{}", sc.name)));
     std::fs::create_dir_all(out.join("logs")).with_context(|| format!("failed to create {}", out.display()))?;
-    let (targs, hub) = flight_transport(&opts.transport, opts.duration_s == Some(f64::INFINITY))?;
-    if let Some(hub) = &hub {
-        std::fs::write(out.join("zenoh-hub.txt"), format!("{}\n", hub.listen.join("\n")))?;
+    let mesh = FlightTransport::new(&opts.transport, opts.duration_s == Some(f64::INFINITY))?;
+    if let Some(ep) = mesh.tool_endpoint() {
+        std::fs::write(out.join("zenoh-endpoint.txt"), format!("{ep}\n"))?;
         if opts.progress {
-            eprintln!("  zenoh hub on {}", hub.listen.join(", "));
+            eprintln!("  zenoh mesh on loopback; tools connect to {ep} (`mrfa status {instance} --transport zenoh --zenoh-connect {ep}`)");
         }
     }
+    let targs = mesh.args_for(Slot::Launcher, &[]);
     let (array_file, scenario_file, gains_file) = write_config(&out, opts)?;
     let seed = opts.seed.unwrap_or(sc.seed);
     let ids: Vec<u16> = array.modules.iter().map(|m| m.id).collect();
     let schedule = sc.schedule(seed, &ids);
     let transport = targs.open(&instance, &node_name("launcher", 0))?;
-    if !iox && hub.is_none() && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
+    if matches!(mesh, FlightTransport::Same(_)) && !iox && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
         bail!("array instance {instance:?} is already running on this Zenoh network; pick another --name");
     }
     let hash = name_hash(&instance);
@@ -275,7 +349,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         agent_launch: launch_of("module-agent")?,
         scenario_file: scenario_file.clone(),
         gains_file,
-        transport_args: targs.to_args(),
+        transport: mesh.clone(),
     };
     let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
     let result = (|| -> Result<(f64, bool)> {
@@ -289,7 +363,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             .args(["--instance", &instance, "--wait-start", "--out"])
             .arg(&out)
             .args(["--seed", &seed.to_string()])
-            .args(targs.to_args());
+            .args(mesh.args_for(Slot::Plant, &[Slot::Launcher]).to_args());
         if opts.lockstep {
             plant.arg("--lockstep");
         }
@@ -397,7 +471,6 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     drop(sup);
     drop((cli_requests, cli_replies, wake_monitors));
     drop(transport);
-    drop(hub);
     if iox {
         iceoryx::remove_namespace(&instance)?;
     }

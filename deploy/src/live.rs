@@ -35,7 +35,7 @@ pub fn open_running(array: &str, role: &str, targs: &TransportArgs) -> Result<(A
     if targs.transport == TransportKind::Iceoryx2 && iceoryx::live_nodes(array)?.is_empty() {
         bail!("array {array:?} is not running (no live process {where_})");
     }
-    let t = targs.open(array, &name)?;
+    let t = targs.open_tool(array, &name)?;
     let nodes: Vec<String> = t.live_nodes(array)?.into_iter().filter(|n| *n != name).collect();
     if nodes.is_empty() {
         bail!("array {array:?} is not running (no live process {where_})");

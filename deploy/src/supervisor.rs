@@ -6,7 +6,7 @@
 //! attaches and detaches (admin channel), the plant docks and releases bodies and injects motor
 //! faults (world channel), and the supervisor only starts and signals processes.
 
-use crate::launcher::{Launch, Running, role_command, spawn};
+use crate::launcher::{FlightTransport, Launch, Running, Slot, role_command, spawn};
 use anyhow::{Result, anyhow, bail};
 use mrfa_shared::{
     ModuleId, ModuleSpec,
@@ -107,7 +107,7 @@ pub struct Supervisor {
     /// Modules docked now, ascending id.
     pub docked: Vec<ModuleSpec>,
     agent_launch: Launch,
-    transport_args: Vec<std::ffi::OsString>,
+    transport: FlightTransport,
     scenario_file: PathBuf,
     gains_file: PathBuf,
     /// Child processes (plant first).
@@ -142,8 +142,8 @@ pub struct SupervisorSetup {
     pub scenario_file: PathBuf,
     /// Gains file in the run folder.
     pub gains_file: PathBuf,
-    /// Transport arguments every started agent gets.
-    pub transport_args: Vec<std::ffi::OsString>,
+    /// The flight's transport (each agent's arguments).
+    pub transport: FlightTransport,
 }
 
 impl Supervisor {
@@ -158,7 +158,7 @@ impl Supervisor {
             out: setup.out,
             base: setup.array,
             agent_launch: setup.agent_launch,
-            transport_args: setup.transport_args,
+            transport: setup.transport,
             scenario_file: setup.scenario_file,
             gains_file: setup.gains_file,
             children: Vec::new(),
@@ -317,7 +317,9 @@ impl Supervisor {
         Ok(p)
     }
 
-    fn agent_command(&self, array_file: &Path, id: ModuleId) -> std::process::Command {
+    /// `initial`: started with the array (dials only the processes started before it, so no
+    /// two peers dial each other at once); later (restart, attach): dials everyone.
+    fn agent_command(&self, array_file: &Path, id: ModuleId, initial: bool) -> std::process::Command {
         let mut agent = role_command(&self.agent_launch, "module-agent");
         agent
             .arg("--array")
@@ -327,14 +329,17 @@ impl Supervisor {
             .arg(&self.scenario_file)
             .arg("--gains")
             .arg(&self.gains_file)
-            .args(["--instance", &self.instance])
-            .args(&self.transport_args);
+            .args(["--instance", &self.instance]);
+        // Peers: the launcher, the plant and the docked modules' agents.
+        let mut peers = vec![Slot::Launcher, Slot::Plant];
+        peers.extend(self.docked.iter().filter(|m| !initial || m.id < id).map(|m| Slot::Agent(m.id)));
+        agent.args(self.transport.args_for(Slot::Agent(id), &peers).to_args());
         agent
     }
 
     fn start_agent(&mut self, id: ModuleId) -> Result<()> {
         let array_file = self.array_file()?;
-        let agent = self.agent_command(&array_file, id);
+        let agent = self.agent_command(&array_file, id, false);
         let n = self.children.iter().filter(|c| c.info.module_id == Some(id)).count();
         let log = self.out.join(format!("logs/agent-{id}{}.log", if n == 0 { String::new() } else { format!(".{n}") }));
         let running = spawn(agent, "module-agent", Some(id), &log, self.ready_sender())?;
@@ -345,7 +350,7 @@ impl Supervisor {
     /// Starts the agents of the modules docked at start.
     pub fn start_agents(&mut self, array_file: &Path) -> Result<()> {
         for m in self.docked.clone() {
-            let agent = self.agent_command(array_file, m.id);
+            let agent = self.agent_command(array_file, m.id, true);
             let log = self.out.join(format!("logs/agent-{}.log", m.id));
             let running = spawn(agent, "module-agent", Some(m.id), &log, self.ready_sender())?;
             self.children.push(running);

@@ -56,3 +56,39 @@ fn frames_cross_the_hub_and_wake_the_right_inbox() {
     until("a presence", || presences.try_recv().unwrap().is_some_and(|p| p.id == 3));
     assert_eq!(plant.live_agents(), Some(vec![3]));
 }
+
+fn peer(listen: u16, connect: &[u16]) -> ZenohOptions {
+    ZenohOptions {
+        config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/peer.json5").into()),
+        listen: vec![format!("tcp/127.0.0.1:{listen}")],
+        connect: connect.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect(),
+    }
+}
+
+#[test]
+fn a_peer_mesh_carries_frames_directly_and_serves_its_clients() {
+    let ports: Vec<u16> = (0..2).map(|_| mrfa_shared::transport::zenoh::free_loopback_port().unwrap()).collect();
+    let plant = Zenoh::new("zt-m", "plant", &peer(ports[0], &[ports[1]])).unwrap();
+    let agent = Zenoh::new("zt-m", "agent-2", &peer(ports[1], &[ports[0]])).unwrap();
+    // A tool is a client of one peer (the launcher's, in `mrfa up`).
+    let tool_opts = ZenohOptions {
+        config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/client.json5").into()),
+        connect: vec![format!("tcp/127.0.0.1:{}", ports[0])],
+        listen: vec![],
+    };
+    let tool = Zenoh::new("zt-m", "echo1", &tool_opts).unwrap();
+    let mut at_plant = plant.subscriber::<MotorSetpoint>(Channel::Motor).unwrap();
+    let mut at_tool = tool.subscriber::<MotorSetpoint>(Channel::Motor).unwrap();
+    let mut publisher = agent.publisher::<MotorSetpoint>(Channel::Motor).unwrap();
+    let (mut plant_got, mut tool_got) = (false, false);
+    until("setpoints at the plant and at the tool", || {
+        publisher.publish(&MotorSetpoint { id: 2, u: 0.5, ..Default::default() }).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        plant_got |= at_plant.try_recv().unwrap().is_some();
+        tool_got |= at_tool.try_recv().unwrap().is_some();
+        plant_got && tool_got
+    });
+    until("agent 2's token at the tool", || tool.live_agents() == Some(vec![2]));
+    drop(agent);
+    until("agent 2's token gone", || plant.live_agents() == Some(vec![]));
+}

@@ -3,7 +3,7 @@
 use super::{
     Listener, Notifier, Publisher, Subscriber, Transport, TransportError,
     iceoryx::{self, Iceoryx},
-    zenoh::{Zenoh, ZenohOptions},
+    zenoh::{CLIENT_CONFIG, PEER_CONFIG, Zenoh, ZenohOptions, load_config},
 };
 use crate::{
     channels::{Channel, Inbox},
@@ -17,7 +17,8 @@ pub struct TransportArgs {
     /// Transport between the processes: iceoryx2 (shared memory, one host) or zenoh (network).
     #[arg(long, value_enum, default_value = "iceoryx2")]
     pub transport: TransportKind,
-    /// Zenoh: json5 config file (default: deploy/zenoh/client.json5, built in).
+    /// Zenoh: json5 config file (default, built in: deploy/zenoh/peer.json5 for the processes of
+    /// an array, deploy/zenoh/client.json5 for tools).
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
     /// Zenoh: endpoint to connect to, replacing the config's (repeatable), e.g. tcp/127.0.0.1:7447.
@@ -69,11 +70,22 @@ impl TransportArgs {
         out
     }
 
-    /// Opens the transport of node `node_name` in `array`.
+    /// Opens the transport of process `node_name` in `array` (Zenoh default: a loopback peer,
+    /// deploy/zenoh/peer.json5).
     pub fn open(&self, array: &str, node_name: &str) -> Result<AnyTransport, TransportError> {
+        self.open_with(array, node_name, PEER_CONFIG)
+    }
+
+    /// Opens the transport of a tool (`mrfa echo | status | kill …`; Zenoh default: a client of
+    /// the launcher of `mrfa up` on tcp/127.0.0.1:7447, deploy/zenoh/client.json5).
+    pub fn open_tool(&self, array: &str, node_name: &str) -> Result<AnyTransport, TransportError> {
+        self.open_with(array, node_name, CLIENT_CONFIG)
+    }
+
+    fn open_with(&self, array: &str, node_name: &str, default: &str) -> Result<AnyTransport, TransportError> {
         Ok(match self.transport {
             TransportKind::Iceoryx2 => AnyTransport::Iceoryx(Iceoryx::new(array, node_name)?),
-            TransportKind::Zenoh => AnyTransport::Zenoh(Box::new(Zenoh::new(array, node_name, &self.zenoh())?)),
+            TransportKind::Zenoh => AnyTransport::Zenoh(Box::new(Zenoh::open(array, node_name, load_config(&self.zenoh(), default)?)?)),
         })
     }
 }

@@ -28,7 +28,9 @@ use zenoh::{
     sample::SampleKind,
 };
 
-/// The default configuration of `--transport zenoh`: a client of the loopback hub (deploy/zenoh/client.json5).
+/// The default configuration of an array's processes: a loopback peer (deploy/zenoh/peer.json5).
+pub const PEER_CONFIG: &str = include_str!("../../../deploy/zenoh/peer.json5");
+/// The default configuration of tools: a client of a peer or router (deploy/zenoh/client.json5).
 pub const CLIENT_CONFIG: &str = include_str!("../../../deploy/zenoh/client.json5");
 /// The hub of a loopback array: a router the launcher runs (deploy/zenoh/router.json5).
 pub const ROUTER_CONFIG: &str = include_str!("../../../deploy/zenoh/router.json5");
