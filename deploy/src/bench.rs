@@ -179,6 +179,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         duration_s: None,
         progress: false,
         transport: transport.clone(),
+        hosts: None,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
     let cpu_run = children_cpu_s() - cpu0;

@@ -47,6 +47,7 @@ pub fn default_flight() -> Result<()> {
         duration_s: None,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         transport: Default::default(),
+        hosts: None,
     };
     fly(&opts, false)
 }

@@ -53,8 +53,10 @@ pub struct FlyOptions {
     pub duration_s: Option<f64>,
     /// Progress line on stderr.
     pub progress: bool,
-    /// Transport (Zenoh without a config or endpoint: a hub router on a free loopback port).
+    /// Transport (Zenoh without a config or endpoint: a peer mesh on loopback).
     pub transport: TransportArgs,
+    /// Where the plant and the agents run (multi-host layouts): [`crate::hosts`].
+    pub hosts: Option<PathBuf>,
 }
 
 /// A process's place in a flight's Zenoh mesh.
@@ -322,6 +324,10 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     }
     let out = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{instance}-{}", sc.name)));
     std::fs::create_dir_all(out.join("logs")).with_context(|| format!("failed to create {}", out.display()))?;
+    let hosts = match &opts.hosts {
+        Some(p) => crate::hosts::Hosts::from_file(p)?,
+        None => Default::default(),
+    };
     let mesh = FlightTransport::new(&opts.transport, opts.duration_s == Some(f64::INFINITY))?;
     if let Some(ep) = mesh.tool_endpoint() {
         std::fs::write(out.join("zenoh-endpoint.txt"), format!("{ep}\n"))?;
@@ -350,6 +356,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         scenario_file: scenario_file.clone(),
         gains_file,
         transport: mesh.clone(),
+        hosts: hosts.clone(),
     };
     let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
     let result = (|| -> Result<(f64, bool)> {
@@ -362,8 +369,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             .arg(&scenario_file)
             .args(["--instance", &instance, "--wait-start", "--out"])
             .arg(&out)
-            .args(["--seed", &seed.to_string()])
-            .args(mesh.args_for(Slot::Plant, &[Slot::Launcher]).to_args());
+            .args(["--seed", &seed.to_string()]);
         if opts.lockstep {
             plant.arg("--lockstep");
         }
@@ -373,6 +379,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         if let Some(d) = opts.duration_s {
             plant.args(["--duration", &if d.is_finite() { d.to_string() } else { "0".into() }]);
         }
+        let plant = hosts.plant.command(&plant, &mesh.args_for(Slot::Plant, &[Slot::Launcher]).to_args(), None);
         let plant = spawn(plant, "plant-sim", None, &out.join("logs/plant-sim.log"), sup.ready_sender())?;
         sup.children.push(plant);
         sup.start_agents(&array_file)?;

@@ -171,6 +171,9 @@ enum Command {
         /// Print summary.json on stdout.
         #[arg(long)]
         json: bool,
+        /// Hosts file: where the plant and each module's agent run (multi-host layouts).
+        #[arg(long)]
+        hosts: Option<PathBuf>,
     },
     /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
     Up {
@@ -273,6 +276,30 @@ enum Command {
         json: bool,
         #[command(flatten)]
         transport: TransportArgs,
+    },
+    /// Run a Zenoh router (one per host of a multi-host array) until SIGINT/SIGTERM.
+    Router {
+        /// json5 config (e.g. deploy/zenoh/multihost/router.json5; default: a loopback router).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Endpoint to listen on, replacing the config's (repeatable).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// Endpoint of another router, replacing the config's (repeatable).
+        #[arg(long)]
+        connect: Vec<String>,
+        /// Set a config key (repeatable), e.g. 'transport/link/tls/listen_certificate="/etc/mrfa/tls/router-1.pem"'.
+        #[arg(long, value_name = "KEY=JSON5")]
+        set: Vec<String>,
+    },
+    /// Print the Zenoh access-control section for a multi-host array (router.json5).
+    ZenohAcl {
+        /// Module ids, e.g. 1-6 or 1,2,7.
+        #[arg(long, default_value = "1-6")]
+        modules: String,
+        /// Number of hosts (routers router-1 … router-N).
+        #[arg(long, default_value_t = 3)]
+        hosts: usize,
     },
     /// Benchmarks of the distributed runtime.
     Bench {
@@ -398,10 +425,10 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json }) => {
+        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, hosts }) => {
             let progress = !json && std::io::stderr().is_terminal();
             let opts =
-                mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress, transport };
+                mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress, transport, hosts };
             mrfa::commands::fly(&opts, json)
         }
         Some(Command::Up { array, scenario, name, transport, out }) => {
@@ -415,6 +442,7 @@ fn run(cli: Cli) -> Result<()> {
                 duration_s: Some(f64::INFINITY),
                 progress: std::io::stderr().is_terminal(),
                 transport,
+                hosts: None,
             };
             mrfa::commands::fly(&opts, false)
         }
@@ -439,6 +467,12 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
         Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json } }) => {
             mrfa::bench::bench_loop(modules, rate, ticks, json, &transport)
+        }
+        Some(Command::Router { config, listen, connect, set }) => mrfa::router::run(config.as_deref(), &listen, &connect, &set),
+        Some(Command::ZenohAcl { modules, hosts }) => {
+            let ids = mrfa::router::parse_ids(&modules)?;
+            println!("{}", serde_json::to_string_pretty(&mrfa_shared::transport::acl::access_control(&ids, hosts))?);
+            Ok(())
         }
         Some(Command::Agent(args)) => module_agent::cli::run(args),
         Some(Command::PlantSim(args)) => plant_sim::cli::run(args),

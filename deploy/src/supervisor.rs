@@ -108,6 +108,7 @@ pub struct Supervisor {
     pub docked: Vec<ModuleSpec>,
     agent_launch: Launch,
     transport: FlightTransport,
+    hosts: crate::hosts::Hosts,
     scenario_file: PathBuf,
     gains_file: PathBuf,
     /// Child processes (plant first).
@@ -144,6 +145,8 @@ pub struct SupervisorSetup {
     pub gains_file: PathBuf,
     /// The flight's transport (each agent's arguments).
     pub transport: FlightTransport,
+    /// Where agents run.
+    pub hosts: crate::hosts::Hosts,
 }
 
 impl Supervisor {
@@ -159,6 +162,7 @@ impl Supervisor {
             base: setup.array,
             agent_launch: setup.agent_launch,
             transport: setup.transport,
+            hosts: setup.hosts,
             scenario_file: setup.scenario_file,
             gains_file: setup.gains_file,
             children: Vec::new(),
@@ -333,8 +337,8 @@ impl Supervisor {
         // Peers: the launcher, the plant and the docked modules' agents.
         let mut peers = vec![Slot::Launcher, Slot::Plant];
         peers.extend(self.docked.iter().filter(|m| !initial || m.id < id).map(|m| Slot::Agent(m.id)));
-        agent.args(self.transport.args_for(Slot::Agent(id), &peers).to_args());
-        agent
+        let transport = self.transport.args_for(Slot::Agent(id), &peers).to_args();
+        self.hosts.of_module(id).cloned().unwrap_or_default().command(&agent, &transport, Some(id))
     }
 
     fn start_agent(&mut self, id: ModuleId) -> Result<()> {

@@ -62,6 +62,7 @@ fn peer(listen: u16, connect: &[u16]) -> ZenohOptions {
         config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/peer.json5").into()),
         listen: vec![format!("tcp/127.0.0.1:{listen}")],
         connect: connect.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect(),
+        ..Default::default()
     }
 }
 
@@ -74,7 +75,7 @@ fn a_peer_mesh_carries_frames_directly_and_serves_its_clients() {
     let tool_opts = ZenohOptions {
         config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/client.json5").into()),
         connect: vec![format!("tcp/127.0.0.1:{}", ports[0])],
-        listen: vec![],
+        ..Default::default()
     };
     let tool = Zenoh::new("zt-m", "echo1", &tool_opts).unwrap();
     let mut at_plant = plant.subscriber::<MotorSetpoint>(Channel::Motor).unwrap();

@@ -1,5 +1,5 @@
 //! The distributed runtime as real processes: `mrfa fly` starts plant-sim and one module-agent
-//! per module on their own iceoryx2 namespace. Every test uses its own array name, runs under a
+//! per module on their own iceoryx2 namespace or Zenoh mesh (most tests run on both). Every test uses its own array name, runs under a
 //! watchdog, and checks that nothing is left behind.
 
 use mrfa::{files, sim};
@@ -11,116 +11,126 @@ use mrfa_shared::{
 use serde_json::Value;
 use std::{process::Command, time::Duration};
 
+#[macro_use]
 mod common;
 use common::*;
 
-#[test]
-fn mrfa1_flies_flyable_as_seven_processes_and_module_4_leads() {
-    let _g = serial();
-    let name = unique("m1");
-    let out = RunDir::new(&name);
-    let s = fly(&["flyable", "--lockstep"], &name, &out);
-    assert_flew(&s, 4, "mrfa-1");
-    assert_eq!(s["processes"].as_array().unwrap().len(), 7);
-    assert_eq!(s["transport"], "iceoryx2");
-    assert_eq!(s["ticks"], 20_500);
-    assert_eq!(s["elections"].as_array().unwrap().len(), 1, "no re-election in a no-fault lockstep run");
-    for file in ["truth.csv", "applied.csv", "commands.csv", "events.jsonl", "summary.json", "tracking.png"] {
-        assert!(out.0.join(file).exists(), "{file} missing");
-    }
-    assert_nothing_left(&name);
-}
-
-#[test]
-fn mrfa2_mrfa3_and_hex19_fly_flyable_as_separate_processes() {
-    let _g = serial();
-    // The most central module: MRFA-2 #2; MRFA-3 ties #2, #4 and #5, the lowest id wins; the
-    // centre (0, 0) of hex-19 is module 10.
-    for (array, leader) in [("mrfa-2", 2), ("mrfa-3", 2), ("hex-19", 10)] {
-        let name = unique(array);
+on_each_transport! {
+    fn mrfa1_flies_flyable_as_seven_processes_and_module_4_leads(t) {
+        let _g = serial();
+        let name = unique("m1");
         let out = RunDir::new(&name);
-        let s = fly(&["flyable", "--array", array, "--lockstep"], &name, &out);
-        assert_flew(&s, leader, array);
+        let s = fly_on(t, &["flyable", "--lockstep"], &name, &out);
+        assert_flew(&s, 4, "mrfa-1");
+        assert_eq!(s["processes"].as_array().unwrap().len(), 7);
+        assert_eq!(s["transport"], t);
+        assert_eq!(s["ticks"], 20_500);
+        assert_eq!(s["elections"].as_array().unwrap().len(), 1, "no re-election in a no-fault lockstep run");
+        for file in ["truth.csv", "applied.csv", "commands.csv", "events.jsonl", "summary.json", "tracking.png"] {
+            assert!(out.0.join(file).exists(), "{file} missing");
+        }
         assert_nothing_left(&name);
     }
 }
 
-#[test]
-fn a_lockstep_run_reproduces_the_in_process_simulation() {
-    let _g = serial();
-    let name = unique("repro");
-    let out = RunDir::new(&name);
-    fly(&["flyable", "--lockstep"], &name, &out);
-    let truth = mrfa::flight::read_truth(&out.0.join("truth.csv")).unwrap();
-    let setup = sim::SimSetup::new(
-        files::load_array("mrfa-1").unwrap(),
-        files::load_scenario("flyable").unwrap(),
-        files::load_gains("fly").unwrap(),
-    );
-    let reference = sim::run(&setup, &mut |_| {}).unwrap();
-    assert_eq!(truth.len(), reference.samples.len());
-    let mut worst: f64 = 0.0;
-    for (row, s) in truth.iter().zip(&reference.samples) {
-        assert!((row.t_s - s.t_s).abs() < 1e-9);
-        let q = row.q.quaternion();
-        let d = [
-            row.com.x - s.com_pos_m[0],
-            row.com.y - s.com_pos_m[1],
-            row.com.z - s.com_pos_m[2],
-            q.w - s.quat_wxyz[0],
-            q.i - s.quat_wxyz[1],
-            q.j - s.quat_wxyz[2],
-            q.k - s.quat_wxyz[3],
-            row.rate.x - s.body_rate_rad_s[0],
-            row.rate.y - s.body_rate_rad_s[1],
-            row.rate.z - s.body_rate_rad_s[2],
-        ];
-        let m = d.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-        worst = worst.max(m);
-        assert!(m <= 1e-9, "tick {}: distributed and in-process differ by {m:e}", row.tick);
+on_each_transport! {
+    fn mrfa2_mrfa3_and_hex19_fly_flyable_as_separate_processes(t) {
+        let _g = serial();
+        // The most central module: MRFA-2 #2; MRFA-3 ties #2, #4 and #5, the lowest id wins; the
+        // centre (0, 0) of hex-19 is module 10.
+        // hex-19 over Zenoh is 20 processes in a full mesh (190 links): on a 2-vCPU machine it
+        // runs at ≈ 12 ms a lockstep tick with lease-breaking stalls, so it is flown on iceoryx2.
+        let arrays: &[(&str, u64)] = if t == "zenoh" { &[("mrfa-2", 2), ("mrfa-3", 2)] } else { &[("mrfa-2", 2), ("mrfa-3", 2), ("hex-19", 10)] };
+        for &(array, leader) in arrays {
+            let name = unique(array);
+            let out = RunDir::new(&name);
+            let s = fly_on(t, &["flyable", "--array", array, "--lockstep"], &name, &out);
+            assert_flew(&s, leader, array);
+            assert_nothing_left(&name);
+        }
     }
-    println!("worst difference over {} ticks: {worst:e}", truth.len());
 }
 
-#[test]
-fn a_real_time_flight_holds_the_invariants() {
-    let _g = serial();
-    let name = unique("rt");
-    let out = RunDir::new(&name);
-    let s = fly(&["hover"], &name, &out);
-    assert_eq!(s["lockstep"], false);
-    assert_eq!(s["crashed"], false);
-    for k in ["S1", "S2", "S3"] {
-        assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+on_each_transport! {
+    fn a_lockstep_run_reproduces_the_in_process_simulation(t) {
+        let _g = serial();
+        let name = unique("repro");
+        let out = RunDir::new(&name);
+        fly_on(t, &["flyable", "--lockstep"], &name, &out);
+        let truth = mrfa::flight::read_truth(&out.0.join("truth.csv")).unwrap();
+        let setup = sim::SimSetup::new(
+            files::load_array("mrfa-1").unwrap(),
+            files::load_scenario("flyable").unwrap(),
+            files::load_gains("fly").unwrap(),
+        );
+        let reference = sim::run(&setup, &mut |_| {}).unwrap();
+        assert_eq!(truth.len(), reference.samples.len());
+        let mut worst: f64 = 0.0;
+        for (row, s) in truth.iter().zip(&reference.samples) {
+            assert!((row.t_s - s.t_s).abs() < 1e-9);
+            let q = row.q.quaternion();
+            let d = [
+                row.com.x - s.com_pos_m[0],
+                row.com.y - s.com_pos_m[1],
+                row.com.z - s.com_pos_m[2],
+                q.w - s.quat_wxyz[0],
+                q.i - s.quat_wxyz[1],
+                q.j - s.quat_wxyz[2],
+                q.k - s.quat_wxyz[3],
+                row.rate.x - s.body_rate_rad_s[0],
+                row.rate.y - s.body_rate_rad_s[1],
+                row.rate.z - s.body_rate_rad_s[2],
+            ];
+            let m = d.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            worst = worst.max(m);
+            assert!(m <= 1e-9, "tick {}: distributed and in-process differ by {m:e}", row.tick);
+        }
+        println!("worst difference over {} ticks: {worst:e}", truth.len());
     }
-    assert_eq!(s["elections"][0]["leader"], 4);
-    // In process this hover stays within 0.3 cm; the bound leaves room for a fenced failover
-    // after a scheduling stall on a loaded two-core CI machine.
-    assert!(f(&s["tracking"]["max_abs_error"]["z"]) < 0.05, "real-time hover altitude error {}", s["tracking"]["max_abs_error"]["z"]);
-    assert!(f(&s["tick_latency_us"]["p50"]) > 0.0);
-    assert_nothing_left(&name);
 }
 
-#[test]
-fn sigint_to_the_launcher_stops_every_child_and_status_shows_the_live_array() {
-    let _g = serial();
-    let name = unique("sigint");
-    let out = RunDir::new(&name);
-    let child = start_up(&name, &out);
-    assert_eq!(processes_of(&name).len(), 7, "plant-sim and six agents");
-    let status = Command::new(bin("mrfa")).args(["status", &name, "--json"]).output().unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-    let st: Value = serde_json::from_slice(&status.stdout).unwrap();
-    // Module 4 leads unless a scheduling stall on this shared machine caused a (fenced) failover.
-    assert!((1..=6).contains(&st["leader"].as_u64().expect("a leader is commanding")), "{st}");
-    assert_eq!(st["members"].as_array().unwrap().len(), 6);
-    assert!(st["members"].as_array().unwrap().iter().all(|m| m["u"].as_f64().is_some_and(|u| (0.0..=1.0).contains(&u))));
-    send(child.id(), nix::sys::signal::Signal::SIGINT);
-    let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
-    assert!(o.status.success(), "launcher after SIGINT: {}", String::from_utf8_lossy(&o.stderr));
-    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["interrupted"], true);
-    assert_nothing_left(&name);
+on_each_transport! {
+    fn a_real_time_flight_holds_the_invariants(t) {
+        let _g = serial();
+        let name = unique("rt");
+        let out = RunDir::new(&name);
+        let s = fly_on(t, &["hover"], &name, &out);
+        assert_eq!(s["lockstep"], false);
+        assert_eq!(s["crashed"], false);
+        for k in ["S1", "S2", "S3"] {
+            assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+        }
+        assert_eq!(s["elections"][0]["leader"], 4);
+        // In process this hover stays within 0.3 cm; the bound leaves room for a fenced failover
+        // after a scheduling stall on a loaded two-core CI machine.
+        assert!(f(&s["tracking"]["max_abs_error"]["z"]) < 0.05, "real-time hover altitude error {}", s["tracking"]["max_abs_error"]["z"]);
+        assert!(f(&s["tick_latency_us"]["p50"]) > 0.0);
+        assert_nothing_left(&name);
+    }
+}
+
+on_each_transport! {
+    fn sigint_to_the_launcher_stops_every_child_and_status_shows_the_live_array(t) {
+        let _g = serial();
+        let name = unique("sigint");
+        let out = RunDir::new(&name);
+        let up = start_up(t, &name, &out);
+        let child = up.child;
+        assert_eq!(processes_of(&name).len(), 7, "plant-sim and six agents");
+        let status = Command::new(bin("mrfa")).args(["status", &name, "--json"]).args(&up.tool_args).output().unwrap();
+        assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+        let st: Value = serde_json::from_slice(&status.stdout).unwrap();
+        // Module 4 leads unless a scheduling stall on this shared machine caused a (fenced) failover.
+        assert!((1..=6).contains(&st["leader"].as_u64().expect("a leader is commanding")), "{st}");
+        assert_eq!(st["members"].as_array().unwrap().len(), 6);
+        assert!(st["members"].as_array().unwrap().iter().all(|m| m["u"].as_f64().is_some_and(|u| (0.0..=1.0).contains(&u))));
+        send(child.id(), nix::sys::signal::Signal::SIGINT);
+        let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
+        assert!(o.status.success(), "launcher after SIGINT: {}", String::from_utf8_lossy(&o.stderr));
+        let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["interrupted"], true);
+        assert_nothing_left(&name);
+    }
 }
 
 fn agent_pid(instance: &str, id: u16) -> u32 {
@@ -131,30 +141,32 @@ fn agent_pid(instance: &str, id: u16) -> u32 {
         .unwrap_or_else(|| panic!("no agent {id} in {instance}"))
 }
 
-#[test]
-fn killing_the_leader_elects_the_next_most_central_module() {
-    let _g = serial();
-    let name = unique("failover");
-    let out = RunDir::new(&name);
-    let child = start_up(&name, &out);
-    std::thread::sleep(Duration::from_millis(1500));
-    send(agent_pid(&name, 4), nix::sys::signal::Signal::SIGKILL);
-    std::thread::sleep(Duration::from_millis(1500));
-    send(child.id(), nix::sys::signal::Signal::SIGINT);
-    let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
-    let leaders: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["leader"].as_u64().unwrap()).collect();
-    assert_eq!(leaders.first(), Some(&4));
-    // Without #4, modules 1 and 5 are equally central: the lower id wins the tie. In real time
-    // #5 may win it when #1 is stalled for more than two member timeouts at that moment (the
-    // lockstep test `a_killed_leader_fails_over_…` pins #1 exactly).
-    assert!(matches!(leaders.last(), Some(&1) | Some(&5)), "elections {leaders:?}");
-    assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);
-    for k in ["S1", "S2", "S3"] {
-        assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+on_each_transport! {
+    fn killing_the_leader_elects_the_next_most_central_module(t) {
+        let _g = serial();
+        let name = unique("failover");
+        let out = RunDir::new(&name);
+        let up = start_up(t, &name, &out);
+        let child = up.child;
+        std::thread::sleep(Duration::from_millis(1500));
+        send(agent_pid(&name, 4), nix::sys::signal::Signal::SIGKILL);
+        std::thread::sleep(Duration::from_millis(1500));
+        send(child.id(), nix::sys::signal::Signal::SIGINT);
+        let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
+        let leaders: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["leader"].as_u64().unwrap()).collect();
+        assert_eq!(leaders.first(), Some(&4));
+        // Without #4, modules 1 and 5 are equally central: the lower id wins the tie. In real time
+        // #5 may win it when #1 is stalled for more than two member timeouts at that moment (the
+        // lockstep test `a_killed_leader_fails_over_…` pins #1 exactly).
+        assert!(matches!(leaders.last(), Some(&1) | Some(&5)), "elections {leaders:?}");
+        assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);
+        for k in ["S1", "S2", "S3"] {
+            assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+        }
+        assert_nothing_left(&name);
     }
-    assert_nothing_left(&name);
 }
 
 #[test]
@@ -162,7 +174,7 @@ fn a_run_after_a_sigkilled_run_starts_cleanly() {
     let _g = serial();
     let name = unique("kill9");
     let first = RunDir::new(&format!("{name}-a"));
-    let mut child = start_up(&name, &first);
+    let mut child = start_up("iceoryx2", &name, &first).child;
     // SIGKILL everything: nobody cleans up, iceoryx2 resources stay behind.
     let _ = child.kill();
     let _ = child.wait();
@@ -178,25 +190,26 @@ fn a_run_after_a_sigkilled_run_starts_cleanly() {
     assert_nothing_left(&name);
 }
 
-#[test]
-fn two_arrays_with_different_names_fly_at_the_same_time() {
-    let _g = serial();
-    let (a, b) = (unique("pair-a"), unique("pair-b"));
-    let (da, db) = (RunDir::new(&a), RunDir::new(&b));
-    let (sa, sb) = std::thread::scope(|scope| {
-        let ha = scope.spawn(|| fly(&["hover", "--lockstep"], &a, &da));
-        let hb = scope.spawn(|| fly(&["hover", "--lockstep", "--array", "mrfa-3"], &b, &db));
-        (ha.join().unwrap(), hb.join().unwrap())
-    });
-    assert_eq!(sa["elections"][0]["leader"], 4);
-    assert_eq!(sb["elections"][0]["leader"], 2, "the second array is MRFA-3: its own membership, its own leader");
-    for s in [&sa, &sb] {
-        assert_eq!(s["crashed"], false);
-        assert_eq!(s["frames_dropped"], 0, "neither array saw the other's frames");
-        assert_eq!(s["elections"].as_array().unwrap().len(), 1);
+on_each_transport! {
+    fn two_arrays_with_different_names_fly_at_the_same_time(t) {
+        let _g = serial();
+        let (a, b) = (unique("pair-a"), unique("pair-b"));
+        let (da, db) = (RunDir::new(&a), RunDir::new(&b));
+        let (sa, sb) = std::thread::scope(|scope| {
+            let ha = scope.spawn(|| fly_on(t, &["hover", "--lockstep"], &a, &da));
+            let hb = scope.spawn(|| fly_on(t, &["hover", "--lockstep", "--array", "mrfa-3"], &b, &db));
+            (ha.join().unwrap(), hb.join().unwrap())
+        });
+        assert_eq!(sa["elections"][0]["leader"], 4);
+        assert_eq!(sb["elections"][0]["leader"], 2, "the second array is MRFA-3: its own membership, its own leader");
+        for s in [&sa, &sb] {
+            assert_eq!(s["crashed"], false);
+            assert_eq!(s["frames_dropped"], 0, "neither array saw the other's frames");
+            assert_eq!(s["elections"].as_array().unwrap().len(), 1);
+        }
+        assert_nothing_left(&a);
+        assert_nothing_left(&b);
     }
-    assert_nothing_left(&a);
-    assert_nothing_left(&b);
 }
 
 #[test]
@@ -204,7 +217,7 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     let _g = serial();
     let name = unique("forge");
     let out = RunDir::new(&name);
-    let child = start_up(&name, &out);
+    let child = start_up("iceoryx2", &name, &out).child;
     let t = iceoryx::Iceoryx::new(&name, &node_name("intruder", 0)).unwrap();
     let mut motor = t.publisher::<MotorSetpoint>(Channel::Motor).unwrap();
     let mut command = t.publisher::<ArrayCommand>(Channel::Command).unwrap();

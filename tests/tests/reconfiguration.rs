@@ -7,18 +7,19 @@
 use serde_json::Value;
 use std::{process::Command, time::Duration};
 
+#[macro_use]
 mod common;
 use common::*;
 
 /// Flies `scenario` in lockstep and checks what every run must satisfy.
-fn fly_scenario(scenario: &str, tag: &str, extra: &[&str]) -> Value {
+fn fly_scenario(t: &str, scenario: &str, tag: &str, extra: &[&str]) -> Value {
     let name = unique(tag);
-    fly_in(scenario, &name, extra, &RunDir::new(&name))
+    fly_in(t, scenario, &name, extra, &RunDir::new(&name))
 }
 
 /// The same as instance `name` into `out` (kept by the caller to read the logs).
-fn fly_in(scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> Value {
-    let mut args = vec![scenario, "--lockstep"];
+fn fly_in(t: &str, scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> Value {
+    let mut args = vec![scenario, "--lockstep", "--transport", t];
     args.extend_from_slice(extra);
     let s = fly(&args, name, out);
     assert_eq!(s["crashed"], false, "{scenario}: crashed: {}", s["crash_reason"]);
@@ -46,217 +47,230 @@ fn assert_excursions(s: &Value, cm: f64, deg: f64, what: &str) {
     }
 }
 
-#[test]
-fn a_killed_follower_is_dropped_by_transport_liveliness_and_its_mass_kept() {
-    let _g = serial();
-    let s = fly_scenario("kill-follower", "kf", &[]);
-    let e = &events(&s)[0];
-    assert_eq!((e["kind"].as_str(), e["id"].as_u64(), e["ok"].as_bool()), (Some("kill"), Some(1), Some(true)));
-    assert!(f(&e["detection_ms"]) < 12.0, "SIGKILL detected through liveliness, before the 12 ms staleness: {e}");
-    assert!(e["failover_ms"].is_null(), "a follower: no failover");
-    assert!(e["control"].as_str().unwrap().starts_with("full control"), "{e}");
-    assert_eq!(elections(&s), vec![(4, 1)], "the leader stays");
-    assert_excursions(&s, 1.0, 1.0, "kill-follower");
-}
-
-#[test]
-fn a_killed_leader_fails_over_to_the_next_most_central_module_in_a_higher_epoch() {
-    let _g = serial();
-    let s = fly_scenario("kill-leader", "kl", &[]);
-    assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "#1 is next most central (tie with #5: lowest id)");
-    let e = &events(&s)[0];
-    assert!(!e["failover_ms"].is_null() && f(&e["failover_ms"]) <= 20.0, "{e}");
-    assert_excursions(&s, 1.0, 1.0, "kill-leader");
-}
-
-#[test]
-fn a_hung_leader_is_replaced_and_rejoins_as_a_follower_when_it_resumes() {
-    let _g = serial();
-    let name = unique("hl");
-    let out = RunDir::new(&name);
-    let s = fly_in("hang-leader", &name, &[], &out);
-    assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "no election after the resume: #4 follows");
-    // The resumed #4 never commanded again with its old epoch (the plant logs every command).
-    let old_epoch = s["elections"][0]["epoch"].as_u64().unwrap();
-    let commands = std::fs::read_to_string(out.0.join("commands.csv")).unwrap();
-    let late_old: Vec<&str> = commands
-        .lines()
-        .skip(1)
-        .filter(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            f[0].parse::<u64>().unwrap() >= 5000 && f[1].parse::<u64>().unwrap() == old_epoch
-        })
-        .collect();
-    assert!(late_old.is_empty(), "commands of the old epoch after the hang: {:?}", &late_old[..late_old.len().min(3)]);
-    let hang = &events(&s)[0];
-    assert!(f(&hang["detection_ms"]) <= 15.0, "staleness: {hang}");
-    let resume = &events(&s)[1];
-    assert_eq!(resume["kind"], "resume");
-    assert!(!resume["detection_ms"].is_null(), "#4 is live again: {resume}");
-    assert_excursions(&s, 1.0, 1.0, "hang-leader");
-}
-
-#[test]
-fn motor_faults_are_detected_from_esc_telemetry_and_reallocated() {
-    let _g = serial();
-    for (scenario, id) in [("motor-off", 2), ("motor-stuck", 6)] {
-        let s = fly_scenario(scenario, scenario, &[]);
+on_each_transport! {
+    fn a_killed_follower_is_dropped_by_transport_liveliness_and_its_mass_kept(t) {
+        let _g = serial();
+        let s = fly_scenario(t, "kill-follower", "kf", &[]);
         let e = &events(&s)[0];
-        assert_eq!(e["id"].as_u64(), Some(id));
-        assert!(!e["detection_ms"].is_null(), "{scenario}: the module's agent reported it: {e}");
-        assert!(!e["reallocation_ms"].is_null(), "{scenario}: {e}");
-        assert_eq!(elections(&s).len(), 1, "{scenario}: no failover");
-        assert_excursions(&s, 1.0, 1.0, scenario);
-    }
-}
-
-#[test]
-fn a_module_docks_in_flight_and_another_leaves_gracefully() {
-    let _g = serial();
-    let s = fly_scenario("attach-detach", "ad", &[]);
-    let ev = events(&s);
-    assert!(ev.iter().all(|e| e["ok"] == true), "{ev:?}");
-    assert_eq!(ev[0]["kind"], "attach");
-    assert!(!ev[0]["detection_ms"].is_null(), "#7 was admitted: {}", ev[0]);
-    assert_eq!(ev[1]["kind"], "detach");
-    let agents: Vec<u64> = s["processes"].as_array().unwrap().iter().filter_map(|p| p["module_id"].as_u64()).collect();
-    assert!(agents.contains(&7), "the new module's agent ran: {agents:?}");
-    assert_excursions(&s, 1.0, 1.0, "attach-detach");
-}
-
-#[test]
-fn a_cascade_of_losses_ends_with_acai_saying_stop_and_a_landing() {
-    let _g = serial();
-    let s = fly_scenario("cascade", "cc", &[]);
-    let ev = events(&s);
-    assert_eq!(ev.len(), 3);
-    for e in &ev[..2] {
+        assert_eq!((e["kind"].as_str(), e["id"].as_u64(), e["ok"].as_bool()), (Some("kill"), Some(1), Some(true)));
+        assert!(f(&e["detection_ms"]) < 12.0, "SIGKILL detected through liveliness, before the 12 ms staleness: {e}");
+        assert!(e["failover_ms"].is_null(), "a follower: no failover");
         assert!(e["control"].as_str().unwrap().starts_with("full control"), "{e}");
-        assert!(f(&e["max_altitude_excursion_m"]) <= 0.01 && f(&e["max_attitude_excursion_deg"]) <= 1.0, "{e}");
+        assert_eq!(elections(&s), vec![(4, 1)], "the leader stays");
+        assert_excursions(&s, 1.0, 1.0, "kill-follower");
     }
-    let last = &ev[2];
-    assert_eq!(last["control"].as_str().map(|c| c.starts_with("yaw lost, landing")), Some(true), "{last}");
-    // Attitude first: roll and pitch stay small while yaw is given up and the array lands.
-    assert!(f(&last["max_tilt_excursion_deg"]) <= 3.0, "{last}");
 }
 
-#[test]
-fn the_corner_double_loss_is_reported_as_yaw_lost_and_lands() {
-    let _g = serial();
-    let s = fly_scenario(concat!(env!("CARGO_MANIFEST_DIR"), "/data/double-loss-2-6.toml"), "dl26", &[]);
-    let last = events(&s).last().unwrap();
-    assert_eq!(last["control"].as_str().map(|c| c.starts_with("yaw lost, landing")), Some(true), "{last}");
+on_each_transport! {
+    fn a_killed_leader_fails_over_to_the_next_most_central_module_in_a_higher_epoch(t) {
+        let _g = serial();
+        let s = fly_scenario(t, "kill-leader", "kl", &[]);
+        assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "#1 is next most central (tie with #5: lowest id)");
+        let e = &events(&s)[0];
+        assert!(!e["failover_ms"].is_null() && f(&e["failover_ms"]) <= 20.0, "{e}");
+        assert_excursions(&s, 1.0, 1.0, "kill-leader");
+    }
 }
 
-#[test]
-fn the_soak_survives_random_kills_hangs_restarts_and_motor_faults_for_three_seeds() {
-    let _g = serial();
-    for seed in ["1", "2", "3"] {
-        let s = fly_scenario("soak", &format!("soak{seed}"), &["--seed", seed]);
-        assert_eq!(s["seed"].as_u64().unwrap().to_string(), seed);
+on_each_transport! {
+    fn a_hung_leader_is_replaced_and_rejoins_as_a_follower_when_it_resumes(t) {
+        let _g = serial();
+        let name = unique("hl");
+        let out = RunDir::new(&name);
+        let s = fly_in(t, "hang-leader", &name, &[], &out);
+        assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "no election after the resume: #4 follows");
+        // The resumed #4 never commanded again with its old epoch (the plant logs every command).
+        let old_epoch = s["elections"][0]["epoch"].as_u64().unwrap();
+        let commands = std::fs::read_to_string(out.0.join("commands.csv")).unwrap();
+        let late_old: Vec<&str> = commands
+            .lines()
+            .skip(1)
+            .filter(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                f[0].parse::<u64>().unwrap() >= 5000 && f[1].parse::<u64>().unwrap() == old_epoch
+            })
+            .collect();
+        assert!(late_old.is_empty(), "commands of the old epoch after the hang: {:?}", &late_old[..late_old.len().min(3)]);
+        let hang = &events(&s)[0];
+        assert!(f(&hang["detection_ms"]) <= 15.0, "staleness: {hang}");
+        let resume = &events(&s)[1];
+        assert_eq!(resume["kind"], "resume");
+        assert!(!resume["detection_ms"].is_null(), "#4 is live again: {resume}");
+        assert_excursions(&s, 1.0, 1.0, "hang-leader");
+    }
+}
+
+on_each_transport! {
+    fn motor_faults_are_detected_from_esc_telemetry_and_reallocated(t) {
+        let _g = serial();
+        for (scenario, id) in [("motor-off", 2), ("motor-stuck", 6)] {
+            let s = fly_scenario(t, scenario, scenario, &[]);
+            let e = &events(&s)[0];
+            assert_eq!(e["id"].as_u64(), Some(id));
+            assert!(!e["detection_ms"].is_null(), "{scenario}: the module's agent reported it: {e}");
+            assert!(!e["reallocation_ms"].is_null(), "{scenario}: {e}");
+            assert_eq!(elections(&s).len(), 1, "{scenario}: no failover");
+            assert_excursions(&s, 1.0, 1.0, scenario);
+        }
+    }
+}
+
+on_each_transport! {
+    fn a_module_docks_in_flight_and_another_leaves_gracefully(t) {
+        let _g = serial();
+        let s = fly_scenario(t, "attach-detach", "ad", &[]);
         let ev = events(&s);
-        assert!(ev.len() >= 20, "seed {seed}: {} incidents", ev.len());
-        let refused: Vec<&Value> = ev.iter().filter(|e| e["ok"] != true).collect();
-        assert!(refused.is_empty(), "seed {seed}: refused {refused:?}");
-        assert!(f(&s["tracking"]["max_abs_error"]["z"]) <= 0.05, "seed {seed}: altitude {}", s["tracking"]["max_abs_error"]["z"]);
+        assert!(ev.iter().all(|e| e["ok"] == true), "{ev:?}");
+        assert_eq!(ev[0]["kind"], "attach");
+        assert!(!ev[0]["detection_ms"].is_null(), "#7 was admitted: {}", ev[0]);
+        assert_eq!(ev[1]["kind"], "detach");
+        let agents: Vec<u64> = s["processes"].as_array().unwrap().iter().filter_map(|p| p["module_id"].as_u64()).collect();
+        assert!(agents.contains(&7), "the new module's agent ran: {agents:?}");
+        assert_excursions(&s, 1.0, 1.0, "attach-detach");
     }
 }
 
-#[test]
-fn attach_and_detach_refusals_name_the_problem_and_change_nothing() {
-    let _g = serial();
-    let s = fly_scenario(concat!(env!("CARGO_MANIFEST_DIR"), "/data/refusals.toml"), "ref", &[]);
-    let ev = events(&s);
-    let refused: Vec<String> = ev.iter().filter(|e| e["ok"] == false).map(|e| e["message"].as_str().unwrap().to_string()).collect();
-    assert_eq!(refused.len(), 5, "{refused:?}");
-    for (msg, needle) in refused.iter().zip([
-        "cell (0, 0) is taken by module 4",
-        "not adjacent",
-        "module id 3 is already docked",
-        "would split",
-        "ACAI would be",
-    ]) {
-        assert!(msg.contains(needle), "{msg:?} should say {needle:?}");
+on_each_transport! {
+    fn a_cascade_of_losses_ends_with_acai_saying_stop_and_a_landing(t) {
+        let _g = serial();
+        let s = fly_scenario(t, "cascade", "cc", &[]);
+        let ev = events(&s);
+        assert_eq!(ev.len(), 3);
+        for e in &ev[..2] {
+            assert!(e["control"].as_str().unwrap().starts_with("full control"), "{e}");
+            assert!(f(&e["max_altitude_excursion_m"]) <= 0.01 && f(&e["max_attitude_excursion_deg"]) <= 1.0, "{e}");
+        }
+        let last = &ev[2];
+        assert_eq!(last["control"].as_str().map(|c| c.starts_with("yaw lost, landing")), Some(true), "{last}");
+        // Attitude first: roll and pitch stay small while yaw is given up and the array lands.
+        assert!(f(&last["max_tilt_excursion_deg"]) <= 3.0, "{last}");
     }
-    let agents = s["processes"].as_array().unwrap().iter().filter(|p| p["role"] == "module-agent").count();
-    assert_eq!(agents, 6, "no agent was started for a refused attach");
-    assert_eq!(elections(&s).len(), 1, "nothing changed the leadership");
 }
 
-#[test]
-fn a_restarted_agent_rejoins_under_the_current_epoch() {
-    let _g = serial();
-    let s = fly_scenario(concat!(env!("CARGO_MANIFEST_DIR"), "/data/restart.toml"), "rst", &[]);
-    let ev = events(&s);
-    assert_eq!(ev[1]["kind"], "restart");
-    assert!(!ev[1]["detection_ms"].is_null(), "#2 is live again: {}", ev[1]);
-    assert_eq!(elections(&s), vec![(4, 1)]);
-    let agents2 = s["processes"].as_array().unwrap().iter().filter(|p| p["module_id"].as_u64() == Some(2)).count();
-    assert_eq!(agents2, 2, "two processes of module 2 ran");
-    assert_excursions(&s, 1.0, 1.0, "restart");
-}
-
-#[test]
-fn a_leader_that_leaves_hands_over_first() {
-    let _g = serial();
-    let s = fly_scenario(concat!(env!("CARGO_MANIFEST_DIR"), "/data/detach-leader.toml"), "dl", &[]);
-    let e = &events(&s)[0];
-    assert_eq!(e["ok"], true, "{e}");
-    let el = elections(&s);
-    assert_eq!(el.len(), 2, "{el:?}");
-    assert_eq!(el[0], (10, 1), "the centre of hex-19 led");
-    assert_ne!(el[1].0, 10, "another module took over");
-    assert_excursions(&s, 1.0, 1.0, "detach-leader");
-}
-
-#[test]
-fn the_flagship_run_survives_a_follower_kill_and_a_leader_kill() {
-    let _g = serial();
-    let s = fly_scenario("flagship", "flag", &[]);
-    assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "one failover (the leader kill); restarts rejoin as followers");
-    assert!(events(&s).iter().all(|e| e["ok"] == true));
-    assert_excursions(&s, 1.0, 2.0, "flagship");
-}
-
-#[test]
-fn live_commands_reach_a_running_array_and_refusals_fail_with_the_reason() {
-    let _g = serial();
-    let name = unique("live");
-    let out = RunDir::new(&name);
-    let child = start_up(&name, &out);
-    let mrfa = |args: &[&str]| {
-        let o = Command::new(bin("mrfa")).args(args).output().unwrap();
-        (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
-    };
-    let (ok, msg) = mrfa(&["attach", &name, "--id", "7", "--cell", "1,1", "--hand", "cw"]);
-    assert!(!ok && msg.contains("taken by module 2"), "{msg}");
-    let (ok, msg) = mrfa(&["attach", &name, "--id", "7", "--cell", "-1,1", "--hand", "ccw"]);
-    assert!(ok && msg.contains("agent started"), "{msg}");
-    let (ok, msg) = mrfa(&["fault", &name, "--id", "2", "degrade=0.7"]);
-    assert!(ok, "{msg}");
-    let (ok, msg) = mrfa(&["fault", &name, "--id", "2", "degrade=1.5"]);
-    assert!(!ok && msg.contains("(0, 1]"), "{msg}");
-    let (ok, msg) = mrfa(&["kill", &name, "--id", "9"]);
-    assert!(!ok && msg.contains("module 9"), "{msg}");
-    let (ok, msg) = mrfa(&["detach", &name, "--id", "7"]);
-    assert!(ok && msg.contains("agent exited"), "{msg}");
-    // `mrfa echo` decodes a channel as JSON lines.
-    let o = Command::new(bin("mrfa")).args(["echo", &name, "command", "--count", "3", "--duration", "10"]).output().unwrap();
-    let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(lines.len(), 3, "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(
-        lines.iter().all(|c| c["ids"].as_array().unwrap().len() == c["count"].as_u64().unwrap() as usize && c["epoch"].as_u64() > Some(0))
-    );
-    let (ok, msg) = mrfa(&["echo", &name, "nonsense"]);
-    assert!(!ok && msg.contains("unknown channel"), "{msg}");
-    send(child.id(), nix::sys::signal::Signal::SIGINT);
-    let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
-    for k in ["S1", "S2", "S3"] {
-        assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+on_each_transport! {
+    fn the_corner_double_loss_is_reported_as_yaw_lost_and_lands(t) {
+        let _g = serial();
+        let s = fly_scenario(t, concat!(env!("CARGO_MANIFEST_DIR"), "/data/double-loss-2-6.toml"), "dl26", &[]);
+        let last = events(&s).last().unwrap();
+        assert_eq!(last["control"].as_str().map(|c| c.starts_with("yaw lost, landing")), Some(true), "{last}");
     }
-    let kinds: Vec<&str> = s["events"].as_array().unwrap().iter().map(|e| e["kind"].as_str().unwrap()).collect();
-    assert_eq!(kinds, ["attach", "attach", "fault", "kill", "detach"], "refused requests are logged too");
-    assert_nothing_left(&name);
+}
+
+on_each_transport! {
+    fn the_soak_survives_random_kills_hangs_restarts_and_motor_faults_for_three_seeds(t) {
+        let _g = serial();
+        for seed in ["1", "2", "3"] {
+            let s = fly_scenario(t, "soak", &format!("soak{seed}"), &["--seed", seed]);
+            assert_eq!(s["seed"].as_u64().unwrap().to_string(), seed);
+            let ev = events(&s);
+            assert!(ev.len() >= 20, "seed {seed}: {} incidents", ev.len());
+            let refused: Vec<&Value> = ev.iter().filter(|e| e["ok"] != true).collect();
+            assert!(refused.is_empty(), "seed {seed}: refused {refused:?}");
+            assert!(f(&s["tracking"]["max_abs_error"]["z"]) <= 0.05, "seed {seed}: altitude {}", s["tracking"]["max_abs_error"]["z"]);
+        }
+    }
+}
+
+on_each_transport! {
+    fn attach_and_detach_refusals_name_the_problem_and_change_nothing(t) {
+        let _g = serial();
+        let s = fly_scenario(t, concat!(env!("CARGO_MANIFEST_DIR"), "/data/refusals.toml"), "ref", &[]);
+        let ev = events(&s);
+        let refused: Vec<String> = ev.iter().filter(|e| e["ok"] == false).map(|e| e["message"].as_str().unwrap().to_string()).collect();
+        assert_eq!(refused.len(), 5, "{refused:?}");
+        for (msg, needle) in refused.iter().zip([
+            "cell (0, 0) is taken by module 4",
+            "not adjacent",
+            "module id 3 is already docked",
+            "would split",
+            "ACAI would be",
+        ]) {
+            assert!(msg.contains(needle), "{msg:?} should say {needle:?}");
+        }
+        let agents = s["processes"].as_array().unwrap().iter().filter(|p| p["role"] == "module-agent").count();
+        assert_eq!(agents, 6, "no agent was started for a refused attach");
+        assert_eq!(elections(&s).len(), 1, "nothing changed the leadership");
+    }
+}
+
+on_each_transport! {
+    fn a_restarted_agent_rejoins_under_the_current_epoch(t) {
+        let _g = serial();
+        let s = fly_scenario(t, concat!(env!("CARGO_MANIFEST_DIR"), "/data/restart.toml"), "rst", &[]);
+        let ev = events(&s);
+        assert_eq!(ev[1]["kind"], "restart");
+        assert!(!ev[1]["detection_ms"].is_null(), "#2 is live again: {}", ev[1]);
+        assert_eq!(elections(&s), vec![(4, 1)]);
+        let agents2 = s["processes"].as_array().unwrap().iter().filter(|p| p["module_id"].as_u64() == Some(2)).count();
+        assert_eq!(agents2, 2, "two processes of module 2 ran");
+        assert_excursions(&s, 1.0, 1.0, "restart");
+    }
+}
+
+on_each_transport! {
+    fn a_leader_that_leaves_hands_over_first(t) {
+        let _g = serial();
+        let s = fly_scenario(t, concat!(env!("CARGO_MANIFEST_DIR"), "/data/detach-leader.toml"), "dl", &[]);
+        let e = &events(&s)[0];
+        assert_eq!(e["ok"], true, "{e}");
+        let el = elections(&s);
+        assert_eq!(el.len(), 2, "{el:?}");
+        assert_eq!(el[0], (10, 1), "the centre of hex-19 led");
+        assert_ne!(el[1].0, 10, "another module took over");
+        assert_excursions(&s, 1.0, 1.0, "detach-leader");
+    }
+}
+
+on_each_transport! {
+    fn the_flagship_run_survives_a_follower_kill_and_a_leader_kill(t) {
+        let _g = serial();
+        let s = fly_scenario(t, "flagship", "flag", &[]);
+        assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "one failover (the leader kill); restarts rejoin as followers");
+        assert!(events(&s).iter().all(|e| e["ok"] == true));
+        assert_excursions(&s, 1.0, 2.0, "flagship");
+    }
+}
+
+on_each_transport! {
+    fn live_commands_reach_a_running_array_and_refusals_fail_with_the_reason(t) {
+        let _g = serial();
+        let name = unique("live");
+        let out = RunDir::new(&name);
+        let up = start_up(t, &name, &out);
+        let mrfa = |args: &[&str]| {
+            let o = Command::new(bin("mrfa")).args(args).args(&up.tool_args).output().unwrap();
+            (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+        };
+        let (ok, msg) = mrfa(&["attach", &name, "--id", "7", "--cell", "1,1", "--hand", "cw"]);
+        assert!(!ok && msg.contains("taken by module 2"), "{msg}");
+        let (ok, msg) = mrfa(&["attach", &name, "--id", "7", "--cell", "-1,1", "--hand", "ccw"]);
+        assert!(ok && msg.contains("agent started"), "{msg}");
+        let (ok, msg) = mrfa(&["fault", &name, "--id", "2", "degrade=0.7"]);
+        assert!(ok, "{msg}");
+        let (ok, msg) = mrfa(&["fault", &name, "--id", "2", "degrade=1.5"]);
+        assert!(!ok && msg.contains("(0, 1]"), "{msg}");
+        let (ok, msg) = mrfa(&["kill", &name, "--id", "9"]);
+        assert!(!ok && msg.contains("module 9"), "{msg}");
+        let (ok, msg) = mrfa(&["detach", &name, "--id", "7"]);
+        assert!(ok && msg.contains("agent exited"), "{msg}");
+        // `mrfa echo` decodes a channel as JSON lines.
+        let o = Command::new(bin("mrfa")).args(["echo", &name, "command", "--count", "3", "--duration", "10"]).args(&up.tool_args).output().unwrap();
+        let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(lines.len(), 3, "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            lines.iter().all(|c| c["ids"].as_array().unwrap().len() == c["count"].as_u64().unwrap() as usize && c["epoch"].as_u64() > Some(0))
+        );
+        let (ok, msg) = mrfa(&["echo", &name, "nonsense"]);
+        assert!(!ok && msg.contains("unknown channel"), "{msg}");
+        send(up.child.id(), nix::sys::signal::Signal::SIGINT);
+        let o = wait_with_watchdog(up.child, &name, Duration::from_secs(20));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
+        for k in ["S1", "S2", "S3"] {
+            assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
+        }
+        let kinds: Vec<&str> = s["events"].as_array().unwrap().iter().map(|e| e["kind"].as_str().unwrap()).collect();
+        assert_eq!(kinds, ["attach", "attach", "fault", "kill", "detach"], "refused requests are logged too");
+        assert_nothing_left(&name);
+    }
 }

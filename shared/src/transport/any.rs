@@ -27,6 +27,10 @@ pub struct TransportArgs {
     /// Zenoh: endpoint to listen on, replacing the config's (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub zenoh_listen: Vec<String>,
+    /// Zenoh: set a config key (repeatable), e.g.
+    /// 'transport/link/tls/connect_certificate="/etc/mrfa/tls/module-3.pem"'.
+    #[arg(long, value_name = "KEY=JSON5")]
+    pub zenoh_set: Vec<String>,
 }
 
 /// A transport backend.
@@ -52,7 +56,12 @@ impl TransportKind {
 impl TransportArgs {
     /// Zenoh options of these arguments.
     pub fn zenoh(&self) -> ZenohOptions {
-        ZenohOptions { config: self.zenoh_config.clone(), connect: self.zenoh_connect.clone(), listen: self.zenoh_listen.clone() }
+        ZenohOptions {
+            config: self.zenoh_config.clone(),
+            connect: self.zenoh_connect.clone(),
+            listen: self.zenoh_listen.clone(),
+            set: self.zenoh_set.clone(),
+        }
     }
 
     /// The same arguments for a child process.
@@ -66,6 +75,9 @@ impl TransportArgs {
         }
         for e in &self.zenoh_listen {
             out.extend(["--zenoh-listen".into(), e.into()]);
+        }
+        for e in &self.zenoh_set {
+            out.extend(["--zenoh-set".into(), e.into()]);
         }
         out
     }
@@ -99,12 +111,12 @@ pub enum AnyTransport {
 }
 
 impl AnyTransport {
-    /// Node names of the array's live processes, this one included (Zenoh: a liveliness query
-    /// that waits up to 200 ms for answers).
+    /// Node names of the array's live processes, this one included (Zenoh: the liveliness
+    /// tokens, waiting up to 1 s for a fresh session to see them).
     pub fn live_nodes(&self, array: &str) -> Result<Vec<String>, TransportError> {
         match self {
             AnyTransport::Iceoryx(_) => Ok(iceoryx::live_nodes(array)?.into_iter().map(|(n, _)| n).collect()),
-            AnyTransport::Zenoh(z) => z.live_nodes(Duration::from_millis(200)),
+            AnyTransport::Zenoh(z) => z.live_nodes(Duration::from_secs(1)),
         }
     }
 }

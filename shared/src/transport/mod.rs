@@ -4,6 +4,7 @@
 //! Processes are written against [`Transport`]; [`iceoryx::Iceoryx`] is the shared-memory
 //! backend for one host, [`zenoh::Zenoh`] the network backend, [`any::AnyTransport`] either. Receivers always validate frames ([`crate::wire::Frame::check`]).
 
+pub mod acl;
 pub mod any;
 pub mod iceoryx;
 pub mod zenoh;

@@ -44,6 +44,8 @@ pub struct ZenohOptions {
     pub connect: Vec<String>,
     /// Endpoints to listen on, replacing the file's.
     pub listen: Vec<String>,
+    /// `KEY=JSON5` settings applied last (certificate paths of one module, …).
+    pub set: Vec<String>,
 }
 
 fn open_err(what: impl Into<String>, e: impl std::fmt::Display) -> TransportError {
@@ -69,11 +71,16 @@ pub fn load_config(opts: &ZenohOptions, default: &str) -> Result<zenoh::Config, 
     if !opts.listen.is_empty() {
         set(&mut config, "listen/endpoints", &opts.listen)?;
     }
+    for kv in &opts.set {
+        let (key, value) = kv.split_once('=').ok_or_else(|| open_err(format!("--zenoh-set {kv:?}"), "expected KEY=JSON5"))?;
+        config.insert_json5(key, value).map_err(|e| open_err(format!("--zenoh-set {kv:?}"), e))?;
+    }
     check_config(&config).map_err(|reason| TransportError::Open { what, reason })?;
     Ok(config)
 }
 
-fn json(config: &zenoh::Config, key: &str) -> serde_json::Value {
+/// The value at `key` of a configuration, as JSON (Null when unset).
+pub fn json(config: &zenoh::Config, key: &str) -> serde_json::Value {
     config.get_json(key).ok().and_then(|s| serde_json::from_str(&s).ok()).unwrap_or(serde_json::Value::Null)
 }
 
@@ -172,7 +179,7 @@ pub struct Zenoh {
     session: zenoh::Session,
     array: String,
     wakes: Arc<Wakes>,
-    agents: Arc<Mutex<BTreeSet<u16>>>,
+    nodes: Arc<Mutex<BTreeSet<String>>>,
     _token: zenoh::liveliness::LivelinessToken,
     _alive: zenoh::pubsub::Subscriber<()>,
 }
@@ -194,23 +201,23 @@ impl Zenoh {
         let session = zenoh::open(config).wait().map_err(|e| open_err(format!("zenoh session of {node_name}"), e))?;
         let token =
             session.liveliness().declare_token(alive_key(array, node_name)).wait().map_err(|e| open_err("liveliness token", e))?;
-        let agents = Arc::new(Mutex::new(BTreeSet::new()));
-        let seen = agents.clone();
+        let nodes = Arc::new(Mutex::new(BTreeSet::new()));
+        let seen = nodes.clone();
         let alive = session
             .liveliness()
             .declare_subscriber(format!("mrfa/{array}/alive/*"))
             .history(true)
             .callback(move |s| {
-                let Some(id) = s.key_expr().as_str().rsplit('/').next().and_then(agent_id_of) else { return };
+                let Some(node) = s.key_expr().as_str().rsplit('/').next() else { return };
                 let mut set = seen.lock().expect("liveness lock");
                 match s.kind() {
-                    SampleKind::Put => set.insert(id),
-                    SampleKind::Delete => set.remove(&id),
+                    SampleKind::Put => set.insert(node.to_string()),
+                    SampleKind::Delete => set.remove(node),
                 };
             })
             .wait()
             .map_err(|e| open_err("liveliness subscriber", e))?;
-        Ok(Self { session, array: array.to_string(), wakes: Arc::default(), agents, _token: token, _alive: alive })
+        Ok(Self { session, array: array.to_string(), wakes: Arc::default(), nodes, _token: token, _alive: alive })
     }
 
     /// Opens a session from options (default config: [`CLIENT_CONFIG`]).
@@ -218,26 +225,16 @@ impl Zenoh {
         Self::open(array, node_name, load_config(opts, CLIENT_CONFIG)?)
     }
 
-    /// Node names of the array's live processes (a liveliness query, waiting up to `timeout`).
+    /// Node names of the array's live processes, this one included: the liveliness tokens
+    /// seen so far; a session opened just now waits up to `timeout` for others' tokens to
+    /// arrive, then 50 ms more for the rest of them.
     pub fn live_nodes(&self, timeout: Duration) -> Result<Vec<String>, TransportError> {
-        let replies = self
-            .session
-            .liveliness()
-            .get(format!("mrfa/{}/alive/*", self.array))
-            .timeout(timeout)
-            .wait()
-            .map_err(|e| open_err("liveliness query", e))?;
-        let mut out: Vec<String> = Vec::new();
-        while let Ok(r) = replies.recv() {
-            if let Ok(s) = r.result()
-                && let Some(node) = s.key_expr().as_str().rsplit('/').next()
-            {
-                out.push(node.to_string());
-            }
+        let deadline = Instant::now() + timeout;
+        while self.nodes.lock().expect("liveness lock").len() < 2 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
         }
-        out.sort();
-        out.dedup();
-        Ok(out)
+        std::thread::sleep(Duration::from_millis(50));
+        Ok(self.nodes.lock().expect("liveness lock").iter().cloned().collect())
     }
 
     /// The session (for tools that need more than channels).
@@ -417,7 +414,7 @@ impl Transport for Zenoh {
     }
 
     fn live_agents(&self) -> Option<Vec<u16>> {
-        Some(self.agents.lock().expect("liveness lock").iter().copied().collect())
+        Some(self.nodes.lock().expect("liveness lock").iter().filter_map(|n| agent_id_of(n)).collect())
     }
 }
 
@@ -441,10 +438,10 @@ impl Router {
     /// The hub of an array on this host: a router on `listen`, or on a free loopback port.
     pub fn loopback_hub(listen: &[String]) -> Result<Self, TransportError> {
         if !listen.is_empty() {
-            return Self::open(router_config(None, listen, &[])?);
+            return Self::open(router_config(None, listen, &[], &[])?);
         }
         let port = free_loopback_port()?;
-        Self::open(router_config(None, &[format!("tcp/127.0.0.1:{port}")], &[])?)
+        Self::open(router_config(None, &[format!("tcp/127.0.0.1:{port}")], &[], &[])?)
     }
 }
 
@@ -460,7 +457,7 @@ impl Drop for Router {
 }
 
 /// A router config from a file or the built-in loopback hub, listening on `listen`.
-pub fn router_config(file: Option<&Path>, listen: &[String], connect: &[String]) -> Result<zenoh::Config, TransportError> {
-    let opts = ZenohOptions { config: file.map(Path::to_path_buf), connect: connect.to_vec(), listen: listen.to_vec() };
+pub fn router_config(file: Option<&Path>, listen: &[String], connect: &[String], set: &[String]) -> Result<zenoh::Config, TransportError> {
+    let opts = ZenohOptions { config: file.map(Path::to_path_buf), connect: connect.to_vec(), listen: listen.to_vec(), set: set.to_vec() };
     load_config(&opts, ROUTER_CONFIG)
 }

@@ -15,6 +15,28 @@ use std::{
 static SERIAL: Mutex<()> = Mutex::new(());
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
+/// Defines a test per transport: `name::iceoryx2` and `name::zenoh`, the body getting the
+/// transport's name as `t` (`--transport t`).
+#[macro_export]
+macro_rules! on_each_transport {
+    ($(#[$m:meta])* fn $name:ident($t:ident) $body:block) => {
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+            $(#[$m])*
+            fn run($t: &str) $body
+            #[test]
+            fn iceoryx2() {
+                run("iceoryx2")
+            }
+            #[test]
+            fn zenoh() {
+                run("zenoh")
+            }
+        }
+    };
+}
+
 pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -90,6 +112,13 @@ pub fn wait_with_watchdog(mut child: Child, instance: &str, limit: Duration) -> 
     }
 }
 
+/// `mrfa fly ARGS --transport t`.
+pub fn fly_on(t: &str, args: &[&str], instance: &str, out: &RunDir) -> Value {
+    let mut all = args.to_vec();
+    all.extend(["--transport", t]);
+    fly(&all, instance, out)
+}
+
 pub fn fly(args: &[&str], instance: &str, out: &RunDir) -> Value {
     let child = Command::new(bin("mrfa"))
         .arg("fly")
@@ -124,11 +153,27 @@ pub fn assert_flew(s: &Value, leader: u64, what: &str) {
     assert!(s["processes"].as_array().unwrap().iter().all(|p| p["pid"].as_u64().unwrap() > 0));
 }
 
-/// Starts `mrfa up mrfa-1` as `instance`; returns once the plant is ticking (truth.csv grows).
-pub fn start_up(instance: &str, out: &RunDir) -> Child {
+/// The arguments tools (`mrfa status | echo | kill …`) need to reach an array started by
+/// [`start_up`] on transport `t`.
+pub struct Up {
+    pub child: Child,
+    pub tool_args: Vec<String>,
+}
+
+/// Starts `mrfa up mrfa-1` as `instance` over transport `t` (Zenoh: a loopback mesh on a free
+/// port range); returns once the plant is ticking (truth.csv grows).
+pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
+    let mut up_args = vec!["--transport".to_string(), t.to_string()];
+    let mut tool_args = up_args.clone();
+    if t == "zenoh" {
+        let port = mrfa_shared::transport::zenoh::free_loopback_port().unwrap();
+        up_args.extend(["--zenoh-listen".into(), format!("tcp/127.0.0.1:{port}")]);
+        tool_args.extend(["--zenoh-connect".into(), format!("tcp/127.0.0.1:{port}")]);
+    }
     let child = Command::new(bin("mrfa"))
         .args(["up", "mrfa-1", "--name", instance, "--out"])
         .arg(&out.0)
+        .args(&up_args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -139,5 +184,5 @@ pub fn start_up(instance: &str, out: &RunDir) -> Child {
         assert!(Instant::now() < deadline, "mrfa up {instance} did not start flying");
         std::thread::sleep(Duration::from_millis(50));
     }
-    child
+    Up { child, tool_args }
 }
