@@ -113,7 +113,8 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
         for id in &ids {
             let mut c = launcher::role_command(&agent_launch, "module-agent");
             c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
-            c.args(["--instance", instance, "--floor-leader", &leader.to_string()]).args(mesh.args_for(Slot::Agent(*id), &lower(*id)).to_args());
+            c.args(["--instance", instance, "--floor-leader", &leader.to_string()])
+                .args(mesh.args_for(Slot::Agent(*id), &lower(*id)).to_args());
             children.push(launcher::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
         }
         for _ in 0..n {
@@ -228,8 +229,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         );
         println!(
             "| bare {} floor, same hops and payloads | {:.0} | {:.0} | {:.0} |",
-            r.transport,
-            r.floor_latency_us.p50, r.floor_latency_us.p99, r.floor_latency_us.max
+            r.transport, r.floor_latency_us.p50, r.floor_latency_us.p99, r.floor_latency_us.max
         );
         println!(
             "ratio to floor (p50) {:.2}; deadline misses {} ({:.2} %); CPU {:.2} cores (floor {:.2}); folder {}",

@@ -75,7 +75,13 @@ pub fn response_json(r: &WorldResponse) -> Value {
     json!({ "header": header(&r.header), "request_id": r.request_id, "ok": r.ok, "message": r.message() })
 }
 
-fn drain<T: mrfa_shared::codec::Codec>(sub: &mut dyn Subscriber<T>, hash: u32, to_json: fn(&T) -> Value, out: &mut impl Write, limit: usize) -> Result<usize> {
+fn drain<T: mrfa_shared::codec::Codec>(
+    sub: &mut dyn Subscriber<T>,
+    hash: u32,
+    to_json: fn(&T) -> Value,
+    out: &mut impl Write,
+    limit: usize,
+) -> Result<usize> {
     let mut n = 0;
     while n < limit
         && let Some(f) = sub.try_recv()?

@@ -98,19 +98,28 @@ impl FlightTransport {
             return Ok(Self::Same(args.clone()));
         }
         let asked = args.zenoh_listen.first().map(|e| {
-            e.strip_prefix("tcp/127.0.0.1:").and_then(|p| p.parse::<u16>().ok()).ok_or_else(|| anyhow!("--zenoh-listen {e}: the mesh needs tcp/127.0.0.1:PORT"))
+            e.strip_prefix("tcp/127.0.0.1:")
+                .and_then(|p| p.parse::<u16>().ok())
+                .ok_or_else(|| anyhow!("--zenoh-listen {e}: the mesh needs tcp/127.0.0.1:PORT"))
         });
         let free = |base: u16| (0..=MESH_IDS + 1).all(|i| std::net::TcpListener::bind(("127.0.0.1", base + i)).is_ok());
         let base = match asked {
             Some(p) => p?,
             None if fixed_port => 7447,
             None => {
-                let seed = std::process::id() as u64 ^ std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_nanos() as u64;
-                (0..64u64).map(|k| 20_000 + ((seed.wrapping_mul(2654435761).wrapping_add(k * 7919)) % 40_000) as u16).find(|&b| free(b)).context("no free loopback port range for the Zenoh mesh")?
+                let seed =
+                    std::process::id() as u64 ^ std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_nanos() as u64;
+                (0..64u64)
+                    .map(|k| 20_000 + ((seed.wrapping_mul(2654435761).wrapping_add(k * 7919)) % 40_000) as u16)
+                    .find(|&b| free(b))
+                    .context("no free loopback port range for the Zenoh mesh")?
             }
         };
         if !free(base) {
-            bail!("loopback ports {base}..{} are not all free (the Zenoh mesh of this array needs them); pick another --zenoh-listen", base + MESH_IDS + 1);
+            bail!(
+                "loopback ports {base}..{} are not all free (the Zenoh mesh of this array needs them); pick another --zenoh-listen",
+                base + MESH_IDS + 1
+            );
         }
         Ok(Self::Mesh { args: TransportArgs { zenoh_listen: Vec::new(), ..args.clone() }, base })
     }
@@ -483,7 +492,17 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     }
     let (wall_time_s, interrupted) = result?;
     write_events(&out.join("events.jsonl"), &events)?;
-    Ok(FlightRun { out, transport: opts.transport.transport.as_str(), instance, processes, events, actions, wall_time_s, interrupted, seed })
+    Ok(FlightRun {
+        out,
+        transport: opts.transport.transport.as_str(),
+        instance,
+        processes,
+        events,
+        actions,
+        wall_time_s,
+        interrupted,
+        seed,
+    })
 }
 
 fn write_events(path: &Path, events: &[Event]) -> Result<()> {

@@ -1,11 +1,11 @@
 //! `mrfa`: check arrays, allocate, simulate, reproduce the paper, plot.
 //! With no arguments it runs the embedded default: the paper reproduction on MRFA-1.
 
-use mrfa_shared::transport::any::TransportArgs;
 use anyhow::{Context, Result, bail};
 use array_coordinator::control::laws::{QKind, RKind, ReachingGains};
 use clap::{Parser, Subcommand};
 use mrfa::{analysis, files, plots, sim};
+use mrfa_shared::transport::any::TransportArgs;
 use mrfa_shared::{
     ModuleId,
     events::Action,
@@ -354,7 +354,6 @@ enum BenchCommand {
     },
 }
 
-
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum ModelArg {
     Origin,
@@ -427,8 +426,18 @@ fn run(cli: Cli) -> Result<()> {
         None => mrfa::commands::default_flight(),
         Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, hosts }) => {
             let progress = !json && std::io::stderr().is_terminal();
-            let opts =
-                mrfa::launcher::FlyOptions { scenario, array, instance: name, lockstep, out, seed, duration_s: None, progress, transport, hosts };
+            let opts = mrfa::launcher::FlyOptions {
+                scenario,
+                array,
+                instance: name,
+                lockstep,
+                out,
+                seed,
+                duration_s: None,
+                progress,
+                transport,
+                hosts,
+            };
             mrfa::commands::fly(&opts, json)
         }
         Some(Command::Up { array, scenario, name, transport, out }) => {
@@ -447,7 +456,9 @@ fn run(cli: Cli) -> Result<()> {
             mrfa::commands::fly(&opts, false)
         }
         Some(Command::Status { array, json, transport }) => mrfa::commands::status(&array, json, &transport),
-        Some(Command::Echo { array, channel, count, duration, transport }) => mrfa::echo::echo(&array, &channel, count, duration, &transport),
+        Some(Command::Echo { array, channel, count, duration, transport }) => {
+            mrfa::echo::echo(&array, &channel, count, duration, &transport)
+        }
         Some(Command::Kill { array, id, signal, transport }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
             live(&array, Action::Kill { id, signal }, &transport)

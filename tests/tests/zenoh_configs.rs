@@ -26,7 +26,8 @@ fn shipped() -> Vec<PathBuf> {
 }
 
 fn load(p: &Path) -> zenoh::Config {
-    load_config(&ZenohOptions { config: Some(p.to_path_buf()), ..Default::default() }, "{}").unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    load_config(&ZenohOptions { config: Some(p.to_path_buf()), ..Default::default() }, "{}")
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
@@ -54,9 +55,18 @@ fn a_config_that_scouts_or_names_no_endpoint_is_refused_with_the_field() {
     std::fs::create_dir_all(&dir).unwrap();
     for (text, needle) in [
         (r#"{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:7447"] } }"#, "scouting/multicast/enabled must be false"),
-        (r#"{ mode: "peer", scouting: { multicast: { enabled: false } }, listen: { endpoints: ["tcp/127.0.0.1:7447"] } }"#, "scouting/gossip/enabled"),
-        (r#"{ mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }, listen: { endpoints: [] } }"#, "no explicit endpoint"),
-        (r#"{ mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }, listen: { endpoints: ["tcp/0.0.0.0:7447"] } }"#, "wildcard"),
+        (
+            r#"{ mode: "peer", scouting: { multicast: { enabled: false } }, listen: { endpoints: ["tcp/127.0.0.1:7447"] } }"#,
+            "scouting/gossip/enabled",
+        ),
+        (
+            r#"{ mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }, listen: { endpoints: [] } }"#,
+            "no explicit endpoint",
+        ),
+        (
+            r#"{ mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }, listen: { endpoints: ["tcp/0.0.0.0:7447"] } }"#,
+            "wildcard",
+        ),
     ] {
         let p = dir.join("bad.json5");
         std::fs::write(&p, text).unwrap();

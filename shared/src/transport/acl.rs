@@ -15,8 +15,22 @@ pub fn router_cns(hosts: usize) -> Vec<String> {
     (1..=hosts).map(|h| format!("router-{h}")).collect()
 }
 
-const READ: [&str; 3] = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"];
-const DELIVER: [&str; 4] = ["put", "delete", "liveliness_token", "reply"];
+/// What anyone known may send the router: interest in keys (subscriptions, liveliness).
+const READ: [&str; 4] = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"];
+/// What the router may send anyone known: data, tokens, and the declarations a publisher needs
+/// to know where to send (Zenoh routes by interest: without them nothing flows).
+const DELIVER: [&str; 9] = [
+    "put",
+    "delete",
+    "liveliness_token",
+    "reply",
+    "declare_subscriber",
+    "declare_liveliness_subscriber",
+    "declare_queryable",
+    "liveliness_query",
+    "query",
+];
+/// What only named certificates may send, on their own keys.
 const WRITE: [&str; 3] = ["put", "delete", "liveliness_token"];
 
 fn rule(id: &str, messages: &[&str], flows: &[&str], keys: &[String]) -> Value {
@@ -33,15 +47,12 @@ fn keys(segments: &[String]) -> Vec<String> {
 
 /// The `access_control` section for modules `ids` and `hosts` routers.
 pub fn access_control(ids: &[u16], hosts: usize) -> Value {
-    let everyone: Vec<String> = ["plant", "launcher", "ground-station"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain(ids.iter().map(|&i| module_cn(i)))
-        .collect();
+    let everyone: Vec<String> =
+        ["plant", "launcher", "ground-station"].iter().map(|s| s.to_string()).chain(ids.iter().map(|&i| module_cn(i))).collect();
     let mut rules = vec![
         rule("read", &READ, &["ingress"], &["mrfa/**".into()]),
         rule("deliver", &DELIVER, &["egress"], &["mrfa/**".into()]),
-        rule("router", &[READ.as_slice(), DELIVER.as_slice(), &["query", "declare_queryable"]].concat(), &["ingress", "egress"], &["**".into()]),
+        rule("router", &[DELIVER.as_slice(), &["declare_queryable"]].concat(), &["ingress", "egress"], &["**".into()]),
         rule("plant", &WRITE, &["ingress"], &keys(&["sensors".into(), "world/response".into(), "events".into(), "alive/plant".into()])),
         rule(
             "launcher",

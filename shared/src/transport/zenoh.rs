@@ -180,6 +180,7 @@ pub struct Zenoh {
     array: String,
     wakes: Arc<Wakes>,
     nodes: Arc<Mutex<BTreeSet<String>>>,
+    module: Option<u16>,
     _token: zenoh::liveliness::LivelinessToken,
     _alive: zenoh::pubsub::Subscriber<()>,
 }
@@ -199,8 +200,7 @@ impl Zenoh {
     pub fn open(array: &str, node_name: &str, config: zenoh::Config) -> Result<Self, TransportError> {
         init_logging();
         let session = zenoh::open(config).wait().map_err(|e| open_err(format!("zenoh session of {node_name}"), e))?;
-        let token =
-            session.liveliness().declare_token(alive_key(array, node_name)).wait().map_err(|e| open_err("liveliness token", e))?;
+        let token = session.liveliness().declare_token(alive_key(array, node_name)).wait().map_err(|e| open_err("liveliness token", e))?;
         let nodes = Arc::new(Mutex::new(BTreeSet::new()));
         let seen = nodes.clone();
         let alive = session
@@ -217,7 +217,15 @@ impl Zenoh {
             })
             .wait()
             .map_err(|e| open_err("liveliness subscriber", e))?;
-        Ok(Self { session, array: array.to_string(), wakes: Arc::default(), nodes, _token: token, _alive: alive })
+        Ok(Self {
+            session,
+            array: array.to_string(),
+            wakes: Arc::default(),
+            nodes,
+            module: agent_id_of(node_name),
+            _token: token,
+            _alive: alive,
+        })
     }
 
     /// Opens a session from options (default config: [`CLIENT_CONFIG`]).
@@ -355,7 +363,7 @@ fn queue_of(channel: Channel) -> usize {
 
 impl Transport for Zenoh {
     fn publisher<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError> {
-        Ok(Box::new(ZPublisher {
+        let mut p = ZPublisher {
             channel: channel.name(&self.array),
             array: self.array.clone(),
             segment: channel.segment(),
@@ -363,7 +371,14 @@ impl Transport for Zenoh {
             priority: priority_of(channel),
             session: self.session.clone(),
             ports: HashMap::new(),
-        }))
+        };
+        // Declared now, not at the first frame: the first frames (an agent's election event)
+        // must not wait on the declaration reaching the routers.
+        let own = if p.per_module { self.module } else { None };
+        if !p.per_module || own.is_some() {
+            p.port(own)?;
+        }
+        Ok(Box::new(p))
     }
 
     fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
@@ -447,7 +462,10 @@ impl Router {
 
 /// A loopback TCP port that nothing listens on right now.
 pub fn free_loopback_port() -> Result<u16, TransportError> {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).map_err(|e| open_err("a free loopback port", e))
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| open_err("a free loopback port", e))
 }
 
 impl Drop for Router {
