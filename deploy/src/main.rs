@@ -298,7 +298,7 @@ enum Command {
         #[arg(long, default_value = "1-6")]
         modules: String,
         /// Number of hosts (routers router-1 … router-N).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 4)]
         hosts: usize,
     },
     /// Benchmarks of the distributed runtime.

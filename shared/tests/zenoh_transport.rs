@@ -18,10 +18,7 @@ fn hub() -> (Router, ZenohOptions) {
 }
 
 fn presence(array: &str, id: u16) -> Presence {
-    let mut p = Presence::default();
-    p.header = Header::new(name_hash(array), id, 1);
-    p.id = id;
-    p
+    Presence { header: Header::new(name_hash(array), id, 1), id, ..Default::default() }
 }
 
 fn until(what: &str, mut f: impl FnMut() -> bool) {

@@ -80,14 +80,14 @@ fn a_config_that_scouts_or_names_no_endpoint_is_refused_with_the_field() {
 fn the_multihost_router_access_control_is_the_generated_one() {
     let c = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/zenoh/multihost/router.json5"));
     let shipped = json(&c, "access_control");
-    let generated = acl::access_control(&[1, 2, 3, 4, 5, 6], 3);
+    let generated = acl::access_control(&[1, 2, 3, 4, 5, 6], 4);
     // Zenoh's parsed form adds defaults; compare the parts we generate.
     for key in ["enabled", "default_permission"] {
         assert_eq!(shipped[key], generated[key], "{key}");
     }
     for list in ["rules", "subjects", "policies"] {
         let (s, g) = (shipped[list].as_array().unwrap(), generated[list].as_array().unwrap());
-        assert_eq!(s.len(), g.len(), "{list}: regenerate with `mrfa zenoh-acl --modules 1-6 --hosts 3`");
+        assert_eq!(s.len(), g.len(), "{list}: regenerate with `mrfa zenoh-acl --modules 1-6 --hosts 4`");
         for (a, b) in s.iter().zip(g) {
             for (k, v) in b.as_object().unwrap() {
                 assert_eq!(&a[k], v, "{list}: {k}");

@@ -96,7 +96,7 @@ impl TransportArgs {
 
     fn open_with(&self, array: &str, node_name: &str, default: &str) -> Result<AnyTransport, TransportError> {
         Ok(match self.transport {
-            TransportKind::Iceoryx2 => AnyTransport::Iceoryx(Iceoryx::new(array, node_name)?),
+            TransportKind::Iceoryx2 => AnyTransport::Iceoryx(Box::new(Iceoryx::new(array, node_name)?)),
             TransportKind::Zenoh => AnyTransport::Zenoh(Box::new(Zenoh::open(array, node_name, load_config(&self.zenoh(), default)?)?)),
         })
     }
@@ -105,7 +105,7 @@ impl TransportArgs {
 /// An open transport of either kind.
 pub enum AnyTransport {
     /// iceoryx2.
-    Iceoryx(Iceoryx),
+    Iceoryx(Box<Iceoryx>),
     /// Zenoh.
     Zenoh(Box<Zenoh>),
 }
