@@ -5,6 +5,7 @@
 pub mod analysis;
 pub mod bench;
 pub mod bench_reconfig;
+pub mod certs;
 pub mod commands;
 pub mod echo;
 pub mod event_metrics;

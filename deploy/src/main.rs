@@ -292,6 +292,22 @@ enum Command {
         #[arg(long, value_name = "KEY=JSON5")]
         set: Vec<String>,
     },
+    /// Generate the TLS certificates of a multi-host array: a CA, one per router (for its
+    /// addresses), one per client name (module-N, plant, launcher, ground-station).
+    Certs {
+        /// Output folder (ca.pem, NAME.pem, NAME.key).
+        #[arg(long)]
+        out: PathBuf,
+        /// A router: NAME=ADDRESS,ADDRESS (repeatable), e.g. router-2=10.0.0.12,127.0.0.1.
+        #[arg(long)]
+        router: Vec<String>,
+        /// Module ids to make module-N certificates for, e.g. 1-6.
+        #[arg(long, default_value = "1-6")]
+        modules: String,
+        /// More client names (repeatable; default: plant, launcher, ground-station).
+        #[arg(long)]
+        client: Vec<String>,
+    },
     /// Print the Zenoh access-control section for a multi-host array (router.json5).
     ZenohAcl {
         /// Module ids, e.g. 1-6 or 1,2,7.
@@ -480,6 +496,20 @@ fn run(cli: Cli) -> Result<()> {
             mrfa::bench::bench_loop(modules, rate, ticks, json, &transport)
         }
         Some(Command::Router { config, listen, connect, set }) => mrfa::router::run(config.as_deref(), &listen, &connect, &set),
+        Some(Command::Certs { out, router, modules, client }) => {
+            let mut routers = Vec::new();
+            for r in &router {
+                let (name, addrs) = r.split_once('=').with_context(|| format!("--router {r:?}: expected NAME=ADDRESS,ADDRESS"))?;
+                routers.push((name, addrs.split(',').map(str::to_string).collect::<Vec<_>>()));
+            }
+            let mut clients: Vec<String> =
+                mrfa::router::parse_ids(&modules)?.iter().map(|&i| mrfa_shared::transport::acl::module_cn(i)).collect();
+            clients.extend(if client.is_empty() { vec!["plant".into(), "launcher".into(), "ground-station".into()] } else { client });
+            let names: Vec<&str> = clients.iter().map(String::as_str).collect();
+            mrfa::certs::Pki::new(&out, &routers, &names)?;
+            println!("wrote ca.pem and {} certificates to {}", routers.len() + names.len(), out.display());
+            Ok(())
+        }
         Some(Command::ZenohAcl { modules, hosts }) => {
             let ids = mrfa::router::parse_ids(&modules)?;
             println!("{}", serde_json::to_string_pretty(&mrfa_shared::transport::acl::access_control(&ids, hosts))?);

@@ -22,9 +22,7 @@ use zenoh::Wait;
 #[macro_use]
 mod common;
 use common::*;
-#[path = "common/tls.rs"]
-mod tls;
-use tls::*;
+use mrfa::certs::*;
 
 /// An epoch no real election reaches in a test (term 4000).
 const FORGED_EPOCH: u64 = (4000 << 16) | 0xFFFF;
@@ -55,7 +53,8 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
         &out.0.join("tls"),
         &[("router-1", vec!["127.0.0.1".into()])],
         &["module-1", "module-2", "module-3", "module-4", "module-5", "module-6", "plant", "launcher", "ground-station", "mallory"],
-    );
+    )
+    .unwrap();
     let port = free_loopback_port().unwrap();
     let endpoint = format!("quic/127.0.0.1:{port}");
     let mut router_cmd = Command::new(bin("mrfa"));

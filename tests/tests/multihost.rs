@@ -15,9 +15,7 @@ use std::{
 #[macro_use]
 mod common;
 use common::*;
-#[path = "common/tls.rs"]
-mod tls;
-use tls::*;
+use mrfa::certs::*;
 
 fn ip(args: &[&str]) {
     let o = Command::new("ip").args(args).output().expect("ip (iproute2) runs");
@@ -123,7 +121,7 @@ fn a_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_epoch() {
         (0..4).map(|i| (format!("router-{}", i + 1), vec![lab.addr(i), "127.0.0.1".into()])).collect();
     let router_refs: Vec<(&str, Vec<String>)> = routers.iter().map(|(n, s)| (n.as_str(), s.clone())).collect();
     let clients = ["module-1", "module-2", "module-3", "module-4", "module-5", "module-6", "plant", "launcher"];
-    let pki = Pki::new(&out.0.join("tls"), &router_refs, &clients);
+    let pki = Pki::new(&out.0.join("tls"), &router_refs, &clients).unwrap();
     let mut children: Vec<Child> = (0..4).map(|i| router(&lab, &pki, i, &out.0.join(format!("logs/router-{}.log", i + 1)))).collect();
     let local = "quic/127.0.0.1:7447";
     let layout = [(1, [4u16, 1]), (2, [2, 5]), (3, [3, 6])];

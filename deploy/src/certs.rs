@@ -1,43 +1,49 @@
-//! Throwaway TLS material for the Zenoh access-control tests: one CA, router certificates for
-//! the addresses they listen on, client certificates by common name (module-N, plant, …).
+//! `mrfa certs`: TLS material for the multi-host layout (deploy/README.md) and its tests: one
+//! CA, router certificates for the addresses they listen on, client certificates by common name
+//! (module-N, plant, launcher, ground-station) — the names the access control binds.
 
+use anyhow::{Context, Result};
 use rcgen::{BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose};
 use std::path::{Path, PathBuf};
 
+/// A folder of PEM files: `ca.pem`, and `{name}.pem` / `{name}.key` per certificate.
 pub struct Pki {
+    /// The folder.
     pub dir: PathBuf,
 }
 
-fn leaf(issuer: &Issuer<'static, KeyPair>, cn: &str, sans: &[String], dir: &Path) {
-    let mut p = CertificateParams::new(sans.to_vec()).unwrap();
+fn leaf(issuer: &Issuer<'static, KeyPair>, cn: &str, sans: &[String], dir: &Path) -> Result<()> {
+    let mut p = CertificateParams::new(sans.to_vec()).with_context(|| format!("{cn}: subject names {sans:?}"))?;
     p.distinguished_name.push(DnType::CommonName, cn);
     p.use_authority_key_identifier_extension = true;
     p.key_usages.push(KeyUsagePurpose::DigitalSignature);
     p.extended_key_usages = vec![ExtendedKeyUsagePurpose::ClientAuth, ExtendedKeyUsagePurpose::ServerAuth];
-    let key = KeyPair::generate().unwrap();
-    let cert = p.signed_by(&key, issuer).unwrap();
-    std::fs::write(dir.join(format!("{cn}.pem")), cert.pem()).unwrap();
-    std::fs::write(dir.join(format!("{cn}.key")), key.serialize_pem()).unwrap();
+    let key = KeyPair::generate()?;
+    let cert = p.signed_by(&key, issuer)?;
+    std::fs::write(dir.join(format!("{cn}.pem")), cert.pem())?;
+    std::fs::write(dir.join(format!("{cn}.key")), key.serialize_pem())?;
+    Ok(())
 }
 
 impl Pki {
     /// A CA in `dir`, `routers` (name, addresses) and `clients` (common names).
-    pub fn new(dir: &Path, routers: &[(&str, Vec<String>)], clients: &[&str]) -> Self {
-        std::fs::create_dir_all(dir).unwrap();
-        let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
+    pub fn new(dir: &Path, routers: &[(&str, Vec<String>)], clients: &[&str]) -> Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let mut ca = CertificateParams::new(Vec::<String>::new())?;
         ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
         ca.distinguished_name.push(DnType::CommonName, "mrfa test CA");
         ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::DigitalSignature, KeyUsagePurpose::CrlSign];
-        let ca_key = KeyPair::generate().unwrap();
-        std::fs::write(dir.join("ca.pem"), ca.self_signed(&ca_key).unwrap().pem()).unwrap();
+        let ca_key = KeyPair::generate()?;
+        std::fs::write(dir.join("ca.pem"), ca.self_signed(&ca_key)?.pem())?;
+        // The CA key is not kept: certificates for more modules come from a new run.
         let issuer = Issuer::new(ca, ca_key);
         for (name, sans) in routers {
-            leaf(&issuer, name, sans, dir);
+            leaf(&issuer, name, sans, dir)?;
         }
         for cn in clients {
-            leaf(&issuer, cn, &[], dir);
+            leaf(&issuer, cn, &[], dir)?;
         }
-        Self { dir: dir.to_path_buf() }
+        Ok(Self { dir: dir.to_path_buf() })
     }
 
     fn path(&self, file: &str) -> String {
@@ -73,9 +79,9 @@ impl Pki {
     }
 }
 
-/// Shipped multi-host configs.
+/// A shipped multi-host config (in the source tree).
 pub fn multihost(file: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/zenoh/multihost").join(file).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("zenoh/multihost").join(file).display().to_string()
 }
 
 /// Transport arguments of a client of `router` with certificate `cn` (`{id}` allowed).
