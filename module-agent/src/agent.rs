@@ -133,6 +133,9 @@ pub struct AgentCore {
     claimed: Option<u64>,
     highest_epoch: u64,
     yield_until_s: f64,
+    /// A leader back from a gap in frames commands again only from this time on (mission
+    /// clock): presences showing a newer epoch may still be on their way.
+    command_after_s: f64,
     /// Who this agent's own view elects (before any command arrives, that is whom it follows).
     candidate: ModuleId,
     election_cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
@@ -203,6 +206,7 @@ impl AgentCore {
             claimed: None,
             highest_epoch: 0,
             yield_until_s: f64::NEG_INFINITY,
+            command_after_s: f64::NEG_INFINITY,
             candidate: 0,
             election_cache: None,
             role: None,
@@ -521,11 +525,16 @@ impl AgentCore {
                 let why = format!("resumed after {:.0} ms without frames; epoch {} was claimed meanwhile", gap * 1e3, self.highest_epoch);
                 self.stand_down(out, &why);
             }
+            // The presences that would show a newer epoch need not arrive before the first
+            // frame (after a network partition heals they come by another route): it listens
+            // for one member timeout before it commands again, so that its old epoch is
+            // never applied after a takeover (a healed partition in tests/multihost.rs).
+            self.command_after_s = self.now_s + self.cfg.tuning.member_timeout_s;
         }
         self.detect_fault(f, out);
         self.refresh_self();
         self.elect(out);
-        if self.claimed.is_some() {
+        if self.claimed.is_some() && self.now_s >= self.command_after_s {
             self.lead(f, out);
         }
         if out.presence.is_none() && self.now_s - self.last_presence_s >= self.cfg.tuning.presence_period_s - 1e-9 {

@@ -190,7 +190,12 @@ fn a_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_epoch() {
             "module {id} rejoined under the newer epoch (cut at tick {cut_tick}, healed {heal_tick})"
         );
     }
-    assert!(rejoined.iter().all(|&(_, e)| e >= new_epoch), "a stale command applied after the heal");
+    let stale: Vec<&(u64, u64)> = rejoined.iter().filter(|&&(_, e)| e < new_epoch).collect();
+    assert!(stale.is_empty(), "old-epoch commands applied after the heal: {stale:?}");
+    println!(
+        "netns flight: tick latency p50 {} µs, p99 {} µs; elections {elections:?}",
+        s["tick_latency_us"]["p50"], s["tick_latency_us"]["p99"]
+    );
     drop(lab);
     assert_nothing_left(&name);
 }
