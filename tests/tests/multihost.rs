@@ -144,11 +144,13 @@ fn a_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_epoch() {
     fly.args(["fly", "hover", "--lockstep", "--name", &name, "--json", "--hosts"]).arg(&hosts_file).arg("--out").arg(&out.0);
     fly.args(client_args(&pki, local, Some("launcher")));
     let flight = fly.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    // Cut the leader's host (modules 4 and 1) once the array flies, for two seconds.
+    // Cut the leader's host (modules 4 and 1) once the array hovers at 2 m (after 5 s of
+    // mission time: during the climb, four modules of MRFA-1 without #1 and #4 have too thin a
+    // margin, ACAI 0.04), for two seconds of wall time.
     let truth = out.0.join("truth.csv");
     let rows = || std::fs::read_to_string(&truth).map(|t| t.lines().count()).unwrap_or(0);
-    let deadline = Instant::now() + Duration::from_secs(90);
-    while rows() < 1500 {
+    let deadline = Instant::now() + Duration::from_secs(150);
+    while rows() < 5000 {
         assert!(Instant::now() < deadline, "the array did not start flying across the namespaces");
         std::thread::sleep(Duration::from_millis(50));
     }
