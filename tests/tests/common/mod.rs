@@ -35,6 +35,23 @@ macro_rules! on_each_transport {
             }
         }
     };
+    // The Zenoh variant exists but is ignored, with the reason (run with --ignored).
+    (ignore_zenoh = $why:literal, fn $name:ident($t:ident) $body:block) => {
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+            fn run($t: &str) $body
+            #[test]
+            fn iceoryx2() {
+                run("iceoryx2")
+            }
+            #[test]
+            #[ignore = $why]
+            fn zenoh() {
+                run("zenoh")
+            }
+        }
+    };
 }
 
 pub fn serial() -> std::sync::MutexGuard<'static, ()> {
