@@ -87,11 +87,7 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
         .spawn()
         .unwrap();
     // Once the array flies, the intruders go at it for three seconds.
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < 20_000 {
-        assert!(Instant::now() < deadline, "the array did not start flying");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_truth(&out, 20_000, Duration::from_secs(60), "the array");
     // No client certificate: the router's mutual TLS refuses the session.
     let bare = session(&pki, &endpoint, None, &name, "nocert");
     assert!(bare.is_err(), "a session without a client certificate was let in");

@@ -208,10 +208,15 @@ pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
         .spawn()
         .unwrap();
     // Ready when the plant is ticking: the truth log grows.
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < 10_000 {
-        assert!(Instant::now() < deadline, "mrfa up {instance} did not start flying");
+    wait_for_truth(out, 10_000, Duration::from_secs(30), &format!("mrfa up {instance}"));
+    Up { child, tool_args }
+}
+
+/// Waits until the run's truth.csv holds `bytes` (the plant is ticking), at most `limit`.
+pub fn wait_for_truth(out: &RunDir, bytes: u64, limit: Duration, what: &str) {
+    let deadline = Instant::now() + limit;
+    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < bytes {
+        assert!(Instant::now() < deadline, "{what} did not start flying");
         std::thread::sleep(Duration::from_millis(50));
     }
-    Up { child, tool_args }
 }
