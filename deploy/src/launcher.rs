@@ -366,6 +366,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         gains_file,
         transport: mesh.clone(),
         hosts: hosts.clone(),
+        lockstep: opts.lockstep,
     };
     let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
     let result = (|| -> Result<(f64, bool)> {
@@ -408,8 +409,11 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             }
             sup.ports.inbox.wait(Duration::from_millis(10))?;
         }
-        let start_id = sup.send(kind::START, 0)?;
+        // START is idempotent at the plant: sent again until answered (over Zenoh a request
+        // sent before the plant's subscription has reached the launcher goes nowhere).
+        let mut start_ids = vec![sup.send(kind::START, 0)?];
         let started = Instant::now();
+        let mut start_sent = Instant::now();
         let mut acknowledged = false;
         let mut stop_sent = false;
         let mut last_progress = Instant::now();
@@ -418,7 +422,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         loop {
             sup.ports.inbox.wait(Duration::from_millis(50))?;
             while let Some(r) = sup.ports.responses.try_recv()? {
-                if r.request_id == start_id {
+                if start_ids.contains(&r.request_id) {
                     acknowledged = true;
                 }
             }
@@ -461,8 +465,12 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
                 }
                 break;
             }
-            if !acknowledged && started.elapsed() > Duration::from_secs(5) {
-                bail!("plant-sim did not acknowledge START");
+            if !acknowledged && started.elapsed() > Duration::from_secs(20) {
+                bail!("plant-sim did not acknowledge START within 20 s");
+            }
+            if !acknowledged && start_sent.elapsed() > Duration::from_millis(500) {
+                start_ids.push(sup.send(kind::START, 0)?);
+                start_sent = Instant::now();
             }
             if shutdown.load(Ordering::Relaxed) && !stop_sent {
                 sup.send(kind::STOP, 0)?;

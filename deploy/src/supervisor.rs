@@ -109,6 +109,7 @@ pub struct Supervisor {
     agent_launch: Launch,
     transport: FlightTransport,
     hosts: crate::hosts::Hosts,
+    lockstep: bool,
     scenario_file: PathBuf,
     gains_file: PathBuf,
     /// Child processes (plant first).
@@ -147,6 +148,8 @@ pub struct SupervisorSetup {
     pub transport: FlightTransport,
     /// Where agents run.
     pub hosts: crate::hosts::Hosts,
+    /// The plant runs in lockstep (agents are told, see `module-agent --lockstep`).
+    pub lockstep: bool,
 }
 
 impl Supervisor {
@@ -163,6 +166,7 @@ impl Supervisor {
             agent_launch: setup.agent_launch,
             transport: setup.transport,
             hosts: setup.hosts,
+            lockstep: setup.lockstep,
             scenario_file: setup.scenario_file,
             gains_file: setup.gains_file,
             children: Vec::new(),
@@ -334,6 +338,9 @@ impl Supervisor {
             .arg("--gains")
             .arg(&self.gains_file)
             .args(["--instance", &self.instance]);
+        if self.lockstep {
+            agent.arg("--lockstep");
+        }
         // Peers: the launcher, the plant and the docked modules' agents.
         let mut peers = vec![Slot::Launcher, Slot::Plant];
         peers.extend(self.docked.iter().filter(|m| !initial || m.id < id).map(|m| Slot::Agent(m.id)));

@@ -254,6 +254,22 @@ impl AgentCore {
     pub fn highest_epoch(&self) -> u64 {
         self.highest_epoch
     }
+    /// The other modules this agent believes docked.
+    pub fn docked_peers(&self) -> impl Iterator<Item = ModuleId> + '_ {
+        self.docked.keys().copied().filter(|&id| id != self.cfg.me.id)
+    }
+    /// Presence cadence [s].
+    pub fn presence_period_s(&self) -> f64 {
+        self.cfg.tuning.presence_period_s
+    }
+    /// The last sensor tick handled.
+    pub fn last_tick(&self) -> Option<u64> {
+        self.last_tick
+    }
+    /// Whether a frame belongs to this array and wire version.
+    pub fn accepts(&self, f: &impl Frame) -> bool {
+        f.check(self.hash).is_ok()
+    }
     /// True once this module's detach was committed: the process should exit.
     pub fn has_left(&self) -> bool {
         self.left

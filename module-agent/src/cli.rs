@@ -33,6 +33,10 @@ pub struct Args {
     /// answers sensor frames with commands (no election, control or allocation).
     #[arg(long)]
     pub floor_leader: Option<u16>,
+    /// The plant runs in lockstep: over a transport that is not causal (Zenoh) the agent
+    /// keeps in step with its peers' presences so that lockstep stays exact (see `barrier`).
+    #[arg(long)]
+    pub lockstep: bool,
     /// Member timeout on the mission clock [ms].
     #[arg(long, default_value_t = 12.0)]
     pub member_timeout_ms: f64,
@@ -68,7 +72,7 @@ pub fn run(args: Args) -> Result<()> {
         return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);
     }
     let cfg = AgentConfig { array, instance, me, scenario, gains, tuning };
-    let core = crate::run::run(cfg, &transport, &shutdown)?;
+    let core = crate::run::run(cfg, &transport, args.lockstep, &shutdown)?;
     if core.rejects.total() > 0 {
         eprintln!("module-agent {}: dropped frames {:?}", me.id, core.rejects);
     }

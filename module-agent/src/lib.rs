@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod agent;
+pub mod barrier;
 pub mod cli;
 pub mod docking;
 pub mod election;

@@ -2,15 +2,17 @@
 
 use crate::{
     agent::{AgentConfig, AgentCore, Outbox},
+    barrier::LockstepBarrier,
     io::{Motor, Sensors, SimMotor, SimSensors},
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
     channels::{Channel, Inbox},
-    transport::Transport,
+    transport::{Subscriber, Transport},
     wire::{
         agent_to_all::{Event, Presence},
         coordinator_to_agent::ArrayCommand,
+        plant_to_agent::{SensorFrame, frame_flags},
         world::{WorldRequest, WorldResponse},
     },
 };
@@ -24,9 +26,17 @@ use std::{
 const DISCOVERY_TIMEOUT: Duration = Duration::from_secs(2);
 /// Wake-up period while no sensor frames arrive (pre-mission presence and election).
 const IDLE_PERIOD: Duration = Duration::from_millis(10);
+/// Longest wait for a peer's presence in lockstep over a non-causal transport: well under the
+/// plant's guard (1 s), so that the plant does not give up on agents that are waiting, and long
+/// enough to outlast a scheduling stall of a live peer on a loaded machine.
+const BARRIER_GUARD: Duration = Duration::from_millis(250);
+/// Poll period of that wait (presences raise no inbox event).
+const BARRIER_POLL: Duration = Duration::from_micros(50);
 
 /// Runs an agent until `shutdown` is set. Prints `ready` on stdout once its ports are open.
-pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) -> Result<AgentCore> {
+/// `lockstep`: the plant runs in lockstep (over a non-causal transport the agent then follows
+/// its peers' presences, [`crate::barrier`]).
+pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdown: &AtomicBool) -> Result<AgentCore> {
     let mut presence_pub = transport.publisher::<Presence>(Channel::Presence).context("failed to open presence")?;
     let mut presence_sub = transport.subscriber::<Presence>(Channel::Presence)?;
     let mut command_pub = transport.publisher::<ArrayCommand>(Channel::Command)?;
@@ -40,6 +50,8 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
     // Every agent wakes on sensor frames and on commands. Waking followers on commands only
     // halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare floor, N = 6):
     // a follower woken by the sensor frame is usually still running when the command lands.
+    // Lockstep over a network: the agent keeps in step with its peers' presences.
+    let mut barrier = (lockstep && !transport.causal()).then(LockstepBarrier::default);
     let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
     let mut motor = SimMotor::open(transport)?;
     let mut sensors = SimSensors::open(transport)?;
@@ -56,8 +68,15 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
         if let Some(f) = &frame {
             core.advance_clock(f);
         }
+        let mut presences = Vec::new();
         while let Some(p) = presence_sub.try_recv()? {
-            core.on_presence(&p, &mut out);
+            presences.push(p);
+        }
+        if let Some(barrier) = &mut barrier {
+            await_peers(frame.as_ref(), &core, &mut *presence_sub, &mut presences, barrier, transport)?;
+        }
+        for p in &presences {
+            core.on_presence(p, &mut out);
         }
         if core.wants_liveness() {
             let alive = transport.live_agents();
@@ -90,6 +109,54 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, shutdown: &AtomicBool) 
         }
     }
     Ok(core)
+}
+
+/// Lockstep over a non-causal transport ([`crate::barrier`]): before frame k is handled,
+/// every docked peer whose process is alive has been heard from with the presence it sent while
+/// handling k − 1 (or the one before, by its cadence). Every presence in `presences` is noted;
+/// those received while waiting are added to it. No wait when this agent did not handle k − 1 itself (it just started, or was
+/// stopped): it cannot be in step then anyway.
+fn await_peers(
+    frame: Option<&SensorFrame>,
+    core: &AgentCore,
+    presence_sub: &mut dyn Subscriber<Presence>,
+    presences: &mut Vec<Presence>,
+    barrier: &mut LockstepBarrier,
+    transport: &impl Transport,
+) -> Result<()> {
+    let Some(f) =
+        frame.filter(|f| f.flags & frame_flags::LOCKSTEP != 0 && f.tick > 0 && core.last_tick() == Some(f.tick - 1) && core.accepts(*f))
+    else {
+        // No frame to keep in step for: only note the presences.
+        presences.iter().filter(|p| core.accepts(*p)).for_each(|p| barrier.on_presence(p.id, p.t_s));
+        return Ok(());
+    };
+    let period_s = core.presence_period_s();
+    let deadline = Instant::now() + BARRIER_GUARD;
+    let mut from = 0;
+    loop {
+        for p in &presences[from..] {
+            if core.accepts(p) {
+                barrier.on_presence(p.id, p.t_s);
+            }
+        }
+        from = presences.len();
+        let alive = transport.live_agents();
+        let expected = core.docked_peers().filter(|id| alive.as_ref().is_none_or(|a| a.contains(id)));
+        let missing = barrier.missing(f.t_s, period_s, expected);
+        if missing.is_empty() {
+            return Ok(());
+        }
+        if Instant::now() >= deadline {
+            barrier.give_up(&missing);
+            return Ok(());
+        }
+        // Presences wake nobody (they are not per tick): poll.
+        std::thread::sleep(BARRIER_POLL);
+        while let Some(p) = presence_sub.try_recv()? {
+            presences.push(p);
+        }
+    }
 }
 
 fn flush(

@@ -38,8 +38,11 @@ pub struct Args {
     /// the scenario's control rate for the given duration, and time them (no physics).
     #[arg(long)]
     pub floor_modules: Option<u16>,
-    /// Lockstep guard: longest wait for one tick's setpoints [ms].
-    #[arg(long, default_value_t = 200)]
+    /// Lockstep guard: longest wait for one tick's setpoints [ms]. A module the launcher stops
+    /// or kills is announced and not waited for; the guard catches unannounced silence (a host
+    /// cut off) and must outlast a scheduling stall of a live agent on a loaded machine (200 ms
+    /// did not, on 2 cores under load: the run was no longer exact).
+    #[arg(long, default_value_t = 1000)]
     pub guard_ms: u64,
     /// Pause before each scheduled scenario event and announce it for the launcher.
     #[arg(long)]

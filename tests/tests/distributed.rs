@@ -34,7 +34,6 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "flaky under CPU load: a Zenoh lockstep flight lost frames and crashed (MRFA-3) or dropped frames (two arrays at once) in 1 of 4 CI runs (issue 5 note)",
     fn mrfa2_mrfa3_and_hex19_fly_flyable_as_separate_processes(t) {
         let _g = serial();
         // The most central module: MRFA-2 #2; MRFA-3 ties #2, #4 and #5, the lowest id wins; the
@@ -53,7 +52,6 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "flaky under CPU load: diverged by 1e-4 at tick 565 in 1 of 5 CI runs (a setpoint applied a tick late; issue 5 note)",
     fn a_lockstep_run_reproduces_the_in_process_simulation(t) {
         let _g = serial();
         let name = unique("repro");
@@ -193,7 +191,6 @@ fn a_run_after_a_sigkilled_run_starts_cleanly() {
 }
 
 on_each_transport! {
-    ignore_zenoh = "flaky under CPU load: a Zenoh lockstep flight lost frames and crashed (MRFA-3) or dropped frames (two arrays at once) in 1 of 4 CI runs (issue 5 note)",
     fn two_arrays_with_different_names_fly_at_the_same_time(t) {
         let _g = serial();
         let (a, b) = (unique("pair-a"), unique("pair-b"));

@@ -152,4 +152,10 @@ impl Transport for AnyTransport {
             AnyTransport::Zenoh(t) => t.live_agents(),
         }
     }
+    fn causal(&self) -> bool {
+        match self {
+            AnyTransport::Iceoryx(t) => t.causal(),
+            AnyTransport::Zenoh(t) => t.causal(),
+        }
+    }
 }

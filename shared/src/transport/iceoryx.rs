@@ -295,6 +295,10 @@ impl Transport for Iceoryx {
         Ok(Box::new(IoxInbox { name: names.join("+"), ports }))
     }
 
+    fn causal(&self) -> bool {
+        true
+    }
+
     fn live_agents(&self) -> Option<Vec<u16>> {
         let mut ids = Vec::new();
         Node::<ipc::Service>::list(&self.config, |state| {

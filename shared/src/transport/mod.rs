@@ -89,4 +89,10 @@ pub trait Transport {
     fn listeners(&self, inboxes: &[Inbox]) -> Result<Box<dyn Listener>, TransportError>;
     /// Module ids whose agent process the transport knows to be alive (None: no liveness).
     fn live_agents(&self) -> Option<Vec<u16>>;
+    /// Whether a published frame is visible to every subscriber before anything its publisher
+    /// sends afterwards reaches anyone (one shared memory: iceoryx2). Over a network each pair
+    /// of processes has its own link, so an agent may see the plant's next frame before a peer's
+    /// presence: lockstep agents then wait for their peers' presences
+    /// (`module_agent::barrier`).
+    fn causal(&self) -> bool;
 }

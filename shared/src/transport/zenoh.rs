@@ -356,9 +356,12 @@ impl Listener for ZListener {
     }
 }
 
-/// Capacity of a subscriber queue (the newest frames are kept), as the iceoryx2 buffers.
+/// Capacity of a subscriber queue (the newest frames are kept), as the iceoryx2 buffers. An
+/// iceoryx2 buffer is per publisher; a Zenoh subscription has one queue for every sender, so a
+/// per-module stream gets one buffer per module (16 was one tick of hex-19's setpoints).
 fn queue_of(channel: Channel) -> usize {
-    super::iceoryx::buffer_of(channel)
+    let per_sender = super::iceoryx::buffer_of(channel);
+    if per_module(channel) { per_sender * crate::wire::MAX_MODULES } else { per_sender }
 }
 
 impl Transport for Zenoh {
@@ -426,6 +429,10 @@ impl Transport for Zenoh {
             return Err(open_err("listener", format!("inboxes {inboxes:?} must be given in the order Sensors, Agents, Plant, Monitor")));
         }
         Ok(Box::new(ZListener { bits, wakes: self.wakes.clone() }))
+    }
+
+    fn causal(&self) -> bool {
+        false
     }
 
     fn live_agents(&self) -> Option<Vec<u16>> {
