@@ -254,9 +254,10 @@ impl AgentCore {
     pub fn highest_epoch(&self) -> u64 {
         self.highest_epoch
     }
-    /// The other modules this agent believes docked.
-    pub fn docked_peers(&self) -> impl Iterator<Item = ModuleId> + '_ {
-        self.docked.keys().copied().filter(|&id| id != self.cfg.me.id)
+    /// The other docked modules whose presence is fresh (within the member timeout).
+    pub fn fresh_peers(&self) -> Vec<ModuleId> {
+        let me = self.cfg.me.id;
+        self.live_members().into_iter().map(|m| m.spec.id).filter(|&id| id != me).collect()
     }
     /// Presence cadence [s].
     pub fn presence_period_s(&self) -> f64 {

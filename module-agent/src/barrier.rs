@@ -13,7 +13,8 @@
 //! `presence_period`) before it acknowledges a frame. A peer that handled frame k − 1 has
 //! therefore sent a presence stamped no earlier than t(k) − period before the plant could
 //! publish frame k. Before handling k an agent waits until it holds such a presence of every
-//! docked peer whose process is alive ([`LockstepBarrier::missing`]): then it sees its peers
+//! docked peer whose process is alive and whose presence is fresh (a stale one is being
+//! dropped from the membership anyway) ([`LockstepBarrier::missing`]): then it sees its peers
 //! as an agent on shared memory does (a peer's presence at most one cadence old, never late in
 //! mission time). No frame is added: the barrier reads the presences the agent receives anyway.
 //! A peer that stays silent for the guard (hung) is not waited for again until a newer presence

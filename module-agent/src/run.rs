@@ -112,7 +112,7 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
 }
 
 /// Lockstep over a non-causal transport ([`crate::barrier`]): before frame k is handled,
-/// every docked peer whose process is alive has been heard from with the presence it sent while
+/// every fresh docked peer whose process is alive has been heard from with the presence it sent while
 /// handling k − 1 (or the one before, by its cadence). Every presence in `presences` is noted;
 /// those received while waiting are added to it. No wait when this agent did not handle k − 1 itself (it just started, or was
 /// stopped): it cannot be in step then anyway.
@@ -142,7 +142,9 @@ fn await_peers(
         }
         from = presences.len();
         let alive = transport.live_agents();
-        let expected = core.docked_peers().filter(|id| alive.as_ref().is_none_or(|a| a.contains(id)));
+        // Peers already stale are not waited for: the membership drops them anyway, and a
+        // network that delays their presences must not also stall the mission clock.
+        let expected = core.fresh_peers().into_iter().filter(|id| alive.as_ref().is_none_or(|a| a.contains(id)));
         let missing = barrier.missing(f.t_s, period_s, expected);
         if missing.is_empty() {
             return Ok(());

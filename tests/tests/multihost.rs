@@ -211,7 +211,7 @@ fn a_module_host_cut_off_mid_flight_is_reallocated_around_and_rejoins() {
 }
 
 #[test]
-#[ignore = "flaky on 2 vCPUs: a 100-500 ms leaderless window after the cut crashed 3 of 7 runs (issue 5 note); run with --ignored"]
+#[ignore = "flaky on 2 vCPUs: after the cut the survivors hear each other 100-500 ms late (forwarding through the routers stalls), and MRFA-1 without #1, #4 crashed in 7 of 9 runs on 12-13 (issue 5 note); run with --ignored"]
 fn the_leaders_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_epoch() {
     let _g = serial();
     // Host 1 carries the leader #4 and #1 (without them: ACAI 0.04, full control).
