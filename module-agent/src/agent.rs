@@ -147,6 +147,10 @@ pub struct AgentCore {
     last_cmd_s: f64,
     last_presence_s: f64,
     last_frame_s: f64,
+    /// Newest mission time seen in a peer's presence (how far the others have got).
+    peers_clock_s: f64,
+    /// Handling frames more than a member timeout behind its peers (draining a backlog).
+    lagging: bool,
     recent: VecDeque<(f64, f64)>,
     hold_since_s: Option<f64>,
     discovery_done: bool,
@@ -217,6 +221,8 @@ impl AgentCore {
             last_cmd_s: 0.0,
             last_presence_s: f64::NEG_INFINITY,
             last_frame_s: 0.0,
+            peers_clock_s: 0.0,
+            lagging: false,
             recent: VecDeque::new(),
             hold_since_s: None,
             discovery_done: false,
@@ -317,6 +323,7 @@ impl AgentCore {
         if p.id == self.cfg.me.id {
             return;
         }
+        self.peers_clock_s = self.peers_clock_s.max(p.t_s);
         if let Some(&gone) = self.departed.get(&p.id) {
             // A late presence of a module that has left (clocks of agents differ by a few
             // ticks in real time): ignored unless it is clearly newer than the departure.
@@ -521,11 +528,19 @@ impl AgentCore {
         self.last_frame_s = f.t_s;
         self.last_tick = Some(f.tick);
         self.discovery_done = true;
+        // Over a network a stopped agent gets, when it resumes, everything that queued up on
+        // each link, each at its own pace: frames more than a member timeout behind its peers'
+        // presences are a backlog. It does not act on them (no election, no command: what it
+        // sees is old), and once caught up it is treated as back from a gap (below).
+        let timeout = self.cfg.tuning.member_timeout_s;
+        let behind = self.peers_clock_s - f.t_s > timeout;
+        let caught_up = self.lagging && !behind;
+        self.lagging = behind;
         if first && f.t_s > self.cfg.tuning.member_timeout_s {
             // Started mid-flight (attached, restarted): listen for one member timeout before
             // it may claim, so that it finds the leader instead of competing with it.
             self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
-        } else if gap > self.cfg.tuning.member_timeout_s {
+        } else if gap > timeout || caught_up {
             // This agent was not running (hung, stopped, descheduled) for longer than the
             // member timeout: the others may have moved on. It waits one timeout before it
             // may claim again; if it led and anyone has seen a newer epoch (the presences
@@ -539,7 +554,12 @@ impl AgentCore {
                 self.hold_since_s = None;
             }
             if self.claimed.is_some_and(|mine| self.highest_epoch > mine) {
-                let why = format!("resumed after {:.0} ms without frames; epoch {} was claimed meanwhile", gap * 1e3, self.highest_epoch);
+                let back = if caught_up {
+                    "caught up with its peers".to_string()
+                } else {
+                    format!("resumed after {:.0} ms without frames", gap * 1e3)
+                };
+                let why = format!("{back}; epoch {} was claimed meanwhile", self.highest_epoch);
                 self.stand_down(out, &why);
             }
             // The presences that would show a newer epoch need not arrive before the first
@@ -550,9 +570,11 @@ impl AgentCore {
         }
         self.detect_fault(f, out);
         self.refresh_self();
-        self.elect(out);
-        if self.claimed.is_some() && self.now_s >= self.command_after_s {
-            self.lead(f, out);
+        if !behind {
+            self.elect(out);
+            if self.claimed.is_some() && self.now_s >= self.command_after_s {
+                self.lead(f, out);
+            }
         }
         if out.presence.is_none() && self.now_s - self.last_presence_s >= self.cfg.tuning.presence_period_s - 1e-9 {
             self.last_presence_s = self.now_s;

@@ -73,7 +73,6 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "flaky: the low-latency Zenoh link backs up towards the stopped agent; frames arrive late or not at all and the resumed leader re-claims (issue 5 note)",
     fn a_hung_leader_is_replaced_and_rejoins_as_a_follower_when_it_resumes(t) {
         let _g = serial();
         let name = unique("hl");
@@ -158,7 +157,7 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "120 s of mission × 3 seeds at ≈ 1.1 ms a lockstep tick outlasts the 180 s watchdog, and it hangs agents (see hang-leader; issue 5 note)",
+    ignore_zenoh = "passes (3 seeds in 457 s on 2 vCPUs, 12-13) but 360 s of lockstep mission over Zenoh would add 7-8 min to CI; run with --ignored",
     fn the_soak_survives_random_kills_hangs_restarts_and_motor_faults_for_three_seeds(t) {
         let _g = serial();
         for seed in ["1", "2", "3"] {

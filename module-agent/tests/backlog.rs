@@ -1,0 +1,79 @@
+//! A stopped agent that resumes over a network drains, link by link, what queued up while it
+//! was stopped: it must not act on that backlog (it would see its successor's commands late and
+//! claim the array back), and once caught up it yields to the newer epoch.
+
+use module_agent::agent::{AgentConfig, AgentCore, AgentTuning, Outbox};
+use mrfa_shared::{
+    array::ArrayConfig,
+    scenario::Scenario,
+    wire::{agent_to_all::Presence, epoch_of, plant_to_agent::SensorFrame},
+};
+use std::path::Path;
+
+fn core(id: u16) -> AgentCore {
+    let deploy = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy");
+    let array = ArrayConfig::from_file(&deploy.join("arrays/mrfa-1.toml")).unwrap();
+    let me = *array.module(id).unwrap();
+    let scenario = Scenario::from_file(&deploy.join("scenarios/flyable.toml")).unwrap();
+    let gains = array_coordinator::control::gains::GainSet::from_file(&deploy.join("params/fly.toml")).unwrap();
+    let instance = array.name.clone();
+    AgentCore::new(AgentConfig { array, instance, me, scenario, gains, tuning: AgentTuning::default() })
+}
+
+fn frame(tick: u64, hash_of: &str) -> SensorFrame {
+    let mut f = SensorFrame::default();
+    f.header = mrfa_shared::wire::Header::new(mrfa_shared::wire::name_hash(hash_of), 0, tick + 1);
+    f.tick = tick;
+    f.t_s = tick as f64 * 1e-3;
+    f.count = 6;
+    for i in 0..6 {
+        f.modules[i].id = i as u16 + 1;
+    }
+    f
+}
+
+/// Everyone's presences, as each of `cores` would send them at its current time.
+fn exchange(cores: &mut [AgentCore]) {
+    let ps: Vec<Presence> = cores.iter_mut().map(|c| c.presence()).collect();
+    for c in cores.iter_mut() {
+        for p in &ps {
+            c.on_presence(p, &mut Outbox::default());
+        }
+    }
+}
+
+#[test]
+fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
+    let mut cores: Vec<AgentCore> = [1, 2, 3, 4, 5, 6].into_iter().map(core).collect();
+    for _ in 0..3 {
+        exchange(&mut cores);
+        for c in cores.iter_mut() {
+            c.on_idle(true, &mut Outbox::default());
+        }
+    }
+    let name = "mrfa-1";
+    let mut leader = cores.remove(3);
+    assert_eq!(leader.claimed_epoch(), Some(epoch_of(1, 4)), "#4 claimed before the mission");
+    let mut out = Outbox::default();
+    leader.on_sensors(&frame(1, name), &mut out);
+    assert!(out.command.is_some(), "#4 leads from the first frame: {:?}", out.events);
+    assert_eq!(leader.claimed_epoch(), Some(epoch_of(1, 4)));
+    // #4 is stopped at tick 1. Meanwhile #1 took over (term 2) and everyone reached t = 0.5 s:
+    // their presences say so, and they arrive before the plant's queued frames.
+    let mut p = cores[0].presence();
+    p.t_s = 0.5;
+    p.epoch_seen = epoch_of(2, 1);
+    leader.on_presence(&p, &mut Outbox::default());
+    // The backlog: frames 2..=10, far behind the peers. No command, no claim.
+    for k in 2..=10 {
+        let mut out = Outbox::default();
+        leader.on_sensors(&frame(k, name), &mut out);
+        assert!(out.command.is_none(), "tick {k}: commanded from a backlog");
+        assert!(out.events.iter().all(|e| e.kind != mrfa_shared::wire::agent_to_all::event_kind::ELECTED), "tick {k}: claimed");
+    }
+    // Caught up (a frame as new as the peers): it stands down before it ever commands again.
+    let mut out = Outbox::default();
+    leader.on_sensors(&frame(500, name), &mut out);
+    assert!(out.command.is_none());
+    assert_eq!(leader.claimed_epoch(), None, "stood down for the newer epoch");
+}
