@@ -21,13 +21,15 @@ fn core(id: u16) -> AgentCore {
 }
 
 fn frame(tick: u64, hash_of: &str) -> SensorFrame {
-    let mut f = SensorFrame::default();
-    f.header = mrfa_shared::wire::Header::new(mrfa_shared::wire::name_hash(hash_of), 0, tick + 1);
-    f.tick = tick;
-    f.t_s = tick as f64 * 1e-3;
-    f.count = 6;
-    for i in 0..6 {
-        f.modules[i].id = i as u16 + 1;
+    let mut f = SensorFrame {
+        header: mrfa_shared::wire::Header::new(mrfa_shared::wire::name_hash(hash_of), 0, tick + 1),
+        tick,
+        t_s: tick as f64 * 1e-3,
+        count: 6,
+        ..Default::default()
+    };
+    for (i, m) in f.modules.iter_mut().take(6).enumerate() {
+        m.id = i as u16 + 1;
     }
     f
 }
