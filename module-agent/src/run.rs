@@ -47,11 +47,11 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     let mut admin_replies = transport.publisher::<WorldResponse>(Channel::AdminReply)?;
     let mut admin_seen = transport.subscriber::<WorldResponse>(Channel::AdminReply)?;
     let mut wake_monitor = transport.notifier(Inbox::Monitor)?;
+    // Lockstep over a network: the agent keeps in step with its peers' presences.
+    let mut barrier = (lockstep && !transport.causal()).then(LockstepBarrier::default);
     // Every agent wakes on sensor frames and on commands. Waking followers on commands only
     // halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare floor, N = 6):
     // a follower woken by the sensor frame is usually still running when the command lands.
-    // Lockstep over a network: the agent keeps in step with its peers' presences.
-    let mut barrier = (lockstep && !transport.causal()).then(LockstepBarrier::default);
     let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
     let mut motor = SimMotor::open(transport)?;
     let mut sensors = SimSensors::open(transport)?;
@@ -112,10 +112,11 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
 }
 
 /// Lockstep over a non-causal transport ([`crate::barrier`]): before frame k is handled,
-/// every fresh docked peer whose process is alive has been heard from with the presence it sent while
-/// handling k − 1 (or the one before, by its cadence). Every presence in `presences` is noted;
-/// those received while waiting are added to it. No wait when this agent did not handle k − 1 itself (it just started, or was
-/// stopped): it cannot be in step then anyway.
+/// every fresh docked peer whose process is alive has been heard from with the presence it
+/// sent while handling k − 1 (or the one before, by its cadence). Every presence in
+/// `presences` is noted; those received while waiting are added to it. No wait when this
+/// agent did not handle k − 1 itself (it just started, or was stopped): it cannot be in step
+/// then anyway.
 fn await_peers(
     frame: Option<&SensorFrame>,
     core: &AgentCore,
