@@ -172,6 +172,8 @@ pub struct AgentCore {
     detector: FaultDetector,
     /// PWM this agent sent to its motor for the latest tick.
     sent_u: Option<(u64, f64)>,
+    /// The one sent before it.
+    sent_before: Option<(u64, f64)>,
     /// Leader: the live set of the previous tick (membership-change events).
     last_live: Option<Vec<ModuleId>>,
     refused: BTreeSet<ModuleId>,
@@ -200,6 +202,7 @@ impl AgentCore {
             last_u: BTreeMap::new(),
             detector,
             sent_u: None,
+            sent_before: None,
             last_live: None,
             refused: BTreeSet::new(),
             pending_detach: BTreeMap::new(),
@@ -602,7 +605,11 @@ impl AgentCore {
     /// ESC telemetry against what this agent commanded (see [`crate::fault_detect`]).
     fn detect_fault(&mut self, f: &SensorFrame, out: &mut Outbox) {
         let Some(reading) = f.reading(self.cfg.me.id) else { return };
-        let commanded = match self.sent_u {
+        // What acted over the last tick: over a network the command of this very tick can
+        // arrive (from the leader's link) before this frame (from the plant's), so the newest
+        // setpoint sent may already be this tick's.
+        let last = [self.sent_u, self.sent_before].into_iter().flatten().find(|&(tick, _)| tick < f.tick);
+        let commanded = match last {
             Some((tick, u)) if reading.esc_failsafe == 0 && tick + 1 >= f.tick => Some(u),
             _ => None,
         };
@@ -802,7 +809,7 @@ impl AgentCore {
             self.recent.pop_front();
         }
         let u = probe(self.own_health, u, c.t_s);
-        self.sent_u = Some((c.tick, u));
+        self.sent_before = self.sent_u.replace((c.tick, u));
         let header = self.header();
         out.setpoints.push(MotorSetpoint {
             header,
@@ -833,7 +840,7 @@ impl AgentCore {
         let overdue = t - since - self.cfg.tuning.hold_timeout_s;
         let (u, hold) =
             if overdue > 0.0 { ((avg - self.cfg.tuning.ramp_per_s * overdue).max(0.0), hold::FAILSAFE) } else { (avg, hold::HOLD) };
-        self.sent_u = Some((tick, u));
+        self.sent_before = self.sent_u.replace((tick, u));
         let header = self.header();
         out.setpoints.push(MotorSetpoint {
             header,

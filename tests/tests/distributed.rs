@@ -52,7 +52,6 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "flaky: 2 of 4 runs on 12-13 diverged after a false ESC-fault verdict (module 1 Degraded(0.93) for 22 ms, then Healthy; not understood, issue 5 note); CI passed it twice",
     fn a_lockstep_run_reproduces_the_in_process_simulation(t) {
         let _g = serial();
         let name = unique("repro");
