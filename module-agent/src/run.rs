@@ -61,6 +61,8 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     let started = Instant::now();
     let mut last_idle = Instant::now() - IDLE_PERIOD;
     let mut mission_running = false;
+    // Reused every wake-up (no allocation per tick on the hot path).
+    let mut presences: Vec<Presence> = Vec::new();
     while !shutdown.load(Ordering::Relaxed) {
         inbox.wait(IDLE_PERIOD)?;
         let mut out = Outbox::default();
@@ -68,7 +70,7 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
         if let Some(f) = &frame {
             core.advance_clock(f);
         }
-        let mut presences = Vec::new();
+        presences.clear();
         while let Some(p) = presence_sub.try_recv()? {
             presences.push(p);
         }
