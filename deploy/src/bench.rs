@@ -25,15 +25,23 @@ use std::{
     time::{Duration, Instant},
 };
 
-/// Percentiles [µs].
+/// Percentiles [µs] over every tick, ticks never answered ranked infinitely late
+/// (plant-sim/src/tick_latency.rs): null when the rank lands on one of those.
 #[derive(Debug, Serialize)]
 pub struct Percentiles {
     /// Median.
-    pub p50: f64,
+    pub p50: Option<f64>,
     /// 99th percentile.
-    pub p99: f64,
+    pub p99: Option<f64>,
     /// Largest.
-    pub max: f64,
+    pub max: Option<f64>,
+}
+
+impl Percentiles {
+    fn of(plant_json: &serde_json::Value) -> Self {
+        let g = |k: &str| plant_json[k].as_f64();
+        Self { p50: g("latency_p50_us"), p99: g("latency_p99_us"), max: g("latency_max_us") }
+    }
 }
 
 /// `mrfa bench loop --json`.
@@ -51,10 +59,14 @@ pub struct LoopReport {
     pub tick_latency_us: Percentiles,
     /// The bare-transport floor of the same hops.
     pub floor_latency_us: Percentiles,
-    /// p50 over p50.
-    pub ratio_to_floor: f64,
-    /// Ticks of the runtime that missed their deadline.
+    /// p50 over p50 (null when either is undefined).
+    pub ratio_to_floor: Option<f64>,
+    /// Ticks of the runtime that missed their deadline (late or never answered).
     pub deadline_misses: u64,
+    /// Of those, ticks some agent never answered.
+    pub ticks_unanswered: u64,
+    /// The floor's deadline misses, as a fraction of its ticks.
+    pub floor_deadline_miss_fraction: f64,
     /// Fraction of ticks that missed.
     pub deadline_miss_fraction: f64,
     /// CPU time of all processes per second of flight (runtime run).
@@ -192,7 +204,6 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
     let floor = floor_run(&dir.join("floor"), &format!("{instance}f"), &setup)?;
     let cpu_floor = children_cpu_s() - cpu1;
     let floor_wall = t_floor.elapsed().as_secs_f64();
-    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(0.0);
     let misses = plant["deadline_misses"].as_u64().unwrap_or(0);
     let flown = plant["ticks"].as_u64().unwrap_or(0);
     let report = LoopReport {
@@ -200,18 +211,13 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         modules,
         rate_hz: rate,
         ticks: flown,
-        tick_latency_us: Percentiles {
-            p50: f(&plant, "latency_p50_us"),
-            p99: f(&plant, "latency_p99_us"),
-            max: f(&plant, "latency_max_us"),
-        },
-        floor_latency_us: Percentiles {
-            p50: f(&floor, "latency_p50_us"),
-            p99: f(&floor, "latency_p99_us"),
-            max: f(&floor, "latency_max_us"),
-        },
-        ratio_to_floor: f(&plant, "latency_p50_us") / f(&floor, "latency_p50_us").max(1e-9),
+        tick_latency_us: Percentiles::of(&plant),
+        floor_latency_us: Percentiles::of(&floor),
+        ratio_to_floor: plant["latency_p50_us"].as_f64().zip(floor["latency_p50_us"].as_f64()).map(|(r, f)| r / f.max(1e-9)),
         deadline_misses: misses,
+        ticks_unanswered: plant["ticks_unanswered"].as_u64().unwrap_or(0),
+        floor_deadline_miss_fraction: floor["deadline_misses"].as_u64().unwrap_or(0) as f64
+            / floor["ticks"].as_u64().unwrap_or(0).max(1) as f64,
         deadline_miss_fraction: misses as f64 / flown.max(1) as f64,
         cpu_cores: cpu_run / run.wall_time_s.max(1e-9),
         floor_cpu_cores: cpu_floor / floor_wall.max(1e-9),
@@ -223,19 +229,27 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         let r = &report;
         println!("| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks);
         println!("|---|---|---|---|");
+        let us = |v: Option<f64>| v.map_or_else(|| "undefined".to_string(), |v| format!("{v:.0}"));
         println!(
-            "| runtime (plant → agents → leader → agents → plant) | {:.0} | {:.0} | {:.0} |",
-            r.tick_latency_us.p50, r.tick_latency_us.p99, r.tick_latency_us.max
+            "| runtime (plant → agents → leader → agents → plant) | {} | {} | {} |",
+            us(r.tick_latency_us.p50),
+            us(r.tick_latency_us.p99),
+            us(r.tick_latency_us.max)
         );
         println!(
-            "| bare {} floor, same hops and payloads | {:.0} | {:.0} | {:.0} |",
-            r.transport, r.floor_latency_us.p50, r.floor_latency_us.p99, r.floor_latency_us.max
+            "| bare {} floor, same hops and payloads | {} | {} | {} |",
+            r.transport,
+            us(r.floor_latency_us.p50),
+            us(r.floor_latency_us.p99),
+            us(r.floor_latency_us.max)
         );
         println!(
-            "ratio to floor (p50) {:.2}; deadline misses {} ({:.2} %); CPU {:.2} cores (floor {:.2}); folder {}",
-            r.ratio_to_floor,
+            "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); folder {}",
+            r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
             r.deadline_misses,
             100.0 * r.deadline_miss_fraction,
+            r.ticks_unanswered,
+            100.0 * r.floor_deadline_miss_fraction,
             r.cpu_cores,
             r.floor_cpu_cores,
             dir.display()

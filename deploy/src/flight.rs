@@ -47,15 +47,16 @@ pub struct Invariants {
     pub violations: Vec<String>,
 }
 
-/// Percentiles [µs].
+/// Percentiles [µs] over every tick, ticks never answered ranked infinitely late
+/// (plant-sim/src/tick_latency.rs): null when the rank lands on one of those.
 #[derive(Debug, Clone, Serialize)]
 pub struct Latency {
     /// Median.
-    pub p50: f64,
+    pub p50: Option<f64>,
     /// 99th percentile.
-    pub p99: f64,
+    pub p99: Option<f64>,
     /// Largest.
-    pub max: f64,
+    pub max: Option<f64>,
 }
 
 /// Tracking numbers.
@@ -102,13 +103,20 @@ pub struct FlySummary {
     pub crash_reason: Option<String>,
     /// Sensors published → all setpoints of the tick held.
     pub tick_latency_us: Latency,
-    /// Ticks whose setpoints missed the deadline (real time) or the guard (lockstep).
+    /// Ticks whose setpoints missed the deadline (real time) or the guard (lockstep): late or
+    /// never.
     pub deadline_misses: u64,
+    /// Ticks every expected module answered (on time or late).
+    pub ticks_answered: u64,
+    /// Ticks some expected module never answered (within a second).
+    pub ticks_unanswered: u64,
     /// Frames the plant dropped.
     pub frames_dropped: u64,
     /// Stopped by a signal before the end.
     pub interrupted: bool,
 }
+
+use plant_sim::cli::fmt_us;
 
 /// One row of truth.csv.
 #[derive(Debug, Clone, Copy)]
@@ -336,8 +344,14 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         invariants: check_invariants(&run.out)?,
         crashed: crash.is_some(),
         crash_reason: crash,
-        tick_latency_us: Latency { p50: get("latency_p50_us"), p99: get("latency_p99_us"), max: get("latency_max_us") },
+        tick_latency_us: Latency {
+            p50: plant["latency_p50_us"].as_f64(),
+            p99: plant["latency_p99_us"].as_f64(),
+            max: plant["latency_max_us"].as_f64(),
+        },
         deadline_misses: plant["deadline_misses"].as_u64().unwrap_or(0),
+        ticks_answered: plant["ticks_answered"].as_u64().unwrap_or(0),
+        ticks_unanswered: plant["ticks_unanswered"].as_u64().unwrap_or(0),
         frames_dropped: ["foreign_array", "wire_version", "non_finite", "unknown_module"]
             .iter()
             .map(|k| plant["rejects"][k].as_u64().unwrap_or(0))
@@ -418,8 +432,14 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
         if s.invariants.violations.is_empty() { String::new() } else { format!(" ({})", s.invariants.violations.join("; ")) }
     );
     t += &format!(
-        "  tick latency p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} deadline misses; {} frames dropped\n",
-        s.tick_latency_us.p50, s.tick_latency_us.p99, s.tick_latency_us.max, s.deadline_misses, s.frames_dropped
+        "  tick latency ({}) p50 {} µs, p99 {} µs, max {} µs; {} deadline misses ({} ticks never answered); {} frames dropped\n",
+        if s.lockstep { "wall clock, lockstep" } else { "wall clock" },
+        fmt_us(s.tick_latency_us.p50),
+        fmt_us(s.tick_latency_us.p99),
+        fmt_us(s.tick_latency_us.max),
+        s.deadline_misses,
+        s.ticks_unanswered,
+        s.frames_dropped
     );
     t += &match &s.crash_reason {
         Some(why) => format!("  CRASHED: {why}\n"),

@@ -204,12 +204,11 @@ fn exe_dir() -> Result<PathBuf> {
     Ok(std::env::current_exe()?.parent().context("executable has no folder")?.to_path_buf())
 }
 
-/// True when the binary at `path` was built from the same sources as this one.
-fn same_build(path: &Path) -> bool {
-    Command::new(path)
-        .arg("--build-id")
-        .output()
-        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == mrfa_shared::BUILD_ID)
+/// True when the `role` binary at `path` was built from the same sources as this launcher's
+/// copy of that role (build-support/build_id.rs: the ids are computed over the same crates).
+fn same_build(path: &Path, role: &str) -> bool {
+    let expected = if role == "plant-sim" { env!("MRFA_PLANT_BUILD_ID") } else { env!("MRFA_AGENT_BUILD_ID") };
+    Command::new(path).arg("--build-id").output().is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == expected)
 }
 
 /// How a role's process is started.
@@ -226,7 +225,7 @@ pub enum Launch {
 /// How `role` (`plant-sim` or `module-agent`) will be started.
 pub fn launch_of(role: &str) -> Result<Launch> {
     let sibling = exe_dir()?.join(role);
-    if sibling.is_file() && same_build(&sibling) {
+    if sibling.is_file() && same_build(&sibling, role) {
         return Ok(Launch::Binary(sibling));
     }
     Ok(Launch::SelfExec(std::env::current_exe()?))
@@ -537,4 +536,13 @@ fn write_events(path: &Path, events: &[Event]) -> Result<()> {
     }
     f.flush()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_launcher_expects_the_build_ids_the_roles_print() {
+        assert_eq!(env!("MRFA_AGENT_BUILD_ID"), module_agent::cli::BUILD_ID);
+        assert_eq!(env!("MRFA_PLANT_BUILD_ID"), plant_sim::cli::BUILD_ID);
+    }
 }

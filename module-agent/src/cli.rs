@@ -45,10 +45,13 @@ pub struct Args {
     pub transport: TransportArgs,
 }
 
+/// Hash of the sources this binary was built from (build.rs; the launcher compares it).
+pub const BUILD_ID: &str = env!("MRFA_BUILD_ID");
+
 /// Entry point of the binary.
 pub fn main() {
     if std::env::args().nth(1).as_deref() == Some("--build-id") {
-        println!("{}", mrfa_shared::BUILD_ID);
+        println!("{}", BUILD_ID);
         return;
     }
     if let Err(e) = run(Args::parse()) {

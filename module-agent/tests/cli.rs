@@ -30,5 +30,5 @@ fn a_bad_instance_name_is_refused() {
 #[test]
 fn the_build_id_is_printed_for_the_launcher() {
     let out = Command::new(env!("CARGO_BIN_EXE_module-agent")).arg("--build-id").output().unwrap();
-    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), mrfa_shared::BUILD_ID);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), module_agent::cli::BUILD_ID);
 }

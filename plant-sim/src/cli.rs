@@ -52,10 +52,13 @@ pub struct Args {
     pub transport: TransportArgs,
 }
 
+/// Hash of the sources this binary was built from (build.rs; the launcher compares it).
+pub const BUILD_ID: &str = env!("MRFA_BUILD_ID");
+
 /// Entry point of the binary.
 pub fn main() {
     if std::env::args().nth(1).as_deref() == Some("--build-id") {
-        println!("{}", mrfa_shared::BUILD_ID);
+        println!("{}", BUILD_ID);
         return;
     }
     if let Err(e) = run(Args::parse()) {
@@ -92,19 +95,24 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(modules) = args.floor_modules {
         let ticks = (cfg.duration_s * cfg.scenario.control.rate_hz).round() as u64;
         let r = crate::floor::run(&instance, modules, cfg.scenario.control.rate_hz, ticks, &cfg.out, &transport, &shutdown)?;
-        eprintln!("plant-sim floor: {} ticks, p50 {:.0} µs, p99 {:.0} µs", r.ticks, r.latency_p50_us, r.latency_p99_us);
+        eprintln!("plant-sim floor: {} ticks, p50 {} µs, p99 {} µs", r.ticks, fmt_us(r.latency_p50_us), fmt_us(r.latency_p99_us));
         return Ok(());
     }
     let report = serve(&cfg, &transport, &shutdown)?;
     eprintln!(
-        "plant-sim: {} ticks, {:.3} s simulated in {:.3} s, latency p50 {:.0} µs p99 {:.0} µs, {} deadline misses, {} frames dropped",
+        "plant-sim: {} ticks, {:.3} s simulated in {:.3} s, latency p50 {} µs p99 {} µs, {} deadline misses, {} frames dropped",
         report.ticks,
         report.sim_time_s,
         report.wall_time_s,
-        report.latency_p50_us,
-        report.latency_p99_us,
+        fmt_us(report.latency_p50_us),
+        fmt_us(report.latency_p99_us),
         report.deadline_misses,
         report.rejects.total()
     );
     Ok(())
+}
+
+/// A latency percentile for people: undefined ones (the rank is a tick never answered) say so.
+pub fn fmt_us(v: Option<f64>) -> String {
+    v.map_or_else(|| "undefined (unanswered ticks)".into(), |v| format!("{v:.0}"))
 }

@@ -2,7 +2,7 @@
 //! real tick (sensor frame → leader → command → every agent → setpoint → plant) over bare
 //! iceoryx2, with no control, allocation, physics or logging in between.
 
-use crate::server::percentile;
+use crate::tick_latency::TickLatency;
 use anyhow::Result;
 use mrfa_shared::{
     channels::{Channel, Inbox},
@@ -11,7 +11,6 @@ use mrfa_shared::{
 };
 use serde::Serialize;
 use std::{
-    collections::BTreeSet,
     io::Write,
     path::Path,
     sync::atomic::{AtomicBool, Ordering},
@@ -21,15 +20,19 @@ use std::{
 /// What the floor run measured.
 #[derive(Debug, Serialize)]
 pub struct FloorReport {
-    /// Ticks measured.
+    /// Ticks published.
     pub ticks: u64,
-    /// Median [µs].
-    pub latency_p50_us: f64,
+    /// Ticks every agent answered (on time or late).
+    pub ticks_answered: u64,
+    /// Ticks not answered by every agent within a second.
+    pub ticks_unanswered: u64,
+    /// Median, unanswered ticks ranked infinitely late ([`crate::tick_latency`]) [µs].
+    pub latency_p50_us: Option<f64>,
     /// 99th percentile [µs].
-    pub latency_p99_us: f64,
+    pub latency_p99_us: Option<f64>,
     /// Largest [µs].
-    pub latency_max_us: f64,
-    /// Ticks not complete by their deadline.
+    pub latency_max_us: Option<f64>,
+    /// Ticks not answered by their deadline (late or never).
     pub deadline_misses: u64,
 }
 
@@ -57,8 +60,9 @@ pub fn run(
     for (i, m) in frame.modules.iter_mut().enumerate().take(modules as usize) {
         m.id = i as u16 + 1;
     }
-    let mut latencies = Vec::with_capacity(ticks as usize);
-    let mut misses = 0;
+    // Same measurement as the runtime's (plant-sim/src/tick_latency.rs): a tick is timed to
+    // its last agent's setpoint, whenever it arrives.
+    let mut latency = TickLatency::new((rate_hz.ceil() as usize).max(1), ticks as usize);
     let start = Instant::now();
     for k in 0..ticks {
         if shutdown.load(Ordering::Relaxed) {
@@ -71,33 +75,29 @@ pub fn run(
         wake_agents.notify()?;
         let published = Instant::now();
         let deadline = start + dt * (k as u32 + 1);
-        let mut held = BTreeSet::new();
-        let mut done = false;
+        latency.publish(k, published, deadline, 1..=modules);
         loop {
             while let Some(sp) = setpoints.try_recv()? {
-                if sp.check(hash).is_ok() && sp.tick == k {
-                    held.insert(sp.id);
+                if sp.check(hash).is_ok() {
+                    latency.answer(sp.id, sp.tick, Instant::now());
                 }
-            }
-            if !done && held.len() == modules as usize {
-                done = true;
-                latencies.push(published.elapsed().as_secs_f64() * 1e6);
             }
             let now = Instant::now();
             if now >= deadline {
-                misses += (!done) as u64;
                 break;
             }
             inbox.wait(deadline - now)?;
         }
     }
-    latencies.sort_by(f64::total_cmp);
+    let stats = latency.finish();
     let report = FloorReport {
-        ticks: latencies.len() as u64,
-        latency_p50_us: percentile(&latencies, 0.5),
-        latency_p99_us: percentile(&latencies, 0.99),
-        latency_max_us: latencies.last().copied().unwrap_or(0.0),
-        deadline_misses: misses,
+        ticks: stats.ticks,
+        ticks_answered: stats.answered,
+        ticks_unanswered: stats.unanswered,
+        latency_p50_us: stats.p50_us,
+        latency_p99_us: stats.p99_us,
+        latency_max_us: stats.max_us,
+        deadline_misses: stats.deadline_misses,
     };
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("floor.json"), serde_json::to_string_pretty(&report)?)?;

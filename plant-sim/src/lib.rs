@@ -25,6 +25,7 @@ pub mod floor;
 pub mod paper;
 pub mod rigid;
 pub mod server;
+pub mod tick_latency;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;

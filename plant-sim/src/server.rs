@@ -9,14 +9,16 @@
 use crate::{
     World,
     rigid::{MotorFault, RigidPlant},
+    tick_latency::TickLatency,
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
     Cell, Hand, ModuleSpec,
     array::ArrayConfig,
     channels::{Channel, Inbox},
+    events::TimedEvent,
     scenario::Scenario,
-    transport::Transport,
+    transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
         Frame, Header, MAX_MODULES, Reject, RejectCounts,
         agent_to_all::{Event, event_kind},
@@ -30,7 +32,7 @@ use mrfa_shared::{
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::{
-    collections::BTreeSet,
+    collections::{BTreeMap, BTreeSet},
     fs::File,
     io::{BufWriter, Write},
     path::PathBuf,
@@ -73,16 +75,24 @@ pub struct ServerReport {
     pub sim_time_s: f64,
     /// Wall time from tick 0 [s].
     pub wall_time_s: f64,
-    /// Per tick: sensors published → every expected setpoint held [µs] (ticks where all arrived).
+    /// Per answered tick: sensors published → the last expected setpoint computed from that
+    /// frame held, whenever it arrived [µs] ([`crate::tick_latency`]).
     #[serde(skip)]
     pub latencies_us: Vec<f64>,
-    /// Median latency [µs].
-    pub latency_p50_us: f64,
-    /// 99th percentile [µs].
-    pub latency_p99_us: f64,
-    /// Largest [µs].
-    pub latency_max_us: f64,
-    /// Ticks whose setpoints were not all held by the deadline (real time) or guard (lockstep).
+    /// Median over all ticks, unanswered ticks ranked infinitely late [µs] (null: undefined,
+    /// more than half the ticks were never answered).
+    pub latency_p50_us: Option<f64>,
+    /// 99th percentile, likewise [µs].
+    pub latency_p99_us: Option<f64>,
+    /// Largest [µs] (null when a tick went unanswered).
+    pub latency_max_us: Option<f64>,
+    /// Ticks every expected module answered (on time or late).
+    pub ticks_answered: u64,
+    /// Ticks whose setpoints did not all arrive within a second of wall time (or with nobody
+    /// expected to answer).
+    pub ticks_unanswered: u64,
+    /// Ticks not answered by their deadline (real time: the next tick; lockstep: the guard),
+    /// late or never.
     pub deadline_misses: u64,
     /// Real time: ticks that started more than one period late (the schedule was re-anchored).
     pub overruns: u64,
@@ -92,15 +102,6 @@ pub struct ServerReport {
     pub rejects: RejectCounts,
     /// First crash: "t = … s: why".
     pub crash: Option<String>,
-}
-
-/// Percentile of sorted values.
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i.min(sorted.len() - 1)]
 }
 
 struct Logs {
@@ -130,106 +131,212 @@ impl Logs {
     }
 }
 
+/// The process's ports, opened once.
+struct Ports {
+    events: Box<dyn Publisher<Event>>,
+    sensors: Box<dyn Publisher<SensorFrame>>,
+    setpoints: Box<dyn Subscriber<MotorSetpoint>>,
+    commands: Box<dyn Subscriber<ArrayCommand>>,
+    requests: Box<dyn Subscriber<WorldRequest>>,
+    responses: Box<dyn Publisher<WorldResponse>>,
+    wake_agents: Box<dyn Notifier>,
+    wake_monitor: Box<dyn Notifier>,
+    inbox: Box<dyn Listener>,
+}
+
+impl Ports {
+    fn open(transport: &impl Transport) -> Result<Self> {
+        Ok(Self {
+            events: transport.publisher(Channel::Events)?,
+            sensors: transport.publisher(Channel::Sensors)?,
+            setpoints: transport.subscriber(Channel::Motor)?,
+            commands: transport.subscriber(Channel::Command)?,
+            requests: transport.subscriber(Channel::WorldRequest)?,
+            responses: transport.publisher(Channel::WorldResponse)?,
+            wake_agents: transport.notifier(Inbox::Sensors)?,
+            wake_monitor: transport.notifier(Inbox::Monitor)?,
+            inbox: transport.listener(Inbox::Plant)?,
+        })
+    }
+}
+
+/// The mission clock's state as world requests change it.
+struct Clock {
+    started: bool,
+    paused: bool,
+    stop: bool,
+    /// Wall time of tick 0 (real-time pacing).
+    wall0: Instant,
+}
+
+/// What the wait for one tick's setpoints has seen (reused every tick: no allocation).
+#[derive(Default)]
+struct TickWait {
+    docked: Vec<u16>,
+    /// Lockstep: agents that acknowledged frame k, and the members named by commands of k.
+    acked: BTreeSet<u16>,
+    commanded: BTreeSet<u16>,
+    /// Modules whose setpoint computed from frame k (or newer) is held.
+    held: BTreeSet<u16>,
+}
+
+/// The plant process: the rigid plant, its ports, logs and measurements.
+struct Server<'a> {
+    cfg: &'a ServerConfig,
+    hash: u32,
+    plant: RigidPlant,
+    ports: Ports,
+    logs: Logs,
+    report: ServerReport,
+    latency: TickLatency,
+    clock: Clock,
+    /// Modules present at start (the columns of truth.csv).
+    ids: Vec<u16>,
+    schedule: Vec<TimedEvent>,
+    next_event: usize,
+    seq: u64,
+    /// Modules not waited for (lockstep) or not expected to answer (real time): stopped, killed
+    /// or just docked by the launcher; in lockstep also silent since a guard miss. Until a
+    /// setpoint of theirs arrives.
+    dead: BTreeSet<u16>,
+    /// Real time: when each module's last setpoint arrived (wall clock).
+    last_heard: BTreeMap<u16, Instant>,
+    k: u64,
+    dt: f64,
+    substeps: usize,
+    frame: SensorFrame,
+    wait: TickWait,
+}
+
 /// Runs plant-sim until the mission ends, a STOP request, or `shutdown`.
 pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool) -> Result<ServerReport> {
-    let sc = &cfg.scenario;
-    let hash = name_hash(&cfg.instance);
-    let mut plant =
-        RigidPlant::new(&cfg.array.modules, &cfg.array.params, sc.environment.clone(), cfg.seed, sc.initial.z_m, sc.initial.on_ground);
-    plant.set_euler(Vector3::new(sc.initial.roll_deg.to_radians(), sc.initial.pitch_deg.to_radians(), sc.initial.yaw_deg.to_radians()));
-    let ids: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
-    let schedule = if cfg.scheduled_events { sc.schedule(cfg.seed, &ids) } else { Vec::new() };
-    let mut next_event = 0usize;
-    let mut logs = Logs::create(&cfg.out, &ids)?;
-    let mut events_pub = transport.publisher::<Event>(Channel::Events)?;
-    let mut sensors = transport.publisher::<SensorFrame>(Channel::Sensors)?;
-    let mut setpoints = transport.subscriber::<MotorSetpoint>(Channel::Motor)?;
-    let mut commands = transport.subscriber::<ArrayCommand>(Channel::Command)?;
-    let mut requests = transport.subscriber::<WorldRequest>(Channel::WorldRequest)?;
-    let mut responses = transport.publisher::<WorldResponse>(Channel::WorldResponse)?;
-    let mut wake_agents = transport.notifier(Inbox::Sensors)?;
-    let mut wake_monitor = transport.notifier(Inbox::Monitor)?;
-    let mut inbox = transport.listener(Inbox::Plant)?;
+    let mut s = Server::open(cfg, transport)?;
     println!("ready");
     std::io::stdout().flush().ok();
-
-    let dt = sc.control_dt_s();
-    let substeps = (dt / sc.environment.physics_dt_s).round().max(1.0) as usize;
-    let physics_dt = dt / substeps as f64;
-    let total_ticks = if cfg.duration_s.is_finite() { (cfg.duration_s / dt).round() as u64 } else { u64::MAX };
-    let mut report = ServerReport::default();
-    let (mut started, mut paused, mut stop) = (!cfg.wait_start, false, false);
-    let mut seq = 0u64;
-    // Modules not waited for in lockstep (silent since a guard miss, stopped or killed by
-    // the launcher, or docked without a setpoint yet) until a setpoint of theirs arrives.
-    let mut dead: BTreeSet<u16> = BTreeSet::new();
-    let mut wall0 = Instant::now();
-    let mut k = 0u64;
-    let mut frame = SensorFrame::default();
-
-    macro_rules! serve_requests {
-        () => {
-            while let Some(req) = requests.try_recv()? {
-                if let Err(r) = req.check(hash) {
-                    report.rejects.count(r);
-                    continue;
-                }
-                let (ok, msg) = handle_request(&req, &mut plant, &mut started, &mut paused, &mut stop, &mut wall0, k, dt);
-                if ok && (req.kind == kind::RESUME || req.kind == kind::ATTACH) && req.id != 0 {
-                    dead.insert(req.id); // the launcher froze, killed or just docked it
-                }
-                seq += 1;
-                responses.publish(&WorldResponse::new(Header::new(hash, 0, seq), req.request_id, ok, &msg))?;
-                wake_monitor.notify()?;
-            }
-        };
-    }
-
-    while !shutdown.load(Ordering::Relaxed) && k < total_ticks {
-        serve_requests!();
-        if stop {
+    let total_ticks = if cfg.duration_s.is_finite() { (cfg.duration_s / s.dt).round() as u64 } else { u64::MAX };
+    while !shutdown.load(Ordering::Relaxed) && s.k < total_ticks {
+        s.serve_requests()?;
+        if s.clock.stop {
             break;
         }
-        if !started || paused {
-            inbox.wait(Duration::from_millis(20))?;
+        if !s.clock.started || s.clock.paused {
+            s.ports.inbox.wait(Duration::from_millis(20))?;
             continue;
         }
-        let t_k = k as f64 * dt;
-        if next_event < schedule.len() && schedule[next_event].t_s <= t_k + 1e-9 {
-            let ev = &schedule[next_event];
-            paused = true;
-            seq += 1;
-            let text = format!("event {next_event} due at t = {t_k:.3} s: {} {}", ev.action.kind(), ev.action.id());
-            events_pub.publish(&Event::new(
-                Header::new(hash, 0, seq),
-                t_k,
-                event_kind::EVENT_DUE,
-                ev.action.id(),
-                0,
-                k,
-                next_event as f64,
-                &text,
-            ))?;
-            wake_monitor.notify()?;
-            next_event += 1;
-            continue;
+        if s.announce_due_event()? {
+            continue; // paused until the launcher has executed it
         }
-        if !cfg.lockstep {
-            // Never burst to catch up: a tick that starts more than one period late re-anchors
-            // the schedule (the lost wall time is dropped, and counted as a deadline miss), so
-            // mission time never runs ahead of what the agents can follow.
-            let due = wall0 + Duration::from_secs_f64(k as f64 * dt);
-            if let Some(late) = Instant::now().checked_duration_since(due)
-                && late > Duration::from_secs_f64(dt)
-            {
-                wall0 += late;
-                report.overruns += 1;
+        s.pace();
+        let published = s.publish_frame()?;
+        s.await_setpoints(published)?;
+        s.step()?;
+    }
+    s.finish()
+}
+
+impl<'a> Server<'a> {
+    fn open(cfg: &'a ServerConfig, transport: &impl Transport) -> Result<Self> {
+        let sc = &cfg.scenario;
+        let mut plant =
+            RigidPlant::new(&cfg.array.modules, &cfg.array.params, sc.environment.clone(), cfg.seed, sc.initial.z_m, sc.initial.on_ground);
+        plant.set_euler(Vector3::new(sc.initial.roll_deg.to_radians(), sc.initial.pitch_deg.to_radians(), sc.initial.yaw_deg.to_radians()));
+        let ids: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
+        let schedule = if cfg.scheduled_events { sc.schedule(cfg.seed, &ids) } else { Vec::new() };
+        let logs = Logs::create(&cfg.out, &ids)?;
+        let dt = sc.control_dt_s();
+        let substeps = (dt / sc.environment.physics_dt_s).round().max(1.0) as usize;
+        let expected_ticks = if cfg.duration_s.is_finite() { (cfg.duration_s / dt).round() as usize } else { 0 };
+        Ok(Self {
+            hash: name_hash(&cfg.instance),
+            ports: Ports::open(transport)?,
+            logs,
+            report: ServerReport::default(),
+            // A tick still unanswered a second of wall time after it was published is given up.
+            latency: TickLatency::new((1.0 / dt).ceil() as usize, expected_ticks),
+            clock: Clock { started: !cfg.wait_start, paused: false, stop: false, wall0: Instant::now() },
+            ids,
+            schedule,
+            next_event: 0,
+            seq: 0,
+            dead: BTreeSet::new(),
+            last_heard: BTreeMap::new(),
+            k: 0,
+            dt,
+            substeps,
+            frame: SensorFrame::default(),
+            wait: TickWait::default(),
+            plant,
+            cfg,
+        })
+    }
+
+    fn t_k(&self) -> f64 {
+        self.k as f64 * self.dt
+    }
+
+    /// Answers every pending world request.
+    fn serve_requests(&mut self) -> Result<()> {
+        while let Some(req) = self.ports.requests.try_recv()? {
+            if let Err(r) = req.check(self.hash) {
+                self.report.rejects.count(r);
+                continue;
             }
+            let (ok, msg) = handle_request(&req, &mut self.plant, &mut self.clock, self.k, self.dt);
+            if ok && (req.kind == kind::RESUME || req.kind == kind::ATTACH) && req.id != 0 {
+                self.dead.insert(req.id); // the launcher froze, killed or just docked it
+            }
+            self.seq += 1;
+            self.ports.responses.publish(&WorldResponse::new(Header::new(self.hash, 0, self.seq), req.request_id, ok, &msg))?;
+            self.ports.wake_monitor.notify()?;
         }
-        let count = plant.module_count().min(MAX_MODULES);
+        Ok(())
+    }
+
+    /// A scheduled scenario event is due: pause and announce it (EVENT_DUE) for the launcher.
+    fn announce_due_event(&mut self) -> Result<bool> {
+        let t_k = self.t_k();
+        let Some(ev) = self.schedule.get(self.next_event).filter(|ev| ev.t_s <= t_k + 1e-9) else { return Ok(false) };
+        self.clock.paused = true;
+        self.seq += 1;
+        let text = format!("event {} due at t = {t_k:.3} s: {} {}", self.next_event, ev.action.kind(), ev.action.id());
+        let e = Event::new(
+            Header::new(self.hash, 0, self.seq),
+            t_k,
+            event_kind::EVENT_DUE,
+            ev.action.id(),
+            0,
+            self.k,
+            self.next_event as f64,
+            &text,
+        );
+        self.ports.events.publish(&e)?;
+        self.ports.wake_monitor.notify()?;
+        self.next_event += 1;
+        Ok(true)
+    }
+
+    /// Real time: never burst to catch up. A tick that starts more than one period late
+    /// re-anchors the schedule (the lost wall time is dropped and counted as an overrun), so
+    /// mission time never runs ahead of what the agents can follow.
+    fn pace(&mut self) {
+        if self.cfg.lockstep {
+            return;
+        }
+        let due = self.clock.wall0 + Duration::from_secs_f64(self.k as f64 * self.dt);
+        if let Some(late) = Instant::now().checked_duration_since(due)
+            && late > Duration::from_secs_f64(self.dt)
+        {
+            self.clock.wall0 += late;
+            self.report.overruns += 1;
+        }
+    }
+
+    /// Publishes the sensor frame of tick k, wakes the agents, and starts timing the tick.
+    fn publish_frame(&mut self) -> Result<Instant> {
+        let count = self.plant.module_count().min(MAX_MODULES);
         for i in 0..count {
-            let s = plant.sense_module(i);
-            frame.modules[i] = ModuleReading {
+            let s = self.plant.sense_module(i);
+            self.frame.modules[i] = ModuleReading {
                 id: s.id,
                 esc_failsafe: s.esc_failsafe as u8,
                 _pad: [0; 5],
@@ -240,96 +347,149 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
                 esc_output: s.esc_output,
             };
         }
-        seq += 1;
-        frame.header = Header::new(hash, 0, seq);
-        frame.tick = k;
-        frame.t_s = t_k;
-        frame.count = count as u32;
-        frame.flags = if cfg.lockstep { frame_flags::LOCKSTEP } else { 0 };
-        sensors.publish(&frame)?;
-        wake_agents.notify()?;
+        self.seq += 1;
+        self.frame.header = Header::new(self.hash, 0, self.seq);
+        self.frame.tick = self.k;
+        self.frame.t_s = self.t_k();
+        self.frame.count = count as u32;
+        self.frame.flags = if self.cfg.lockstep { frame_flags::LOCKSTEP } else { 0 };
+        self.ports.sensors.publish(&self.frame)?;
+        self.ports.wake_agents.notify()?;
         let published = Instant::now();
-        let docked: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
-        let mut held: BTreeSet<u16> = BTreeSet::new();
-        // Lockstep: agents that acknowledged frame k, and the members named by commands of k.
-        let mut acked: BTreeSet<u16> = BTreeSet::new();
-        let mut commanded: BTreeSet<u16> = BTreeSet::new();
-        let mut complete = false;
-        let deadline = if cfg.lockstep { published + cfg.lockstep_guard } else { wall0 + Duration::from_secs_f64((k + 1) as f64 * dt) };
+        let deadline = self.deadline(published);
+        let w = &mut self.wait;
+        w.docked.clear();
+        w.docked.extend(self.plant.modules().iter().map(|m| m.id));
+        w.acked.clear();
+        w.commanded.clear();
+        w.held.clear();
+        // Expected to answer: docked, not announced stopped/killed/just docked, and (real
+        // time) heard from within the ESC timeout — past it the plant no longer acts on a
+        // module's setpoints either. A module that falls silent costs the ticks published
+        // until then (misses), not every tick after.
+        let silent_after = Duration::from_secs_f64(self.cfg.scenario.environment.esc_timeout_s);
+        let (dead, last_heard, lockstep) = (&self.dead, &mut self.last_heard, self.cfg.lockstep);
+        let expected = w.docked.iter().copied().filter(|id| {
+            let heard = *last_heard.entry(*id).or_insert(published);
+            !dead.contains(id) && (lockstep || published.duration_since(heard) <= silent_after)
+        });
+        self.latency.publish(self.k, published, deadline, expected);
+        Ok(published)
+    }
+
+    fn deadline(&self, published: Instant) -> Instant {
+        if self.cfg.lockstep {
+            published + self.cfg.lockstep_guard
+        } else {
+            self.clock.wall0 + Duration::from_secs_f64((self.k + 1) as f64 * self.dt)
+        }
+    }
+
+    /// Applies setpoints and logs commands until tick k is answered (lockstep) or its
+    /// deadline passes (real time).
+    fn await_setpoints(&mut self, published: Instant) -> Result<()> {
+        let deadline = self.deadline(published);
         loop {
-            while let Some(sp) = setpoints.try_recv()? {
-                if let Err(r) = sp.check(hash) {
-                    report.rejects.count(r);
-                    continue;
-                }
-                if sp.tick >= k {
-                    acked.insert(sp.id);
-                }
-                if sp.hold == hold::ACK {
-                    dead.remove(&sp.id);
-                    continue;
-                }
-                if !plant.set_motor(sp.id, t_k, sp.u) {
-                    report.rejects.count(Reject::UnknownModule);
-                    continue;
-                }
-                report.setpoints_applied += 1;
-                writeln!(
-                    logs.applied,
-                    "{t_k:.6},{k},{},{:.12},{},{},{},{},{}",
-                    sp.id, sp.u, sp.epoch, sp.leader_id, sp.tick, sp.command_tick, sp.hold
-                )?;
-                dead.remove(&sp.id);
-                if sp.tick >= k {
-                    held.insert(sp.id);
-                }
-            }
-            while let Some(c) = commands.try_recv()? {
-                if c.check(hash).is_ok() {
-                    if c.tick == k {
-                        commanded.extend(c.members().iter().copied());
-                    }
-                    let members: Vec<String> = c.members().iter().map(|m| m.to_string()).collect();
-                    writeln!(logs.commands, "{},{},{},{},{}", c.tick, c.epoch, c.leader_id, c.membership_version, members.join(";"))?;
-                }
-            }
-            serve_requests!();
-            let answered = if cfg.lockstep {
+            self.take_setpoints()?;
+            self.log_commands()?;
+            self.serve_requests()?;
+            let w = &self.wait;
+            let dead = &self.dead;
+            let answered = if self.cfg.lockstep {
                 // Every live agent has seen frame k (a leader acknowledges after its command),
                 // and every member named by a command of k has applied it.
-                docked.iter().all(|id| acked.contains(id) || dead.contains(id))
-                    && commanded.iter().all(|id| held.contains(id) || dead.contains(id) || !docked.contains(id))
+                w.docked.iter().all(|id| w.acked.contains(id) || dead.contains(id))
+                    && w.commanded.iter().all(|id| w.held.contains(id) || dead.contains(id) || !w.docked.contains(id))
             } else {
-                docked.iter().all(|id| held.contains(id) || dead.contains(id))
+                false // real time: the tick lasts its period whatever arrives
             };
-            if !complete && answered {
-                complete = true;
-                report.latencies_us.push(published.elapsed().as_secs_f64() * 1e6);
-                if cfg.lockstep {
-                    break;
-                }
+            if answered {
+                return Ok(());
             }
             let now = Instant::now();
             if now >= deadline {
-                if !complete {
-                    report.deadline_misses += 1;
+                if self.cfg.lockstep {
                     // Whoever stayed silent is not waited for again (until a setpoint of
                     // theirs arrives): a dead or hung agent costs one guard, not one per tick.
-                    dead.extend(docked.iter().copied().filter(|id| !held.contains(id)));
+                    let w = &self.wait;
+                    self.dead.extend(w.docked.iter().copied().filter(|id| !w.held.contains(id)));
                 }
-                break;
+                return Ok(());
             }
-            inbox.wait(deadline - now)?;
+            self.ports.inbox.wait(deadline - now)?;
         }
-        for _ in 0..substeps {
-            plant.step(physics_dt);
+    }
+
+    /// Drains the setpoints: validates, applies and logs them, and times the ticks they answer.
+    fn take_setpoints(&mut self) -> Result<()> {
+        let (k, t_k) = (self.k, self.t_k());
+        while let Some(sp) = self.ports.setpoints.try_recv()? {
+            if let Err(r) = sp.check(self.hash) {
+                self.report.rejects.count(r);
+                continue;
+            }
+            let now = Instant::now();
+            self.latency.answer(sp.id, sp.tick, now);
+            if let Some(heard) = self.last_heard.get_mut(&sp.id) {
+                *heard = now;
+            }
+            self.dead.remove(&sp.id);
+            if sp.tick >= k {
+                self.wait.acked.insert(sp.id);
+            }
+            if sp.hold == hold::ACK {
+                continue;
+            }
+            if !self.plant.set_motor(sp.id, t_k, sp.u) {
+                self.report.rejects.count(Reject::UnknownModule);
+                continue;
+            }
+            self.report.setpoints_applied += 1;
+            writeln!(
+                self.logs.applied,
+                "{t_k:.6},{k},{},{:.12},{},{},{},{},{}",
+                sp.id, sp.u, sp.epoch, sp.leader_id, sp.tick, sp.command_tick, sp.hold
+            )?;
+            if sp.tick >= k {
+                self.wait.held.insert(sp.id);
+            }
         }
-        k += 1;
-        let t = plant.truth();
+        Ok(())
+    }
+
+    /// Logs every command (commands.csv, for the invariant checks) and, in lockstep, notes the
+    /// members named by this tick's commands.
+    fn log_commands(&mut self) -> Result<()> {
+        while let Some(c) = self.ports.commands.try_recv()? {
+            if c.check(self.hash).is_err() {
+                continue;
+            }
+            if c.tick == self.k {
+                self.wait.commanded.extend(c.members().iter().copied());
+            }
+            write!(self.logs.commands, "{},{},{},{},", c.tick, c.epoch, c.leader_id, c.membership_version)?;
+            for (i, m) in c.members().iter().enumerate() {
+                write!(self.logs.commands, "{}{m}", if i == 0 { "" } else { ";" })?;
+            }
+            writeln!(self.logs.commands)?;
+        }
+        Ok(())
+    }
+
+    /// Steps the physics over one control period and logs the truth.
+    fn step(&mut self) -> Result<()> {
+        let physics_dt = self.dt / self.substeps as f64;
+        for _ in 0..self.substeps {
+            self.plant.step(physics_dt);
+        }
+        self.k += 1;
+        let t = self.plant.truth();
         let q = t.world_from_body.quaternion();
+        let truth = &mut self.logs.truth;
         write!(
-            logs.truth,
-            "{k},{:.6},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.6},{:.6},{}",
+            truth,
+            "{},{:.6},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.6},{:.6},{}",
+            self.k,
             t.t_s,
             t.com_pos_m.x,
             t.com_pos_m.y,
@@ -346,68 +506,68 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             t.grounded as u8
         )?;
         // Motor outputs of the modules docked at start (attached ones are not columns here).
-        let now_ids: Vec<u16> = plant.modules().iter().map(|m| m.id).collect();
-        for id in &ids {
-            match now_ids.iter().position(|m| m == id) {
-                Some(i) => write!(logs.truth, ",{:.9}", t.motor_output[i])?,
-                None => write!(logs.truth, ",")?,
+        let modules = self.plant.modules();
+        for id in &self.ids {
+            match modules.iter().position(|m| m.id == *id) {
+                Some(i) => write!(truth, ",{:.9}", t.motor_output[i])?,
+                None => write!(truth, ",")?,
             }
         }
-        writeln!(logs.truth)?;
-        if report.crash.is_none()
+        writeln!(truth)?;
+        if self.report.crash.is_none()
             && let Some((tc, why)) = &t.crash
         {
-            report.crash = Some(format!("t = {tc:.3} s: {why}"));
+            self.report.crash = Some(format!("t = {tc:.3} s: {why}"));
         }
+        Ok(())
     }
-    report.ticks = k;
-    report.sim_time_s = k as f64 * dt;
-    report.wall_time_s = wall0.elapsed().as_secs_f64();
-    let mut sorted = report.latencies_us.clone();
-    sorted.sort_by(f64::total_cmp);
-    report.latency_p50_us = percentile(&sorted, 0.5);
-    report.latency_p99_us = percentile(&sorted, 0.99);
-    report.latency_max_us = sorted.last().copied().unwrap_or(0.0);
-    for w in [&mut logs.truth, &mut logs.applied, &mut logs.commands] {
-        w.flush()?;
+
+    /// Writes plant.json and latency_us.txt.
+    fn finish(mut self) -> Result<ServerReport> {
+        let mut report = std::mem::take(&mut self.report);
+        report.ticks = self.k;
+        report.sim_time_s = self.t_k();
+        report.wall_time_s = self.clock.wall0.elapsed().as_secs_f64();
+        let stats = self.latency.finish();
+        report.latency_p50_us = stats.p50_us;
+        report.latency_p99_us = stats.p99_us;
+        report.latency_max_us = stats.max_us;
+        report.ticks_answered = stats.answered;
+        report.ticks_unanswered = stats.unanswered;
+        report.deadline_misses = stats.deadline_misses;
+        report.latencies_us = stats.samples_us;
+        for w in [&mut self.logs.truth, &mut self.logs.applied, &mut self.logs.commands] {
+            w.flush()?;
+        }
+        let out = &self.cfg.out;
+        std::fs::write(out.join("plant.json"), serde_json::to_string_pretty(&report)?)?;
+        let lat: Vec<String> = report.latencies_us.iter().map(|l| format!("{l:.1}")).collect();
+        std::fs::write(out.join("latency_us.txt"), lat.join("\n"))?;
+        Ok(report)
     }
-    std::fs::write(cfg.out.join("plant.json"), serde_json::to_string_pretty(&report)?)?;
-    let lat: Vec<String> = report.latencies_us.iter().map(|l| format!("{l:.1}")).collect();
-    std::fs::write(cfg.out.join("latency_us.txt"), lat.join("\n"))?;
-    Ok(report)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn handle_request(
-    req: &WorldRequest,
-    plant: &mut RigidPlant,
-    started: &mut bool,
-    paused: &mut bool,
-    stop: &mut bool,
-    wall0: &mut Instant,
-    k: u64,
-    dt: f64,
-) -> (bool, String) {
+fn handle_request(req: &WorldRequest, plant: &mut RigidPlant, clock: &mut Clock, k: u64, dt: f64) -> (bool, String) {
     match req.kind {
         kind::START => {
-            if !*started {
-                *started = true;
-                *wall0 = Instant::now();
+            if !clock.started {
+                clock.started = true;
+                clock.wall0 = Instant::now();
             }
             (true, "started".into())
         }
         kind::PAUSE => {
-            *paused = true;
+            clock.paused = true;
             (true, format!("paused at tick {k}"))
         }
         kind::RESUME => {
-            *paused = false;
+            clock.paused = false;
             // Real-time pacing resumes from now, not from the original start.
-            *wall0 = Instant::now() - Duration::from_secs_f64(k as f64 * dt);
+            clock.wall0 = Instant::now() - Duration::from_secs_f64(k as f64 * dt);
             (true, "resumed".into())
         }
         kind::STOP => {
-            *stop = true;
+            clock.stop = true;
             (true, "stopping".into())
         }
         kind::FAULT => {

@@ -29,9 +29,6 @@ pub mod wire;
 
 pub use lattice::Cell;
 
-/// Hash of the workspace sources this binary was built from (see `build.rs`).
-pub const BUILD_ID: &str = env!("MRFA_BUILD_ID");
-
 /// A flag that turns true on SIGINT or SIGTERM: every process loop checks it and returns, so
 /// its iceoryx2 node and ports are dropped cleanly (TRANSPORT.md pitfall 8).
 pub fn shutdown_on_signals() -> std::io::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {

@@ -104,7 +104,14 @@ on_each_transport! {
         // In process this hover stays within 0.3 cm; the bound leaves room for a fenced failover
         // after a scheduling stall on a loaded two-core CI machine.
         assert!(f(&s["tracking"]["max_abs_error"]["z"]) < 0.05, "real-time hover altitude error {}", s["tracking"]["max_abs_error"]["z"]);
-        assert!(f(&s["tick_latency_us"]["p50"]) > 0.0);
+        // Every tick is accounted for, and a tick is timed to its last setpoint: a round trip
+        // through three other processes is never the microsecond it takes to give up on one.
+        let ticks = s["ticks"].as_u64().unwrap();
+        let (answered, unanswered) = (s["ticks_answered"].as_u64().unwrap(), s["ticks_unanswered"].as_u64().unwrap());
+        assert_eq!(answered + unanswered, ticks, "every tick answered or not");
+        assert!(s["deadline_misses"].as_u64().unwrap() >= unanswered);
+        let p50 = s["tick_latency_us"]["p50"].as_f64().expect("most ticks of a real-time hover are answered");
+        assert!(p50 > 5.0, "tick latency p50 {p50} µs");
         assert_nothing_left(&name);
     }
 }
