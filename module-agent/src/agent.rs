@@ -3,8 +3,9 @@
 
 use crate::{
     docking::{check_join, predicted_output},
-    election::{Fencing, choose_leader},
+    election::{Election, Transition, View},
     fault_detect::{FaultDetector, probe},
+    hold::{Hold, HoldTuning},
     membership::{Member, Membership, spec_of},
 };
 use array_coordinator::{
@@ -23,14 +24,13 @@ use mrfa_shared::{
         agent_to_all::{Event, Presence, event_kind, health, presence_flags},
         agent_to_plant::{MotorSetpoint, hold},
         coordinator_to_agent::ArrayCommand,
-        epoch_of, name_hash,
+        name_hash,
         plant_to_agent::{SensorFrame, frame_flags},
-        term_of,
         world::{WorldRequest, WorldResponse, admin},
     },
 };
 use nalgebra::Vector3;
-use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet};
 
 /// Tunables of an agent, with the reason for each default.
 #[derive(Debug, Clone)]
@@ -129,30 +129,18 @@ pub struct AgentCore {
     cfg: AgentConfig,
     hash: u32,
     membership: Membership,
-    fencing: Fencing,
-    claimed: Option<u64>,
-    highest_epoch: u64,
-    yield_until_s: f64,
-    /// A leader back from a gap in frames commands again only from this time on (mission
-    /// clock): presences showing a newer epoch may still be on their way.
-    command_after_s: f64,
-    /// Who this agent's own view elects (before any command arrives, that is whom it follows).
-    candidate: ModuleId,
-    election_cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
+    election: Election,
     role: Option<Role>,
     membership_version: u64,
     now_s: f64,
     last_tick: Option<u64>,
-    last_cmd_tick: Option<u64>,
-    last_cmd_s: f64,
+    hold: Hold,
     last_presence_s: f64,
     last_frame_s: f64,
     /// Newest mission time seen in a peer's presence (how far the others have got).
     peers_clock_s: f64,
     /// Handling frames more than a member timeout behind its peers (draining a backlog).
     lagging: bool,
-    recent: VecDeque<(f64, f64)>,
-    hold_since_s: Option<f64>,
     discovery_done: bool,
     own_health: MotorHealth,
     seq: u64,
@@ -209,25 +197,16 @@ impl AgentCore {
             cfg,
             hash,
             membership: Membership::default(),
-            fencing: Fencing::default(),
-            claimed: None,
-            highest_epoch: 0,
-            yield_until_s: f64::NEG_INFINITY,
-            command_after_s: f64::NEG_INFINITY,
-            candidate: 0,
-            election_cache: None,
+            election: Election::default(),
             role: None,
             membership_version: 0,
             now_s: 0.0,
             last_tick: None,
-            last_cmd_tick: None,
-            last_cmd_s: 0.0,
+            hold: Hold::default(),
             last_presence_s: f64::NEG_INFINITY,
             last_frame_s: 0.0,
             peers_clock_s: 0.0,
             lagging: false,
-            recent: VecDeque::new(),
-            hold_since_s: None,
             discovery_done: false,
             own_health: MotorHealth::Healthy,
             seq: 0,
@@ -247,21 +226,15 @@ impl AgentCore {
     }
     /// The leader this agent follows or is (0: none yet).
     pub fn leader(&self) -> ModuleId {
-        if self.claimed.is_some() {
-            self.cfg.me.id
-        } else if self.fencing.leader != 0 {
-            self.fencing.leader
-        } else {
-            self.candidate
-        }
+        self.election.leader(self.cfg.me.id)
     }
     /// The epoch this agent leads with, if it leads.
     pub fn claimed_epoch(&self) -> Option<u64> {
-        self.claimed
+        self.election.claimed()
     }
     /// Highest epoch seen.
     pub fn highest_epoch(&self) -> u64 {
-        self.highest_epoch
+        self.election.highest_epoch()
     }
     /// The other docked modules whose presence is fresh (within the member timeout).
     pub fn fresh_peers(&self) -> Vec<ModuleId> {
@@ -287,7 +260,7 @@ impl AgentCore {
 
     fn event(&mut self, kind: u16, value: f64, text: &str) -> Event {
         let h = self.header();
-        Event::new(h, self.now_s, kind, self.cfg.me.id, self.leader(), self.claimed.unwrap_or(self.fencing.epoch), value, text)
+        Event::new(h, self.now_s, kind, self.cfg.me.id, self.leader(), self.election.epoch(), value, text)
     }
 
     /// The presence this agent announces now.
@@ -310,7 +283,7 @@ impl AgentCore {
             flags: if self.me_leaving { presence_flags::LEAVING } else { 0 },
             health_value: value,
             mass_kg: self.cfg.array.params.mass_kg,
-            epoch_seen: self.highest_epoch,
+            epoch_seen: self.election.highest_epoch(),
             t_s: self.now_s,
         }
     }
@@ -353,14 +326,14 @@ impl AgentCore {
         };
         if let Some(why) = refusal {
             self.rejects.count(Reject::UnknownModule);
-            if self.claimed.is_some() && self.refused.insert(p.id) {
+            if self.election.claimed().is_some() && self.refused.insert(p.id) {
                 let e = self.event(event_kind::REFUSED, p.id as f64, &why);
                 out.events.push(e);
             }
             return;
         }
         self.transport_dead.remove(&p.id);
-        self.highest_epoch = self.highest_epoch.max(p.epoch_seen);
+        self.election.observe_epoch(p.epoch_seen);
         self.membership.observe(p, self.now_s);
     }
 
@@ -379,8 +352,8 @@ impl AgentCore {
     /// look-up per late member, not one per agent.
     fn late_members(&self) -> impl Iterator<Item = ModuleId> + '_ {
         let me = self.cfg.me.id;
-        let leading = self.claimed.is_some();
-        let followed = self.fencing.leader;
+        let leading = self.election.claimed().is_some();
+        let followed = self.election.fencing().leader;
         let after = self.cfg.tuning.liveness_after_s;
         self.live_members()
             .into_iter()
@@ -418,7 +391,7 @@ impl AgentCore {
             spec: self.cfg.me,
             health: self.own_health,
             last_seen_s: self.now_s,
-            epoch_seen: self.highest_epoch,
+            epoch_seen: self.election.highest_epoch(),
             leader_seen: self.leader(),
             leaving: self.me_leaving,
         };
@@ -436,74 +409,50 @@ impl AgentCore {
         m.leaving || self.leaving.contains(&m.spec.id)
     }
 
+    /// One election round ([`crate::election`]) over this agent's membership view.
     fn elect(&mut self, out: &mut Outbox) {
         if !self.discovery_done {
             return;
         }
         let live = self.live_members();
-        // Fewer than four live modules cannot control thrust, roll, pitch and yaw: nobody leads
-        // (the agents hold, then fail safe). The O(n²) centrality is recomputed only when the
-        // live set changes (every agent runs this every tick).
-        // Candidates: leaving modules are not; a member that is merely late (up to two member
-        // timeouts, and not reported dead by the transport) still is, so that a scheduling
-        // hiccup of the most central module does not hand the array to the next one for good
-        // (leadership is sticky). The leader being replaced is judged by the plain timeout.
         let timeout = self.cfg.tuning.member_timeout_s;
-        let candidates: Vec<Member> = self
+        let eligible: Vec<Member> = self
             .membership
             .live(self.now_s, 2.0 * timeout)
             .into_iter()
-            .filter(|m| {
-                let fresh = self.now_s - m.last_seen_s <= timeout;
-                self.docked.contains_key(&m.spec.id)
-                    && !self.transport_dead.contains(&m.spec.id)
-                    && !self.is_leaving(m)
-                    && (fresh || m.spec.id != self.fencing.leader)
-            })
+            .filter(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id) && !self.is_leaving(m))
             .collect();
-        let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
-        let best = match &self.election_cache {
-            Some((cached, best)) if *cached == ids => *best,
-            _ => {
-                let best = if live.len() >= 4 { choose_leader(&candidates) } else { None };
-                self.election_cache = Some((ids, best));
-                best
-            }
+        let followed = self.election.fencing().leader;
+        let view = View {
+            now_s: self.now_s,
+            me: self.cfg.me.id,
+            timeout_s: timeout,
+            live_count: live.len(),
+            eligible: &eligible,
+            followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
+            last_command_s: self.hold.last_command_s(),
         };
-        self.candidate = best.unwrap_or(0);
-        let me = self.cfg.me.id;
-        // Leadership is sticky: a live, commanding leader is not pre-empted by a more central
-        // module that comes back (a restarted or resumed agent rejoins as a follower).
-        let followed = self.fencing.leader;
-        let incumbent = followed != 0
-            && followed != me
-            && self.now_s - self.last_cmd_s <= timeout
-            && live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m));
-        // An incumbent keeps leading whatever the live count (holding would be worse); fewer
-        // than four live modules only keep a new leader from claiming.
-        if let Some(mine) = self.claimed {
-            if self.highest_epoch > mine {
-                let why = format!("epoch {} > {mine} has been claimed", self.highest_epoch);
-                self.stand_down(out, &why);
-            }
-        } else if best == Some(me) && !incumbent && self.now_s >= self.yield_until_s {
-            let term = term_of(self.highest_epoch) + 1;
-            let epoch = epoch_of(term, me);
-            self.claimed = Some(epoch);
-            self.highest_epoch = epoch;
-            self.role = None;
-            self.last_live = None;
-            let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
-            out.events.push(e);
-        }
+        let transition = self.election.decide(&view);
+        self.on_transition(transition, out);
     }
 
-    fn stand_down(&mut self, out: &mut Outbox, why: &str) {
-        if let Some(epoch) = self.claimed.take() {
-            self.role = None;
-            let text = format!("module {} stands down from epoch {epoch}: {why}", self.cfg.me.id);
-            let e = self.event(event_kind::STOOD_DOWN, epoch as f64, &text);
-            out.events.push(e);
+    /// Acts on a change of own leadership: the coordinator role starts afresh or ends.
+    fn on_transition(&mut self, t: Option<Transition>, out: &mut Outbox) {
+        let me = self.cfg.me.id;
+        match t {
+            None => {}
+            Some(Transition::Claimed { term, epoch }) => {
+                self.role = None;
+                self.last_live = None;
+                let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
+                out.events.push(e);
+            }
+            Some(Transition::StoodDown { epoch, why }) => {
+                self.role = None;
+                let text = format!("module {me} stands down from epoch {epoch}: {why}");
+                let e = self.event(event_kind::STOOD_DOWN, epoch as f64, &text);
+                out.events.push(e);
+            }
         }
     }
 
@@ -542,40 +491,34 @@ impl AgentCore {
         if first && f.t_s > self.cfg.tuning.member_timeout_s {
             // Started mid-flight (attached, restarted): listen for one member timeout before
             // it may claim, so that it finds the leader instead of competing with it.
-            self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
+            self.election.yield_until(self.now_s + self.cfg.tuning.member_timeout_s);
         } else if gap > timeout || caught_up {
             // This agent was not running (hung, stopped, descheduled) for longer than the
             // member timeout: the others may have moved on. It waits one timeout before it
             // may claim again; if it led and anyone has seen a newer epoch (the presences
             // drained before this frame say so), it stands down before commanding — never
             // with its old epoch. If nobody took over, it goes on (fencing keeps that safe).
-            self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
-            if gap > self.cfg.scenario.environment.esc_timeout_s {
-                // Its ESC has timed out: holding its old setpoints would be a surprise.
-                self.recent.clear();
-                self.last_cmd_tick = None;
-                self.hold_since_s = None;
-            }
-            if self.claimed.is_some_and(|mine| self.highest_epoch > mine) {
-                let back = if caught_up {
-                    "caught up with its peers".to_string()
-                } else {
-                    format!("resumed after {:.0} ms without frames", gap * 1e3)
-                };
-                let why = format!("{back}; epoch {} was claimed meanwhile", self.highest_epoch);
-                self.stand_down(out, &why);
-            }
             // The presences that would show a newer epoch need not arrive before the first
             // frame (after a network partition heals they come by another route): it listens
             // for one member timeout before it commands again, so that its old epoch is
             // never applied after a takeover (a healed partition in tests/multihost.rs).
-            self.command_after_s = self.now_s + self.cfg.tuning.member_timeout_s;
+            if gap > self.cfg.scenario.environment.esc_timeout_s {
+                // Its ESC has timed out: holding its old setpoints would be a surprise.
+                self.hold.forget();
+            }
+            let back = if caught_up {
+                "caught up with its peers".to_string()
+            } else {
+                format!("resumed after {:.0} ms without frames", gap * 1e3)
+            };
+            let t = self.election.back_from_gap(self.now_s, timeout, &back);
+            self.on_transition(t, out);
         }
         self.detect_fault(f, out);
         self.refresh_self();
         if !behind {
             self.elect(out);
-            if self.claimed.is_some() && self.now_s >= self.command_after_s {
+            if self.election.may_command(self.now_s) {
                 self.lead(f, out);
             }
         }
@@ -588,14 +531,15 @@ impl AgentCore {
             // Published after this frame's command (if leading) and hold: the plant steps once
             // every live agent has acknowledged and every commanded member has answered.
             let header = self.header();
+            let fencing = self.election.fencing();
             out.setpoints.push(MotorSetpoint {
                 header,
-                epoch: self.fencing.epoch,
+                epoch: fencing.epoch,
                 tick: f.tick,
-                command_tick: self.last_cmd_tick.unwrap_or(0),
+                command_tick: self.hold.last_command_tick().unwrap_or(0),
                 u: 0.0,
                 id: self.cfg.me.id,
-                leader_id: self.fencing.leader,
+                leader_id: fencing.leader,
                 hold: hold::ACK,
                 _pad: [0; 3],
             });
@@ -753,7 +697,7 @@ impl AgentCore {
             euler_rad: Vector3::from(reading.euler_rad),
             body_rate_rad_s: Vector3::from(reading.body_rate_rad_s),
         };
-        let epoch = self.claimed.unwrap_or(0);
+        let epoch = self.election.claimed().unwrap_or(0);
         let version = self.membership_version;
         let Some(role) = self.role.as_mut() else { return };
         let tick = role.coordinator.tick(f.t_s, &meas);
@@ -784,15 +728,9 @@ impl AgentCore {
             return;
         }
         let me = self.cfg.me.id;
-        self.highest_epoch = self.highest_epoch.max(c.epoch);
-        if let Some(mine) = self.claimed
-            && c.leader_id != me
-            && (c.epoch > mine || (c.epoch == mine && c.leader_id < me))
-        {
-            self.yield_until_s = self.now_s + self.cfg.tuning.member_timeout_s;
-            self.stand_down(out, &format!("module {} claims epoch {}", c.leader_id, c.epoch));
-        }
-        if !self.fencing.admits(c.epoch, c.leader_id) {
+        let verdict = self.election.on_command(self.now_s, me, self.cfg.tuning.member_timeout_s, c.epoch, c.leader_id);
+        self.on_transition(verdict.stood_down, out);
+        if !verdict.admitted {
             self.stale_commands += 1;
             return;
         }
@@ -800,14 +738,8 @@ impl AgentCore {
             self.last_u.insert(id, (c.t_s, u));
         }
         let Some(u) = c.slot(me) else { return }; // S3: never act on a membership without me
-        self.fencing.accept(c.epoch, c.leader_id);
-        self.last_cmd_tick = Some(self.last_cmd_tick.map_or(c.tick, |t| t.max(c.tick)));
-        self.last_cmd_s = self.last_cmd_s.max(c.t_s);
-        self.hold_since_s = None;
-        self.recent.push_back((c.t_s, u));
-        while self.recent.front().is_some_and(|&(t, _)| c.t_s - t > self.cfg.tuning.hold_window_s) {
-            self.recent.pop_front();
-        }
+        self.election.accept(c.epoch, c.leader_id);
+        self.hold.on_command(c.tick, c.t_s, u, self.cfg.tuning.hold_window_s);
         let u = probe(self.own_health, u, c.t_s);
         self.sent_before = self.sent_u.replace((c.tick, u));
         let header = self.header();
@@ -824,33 +756,30 @@ impl AgentCore {
         });
     }
 
-    /// No valid command for the previous tick: hold the recent average, then ramp down.
+    /// No valid command for the previous tick: hold the recent average, then ramp down
+    /// ([`crate::hold`]).
     fn maybe_hold(&mut self, tick: u64, out: &mut Outbox) {
-        let Some(last) = self.last_cmd_tick else { return };
-        let t = self.now_s;
-        if t - self.last_cmd_s <= self.cfg.tuning.hold_grace_s + 1e-9 {
-            return;
-        }
-        let since = *self.hold_since_s.get_or_insert(t);
-        if since == t {
+        let t = &self.cfg.tuning;
+        let tuning =
+            HoldTuning { grace_s: t.hold_grace_s, window_s: t.hold_window_s, timeout_s: t.hold_timeout_s, ramp_per_s: t.ramp_per_s };
+        let Some(step) = self.hold.step(self.now_s, &tuning) else { return };
+        let last = step.command_tick;
+        if step.started {
             let e = self.event(event_kind::HOLDING, last as f64, &format!("no valid command since tick {last}: holding"));
             out.events.push(e);
         }
-        let avg = if self.recent.is_empty() { 0.0 } else { self.recent.iter().map(|r| r.1).sum::<f64>() / self.recent.len() as f64 };
-        let overdue = t - since - self.cfg.tuning.hold_timeout_s;
-        let (u, hold) =
-            if overdue > 0.0 { ((avg - self.cfg.tuning.ramp_per_s * overdue).max(0.0), hold::FAILSAFE) } else { (avg, hold::HOLD) };
-        self.sent_before = self.sent_u.replace((tick, u));
+        self.sent_before = self.sent_u.replace((tick, step.u));
         let header = self.header();
+        let fencing = self.election.fencing();
         out.setpoints.push(MotorSetpoint {
             header,
-            epoch: self.fencing.epoch,
+            epoch: fencing.epoch,
             tick,
             command_tick: last,
-            u,
+            u: step.u,
             id: self.cfg.me.id,
-            leader_id: self.fencing.leader,
-            hold,
+            leader_id: fencing.leader,
+            hold: if step.failsafe { hold::FAILSAFE } else { hold::HOLD },
             _pad: [0; 3],
         });
     }
@@ -890,7 +819,7 @@ impl AgentCore {
             return;
         }
         let me = self.cfg.me.id;
-        let leading = self.claimed.is_some();
+        let leading = self.election.claimed().is_some();
         match req.kind {
             admin::CHECK_ATTACH if leading => {
                 let hand = if req.kappa == 2 { Hand::Cw } else { Hand::Ccw };
@@ -929,7 +858,7 @@ impl AgentCore {
                     // the next most central module claims a higher epoch and this one stands
                     // down when it sees it. The requester asks again, of the new leader.
                     self.me_leaving = true;
-                    self.election_cache = None;
+                    self.election.invalidate();
                     let text = format!("module {id} leads: handing over before it leaves (ACAI without it {margin:.4}); ask again");
                     return self.reply(req, 2, &text, out);
                 }
@@ -943,7 +872,7 @@ impl AgentCore {
                 self.leaving.remove(&id);
                 self.transport_dead.remove(&id);
                 self.departed.insert(id, self.now_s);
-                self.election_cache = None;
+                self.election.invalidate();
                 if id == me {
                     self.left = true;
                 }

@@ -1,6 +1,25 @@
-//! Election of the origin module and epoch fencing (ARCHITECTURE.md §3), as pure functions.
+//! Election of the origin module and epoch fencing (ARCHITECTURE.md §3): the whole state
+//! machine of one agent, as plain functions of what it has seen and the mission time.
+//!
+//! * **Claim**: the most central candidate claims term + 1 of the highest epoch seen, once
+//!   discovery is done, at least four modules are live, it is not yielding, and no live,
+//!   commanding incumbent leads.
+//! * **Sticky**: a live leader that commanded within a member timeout is not pre-empted by a
+//!   more central module that comes back (a restarted or resumed agent rejoins as a follower).
+//! * **Late candidate**: a member that is merely late (up to two member timeouts, not reported
+//!   dead) stays a candidate, so a scheduling hiccup of the most central module does not hand
+//!   the array to the next one; the leader being replaced is judged by the plain timeout.
+//! * **Stand down**: on seeing a higher epoch, or a command of the same epoch from a lower id.
+//! * **Fencing**: a command older than the accepted (epoch, leader) is never applied.
+//! * **Back from a gap**: an agent that did not run for longer than a member timeout yields a
+//!   timeout before claiming, listens a timeout before commanding, and stands down if a newer
+//!   epoch was claimed meanwhile — it never commands with an old epoch after a takeover.
 
-use mrfa_shared::{ModuleId, lattice::most_central};
+use mrfa_shared::{
+    ModuleId,
+    lattice::most_central,
+    wire::{epoch_of, term_of},
+};
 
 use crate::membership::Member;
 
@@ -10,6 +29,9 @@ pub fn choose_leader(live: &[Member]) -> Option<ModuleId> {
     let ids: Vec<_> = live.iter().map(|m| m.spec.id).collect();
     most_central(&cells, &ids).map(|i| ids[i])
 }
+
+/// Fewest live modules that control thrust, roll, pitch and yaw: below it nobody new claims.
+pub const MIN_LIVE_TO_CLAIM: usize = 4;
 
 /// Which commands an agent may apply.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -36,9 +58,396 @@ impl Fencing {
     }
 }
 
+/// A change of this agent's own leadership.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Transition {
+    /// It now leads with `epoch` (term `term`).
+    Claimed {
+        /// Term.
+        term: u64,
+        /// Epoch (term and leader id).
+        epoch: u64,
+    },
+    /// It no longer leads `epoch`, for `why`.
+    StoodDown {
+        /// The epoch it led.
+        epoch: u64,
+        /// Why (for the event).
+        why: String,
+    },
+}
+
+/// What one election round looks at (the agent's membership view at `now_s`).
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    /// Mission time [s].
+    pub now_s: f64,
+    /// This module.
+    pub me: ModuleId,
+    /// Member timeout [s].
+    pub timeout_s: f64,
+    /// How many docked members are live (fresh, not reported dead), this agent included.
+    pub live_count: usize,
+    /// Docked members seen within two member timeouts, not reported dead, not leaving.
+    pub eligible: &'a [Member],
+    /// The leader this agent follows is live and not leaving.
+    pub followed_is_live: bool,
+    /// Mission time of the newest command accepted [s].
+    pub last_command_s: f64,
+}
+
+/// What a received command means for the election.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandVerdict {
+    /// This agent stood down because of it.
+    pub stood_down: Option<Transition>,
+    /// Fencing admits it (it may be applied if its membership names this module).
+    pub admitted: bool,
+}
+
+/// One agent's election state.
+#[derive(Debug, Clone)]
+pub struct Election {
+    fencing: Fencing,
+    claimed: Option<u64>,
+    highest_epoch: u64,
+    /// It may not claim before this time (mission clock): it listens for the leader first.
+    yield_until_s: f64,
+    /// A leader back from a gap commands again only from this time on: presences showing a
+    /// newer epoch may still be on their way.
+    command_after_s: f64,
+    /// Whom its own view elects (before any command arrives, that is whom it follows).
+    candidate: ModuleId,
+    /// The O(n²) centrality is recomputed only when the candidates change.
+    cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
+}
+
+impl Default for Election {
+    fn default() -> Self {
+        Self {
+            fencing: Fencing::default(),
+            claimed: None,
+            highest_epoch: 0,
+            yield_until_s: f64::NEG_INFINITY,
+            command_after_s: f64::NEG_INFINITY,
+            candidate: 0,
+            cache: None,
+        }
+    }
+}
+
+impl Election {
+    /// The leader this agent follows or is (0: none yet).
+    pub fn leader(&self, me: ModuleId) -> ModuleId {
+        if self.claimed.is_some() {
+            me
+        } else if self.fencing.leader != 0 {
+            self.fencing.leader
+        } else {
+            self.candidate
+        }
+    }
+    /// The epoch this agent leads with, if it leads.
+    pub fn claimed(&self) -> Option<u64> {
+        self.claimed
+    }
+    /// Highest epoch seen.
+    pub fn highest_epoch(&self) -> u64 {
+        self.highest_epoch
+    }
+    /// The accepted (epoch, leader).
+    pub fn fencing(&self) -> Fencing {
+        self.fencing
+    }
+    /// The epoch this agent acts in: its own claim, else the accepted one.
+    pub fn epoch(&self) -> u64 {
+        self.claimed.unwrap_or(self.fencing.epoch)
+    }
+    /// Whether a leader may command at `now_s` (not listening after a gap).
+    pub fn may_command(&self, now_s: f64) -> bool {
+        self.claimed.is_some() && now_s >= self.command_after_s
+    }
+
+    /// An epoch seen in a presence or command.
+    pub fn observe_epoch(&mut self, epoch: u64) {
+        self.highest_epoch = self.highest_epoch.max(epoch);
+    }
+    /// The candidates must be recomputed (a member started or stopped leaving, or left).
+    pub fn invalidate(&mut self) {
+        self.cache = None;
+    }
+    /// Do not claim before `t_s` (started mid-flight: find the leader instead of competing).
+    pub fn yield_until(&mut self, t_s: f64) {
+        self.yield_until_s = t_s;
+    }
+
+    /// One election round; returns the change of own leadership, if any.
+    pub fn decide(&mut self, v: &View) -> Option<Transition> {
+        let followed = self.fencing.leader;
+        let candidates: Vec<Member> =
+            v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.timeout_s || m.spec.id != followed).copied().collect();
+        let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
+        let best = match &self.cache {
+            Some((cached, best)) if *cached == ids => *best,
+            _ => {
+                let best = if v.live_count >= MIN_LIVE_TO_CLAIM { choose_leader(&candidates) } else { None };
+                self.cache = Some((ids, best));
+                best
+            }
+        };
+        self.candidate = best.unwrap_or(0);
+        let incumbent = followed != 0 && followed != v.me && v.now_s - v.last_command_s <= v.timeout_s && v.followed_is_live;
+        // An incumbent keeps leading whatever the live count (holding would be worse); fewer
+        // than four live modules only keep a new leader from claiming.
+        if let Some(mine) = self.claimed {
+            if self.highest_epoch > mine {
+                let why = format!("epoch {} > {mine} has been claimed", self.highest_epoch);
+                return self.stand_down(why);
+            }
+        } else if best == Some(v.me) && !incumbent && v.now_s >= self.yield_until_s {
+            let term = term_of(self.highest_epoch) + 1;
+            let epoch = epoch_of(term, v.me);
+            self.claimed = Some(epoch);
+            self.highest_epoch = epoch;
+            return Some(Transition::Claimed { term, epoch });
+        }
+        None
+    }
+
+    /// Gives up its own leadership (if it leads).
+    pub fn stand_down(&mut self, why: String) -> Option<Transition> {
+        self.claimed.take().map(|epoch| Transition::StoodDown { epoch, why })
+    }
+
+    /// A command of (`epoch`, `leader`) arrived at `now_s`: a rival claim of a newer epoch (or
+    /// of the same epoch from a lower id) makes this leader stand down and yield a timeout;
+    /// fencing decides whether it may be applied. Call [`Election::accept`] once applied.
+    pub fn on_command(&mut self, now_s: f64, me: ModuleId, timeout_s: f64, epoch: u64, leader: ModuleId) -> CommandVerdict {
+        self.observe_epoch(epoch);
+        let mut stood_down = None;
+        if let Some(mine) = self.claimed
+            && leader != me
+            && (epoch > mine || (epoch == mine && leader < me))
+        {
+            self.yield_until_s = now_s + timeout_s;
+            stood_down = self.stand_down(format!("module {leader} claims epoch {epoch}"));
+        }
+        CommandVerdict { stood_down, admitted: self.fencing.admits(epoch, leader) }
+    }
+
+    /// Records an applied command's (epoch, leader).
+    pub fn accept(&mut self, epoch: u64, leader: ModuleId) {
+        self.fencing.accept(epoch, leader);
+    }
+
+    /// This agent did not run for longer than a member timeout (hung, stopped, descheduled,
+    /// partitioned) or has just caught up with a backlog; `back` says which, for the event.
+    /// It yields a timeout before it may claim and listens a timeout before it commands; if it
+    /// led and a newer epoch has been seen, it stands down before commanding.
+    pub fn back_from_gap(&mut self, now_s: f64, timeout_s: f64, back: &str) -> Option<Transition> {
+        self.yield_until_s = now_s + timeout_s;
+        self.command_after_s = now_s + timeout_s;
+        match self.claimed {
+            Some(mine) if self.highest_epoch > mine => {
+                let why = format!("{back}; epoch {} was claimed meanwhile", self.highest_epoch);
+                self.stand_down(why)
+            }
+            _ => None,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use array_coordinator::alloc::MotorHealth;
+    use mrfa_shared::{Cell, Hand, ModuleSpec};
+
+    /// MRFA-1: #4 is the most central, then #1.
+    const CELLS: [(u16, i32, i32); 6] = [(1, 0, 1), (2, 1, 1), (3, -1, 0), (4, 0, 0), (5, 1, -1), (6, 2, -1)];
+
+    fn member(id: u16, last_seen_s: f64) -> Member {
+        let (_, q, r) = CELLS[id as usize - 1];
+        Member {
+            spec: ModuleSpec { id, cell: Cell::new(q, r), hand: Hand::Cw },
+            health: MotorHealth::Healthy,
+            last_seen_s,
+            epoch_seen: 0,
+            leader_seen: 0,
+            leaving: false,
+        }
+    }
+
+    const T: f64 = 0.012;
+
+    struct Round {
+        name: &'static str,
+        me: u16,
+        /// (id, seconds since its last presence)
+        seen: &'static [(u16, f64)],
+        /// Who it follows (accepted epoch 1 from that leader), 0 for nobody.
+        following: u16,
+        /// Mission time since that leader's last command.
+        since_command_s: f64,
+        /// Whether the followed leader counts as live.
+        followed_is_live: bool,
+        /// Expected: claims, and whom the view elects.
+        claims: bool,
+        candidate: u16,
+    }
+
+    #[test]
+    fn election_rounds() {
+        let all: &[(u16, f64)] = &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 0.0), (5, 0.0), (6, 0.0)];
+        let rounds = [
+            Round {
+                name: "the most central claims",
+                me: 4,
+                seen: all,
+                following: 0,
+                since_command_s: 0.0,
+                followed_is_live: false,
+                claims: true,
+                candidate: 4,
+            },
+            Round {
+                name: "others follow it",
+                me: 1,
+                seen: all,
+                following: 0,
+                since_command_s: 0.0,
+                followed_is_live: false,
+                claims: false,
+                candidate: 4,
+            },
+            Round {
+                name: "fewer than four live: nobody claims",
+                me: 4,
+                seen: &[(1, 0.0), (3, 0.0), (4, 0.0)],
+                following: 0,
+                since_command_s: 0.0,
+                followed_is_live: false,
+                claims: false,
+                candidate: 0,
+            },
+            Round {
+                name: "sticky: the more central #4 comes back while #1 leads and commands",
+                me: 4,
+                seen: all,
+                following: 1,
+                since_command_s: 0.001,
+                followed_is_live: true,
+                claims: false,
+                candidate: 4,
+            },
+            Round {
+                name: "the incumbent stopped commanding a timeout ago: #4 claims back",
+                me: 4,
+                seen: all,
+                following: 1,
+                since_command_s: 2.0 * T,
+                followed_is_live: true,
+                claims: true,
+                candidate: 4,
+            },
+            Round {
+                name: "late candidate: #4 merely late (1.5 timeouts) still blocks #1",
+                me: 1,
+                seen: &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 1.5 * T), (5, 0.0), (6, 0.0)],
+                following: 0,
+                since_command_s: 0.0,
+                followed_is_live: false,
+                claims: false,
+                candidate: 4,
+            },
+            Round {
+                name: "the leader being replaced is judged by the plain timeout",
+                me: 1,
+                seen: &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 1.5 * T), (5, 0.0), (6, 0.0)],
+                following: 4,
+                since_command_s: 1.5 * T,
+                followed_is_live: false,
+                claims: true,
+                candidate: 1,
+            },
+        ];
+        for r in rounds {
+            let now = 1.0;
+            let mut e = Election::default();
+            if r.following != 0 {
+                e.observe_epoch(epoch_of(1, r.following));
+                e.accept(epoch_of(1, r.following), r.following);
+            }
+            let eligible: Vec<Member> = r.seen.iter().filter(|(_, ago)| *ago <= 2.0 * T).map(|&(id, ago)| member(id, now - ago)).collect();
+            let live_count = r.seen.iter().filter(|(_, ago)| *ago <= T).count();
+            let v = View {
+                now_s: now,
+                me: r.me,
+                timeout_s: T,
+                live_count,
+                eligible: &eligible,
+                followed_is_live: r.followed_is_live,
+                last_command_s: now - r.since_command_s,
+            };
+            let t = e.decide(&v);
+            assert_eq!(matches!(t, Some(Transition::Claimed { .. })), r.claims, "{}: {t:?}", r.name);
+            assert_eq!(e.candidate, r.candidate, "{}: candidate", r.name);
+            if r.claims {
+                let term = if r.following != 0 { 2 } else { 1 };
+                assert_eq!(t, Some(Transition::Claimed { term, epoch: epoch_of(term, r.me) }), "{}", r.name);
+                assert_eq!(e.leader(r.me), r.me);
+            }
+        }
+    }
+
+    fn leading(me: u16, term: u64) -> Election {
+        let mut e = Election::default();
+        e.observe_epoch(epoch_of(term - 1, 9));
+        let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
+        let v = View { now_s: 1.0, me, timeout_s: T, live_count: 6, eligible: &eligible, followed_is_live: false, last_command_s: 0.0 };
+        // Make `me` the only eligible one so it claims whatever its cell.
+        let only: Vec<Member> = eligible.iter().filter(|m| m.spec.id == me).copied().collect();
+        let t = e.decide(&View { eligible: &only, ..v });
+        assert!(matches!(t, Some(Transition::Claimed { .. })), "{t:?}");
+        assert_eq!(e.claimed(), Some(epoch_of(term, me)));
+        e
+    }
+
+    #[test]
+    fn a_leader_stands_down_on_a_higher_epoch_seen_in_a_presence() {
+        let mut e = leading(4, 1);
+        e.observe_epoch(epoch_of(2, 1));
+        let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
+        let v = View { now_s: 1.0, me: 4, timeout_s: T, live_count: 6, eligible: &eligible, followed_is_live: false, last_command_s: 0.0 };
+        assert!(matches!(e.decide(&v), Some(Transition::StoodDown { epoch, .. }) if epoch == epoch_of(1, 4)));
+        assert_eq!(e.claimed(), None);
+    }
+
+    #[test]
+    fn fencing_commands() {
+        // (what arrives, from whom) → (stands down, admitted) for a leader of epoch (2, #4).
+        let cases: [(&str, u64, u16, bool); 5] = [
+            ("own command", epoch_of(2, 4), 4, false),
+            ("newer epoch", epoch_of(3, 1), 1, true),
+            ("same term, lower id", epoch_of(2, 1), 1, true),
+            ("same term, higher id", epoch_of(2, 6), 6, false),
+            ("older epoch", epoch_of(1, 1), 1, false),
+        ];
+        for (name, epoch, leader, stands_down) in cases {
+            let mut e = leading(4, 2);
+            e.accept(epoch_of(2, 4), 4);
+            let v = e.on_command(1.0, 4, T, epoch, leader);
+            assert_eq!(v.stood_down.is_some(), stands_down, "{name}");
+            let expect_admitted = Fencing { epoch: epoch_of(2, 4), leader: 4 }.admits(epoch, leader);
+            assert_eq!(v.admitted, expect_admitted, "{name}");
+        }
+        // A follower of (2, #4) never applies an older epoch, nor a same-epoch higher id.
+        let mut f = Election::default();
+        f.accept(epoch_of(2, 4), 4);
+        assert!(!f.on_command(1.0, 5, T, epoch_of(1, 1), 1).admitted);
+        assert!(f.on_command(1.0, 5, T, epoch_of(2, 4), 4).admitted);
+        assert!(f.on_command(1.0, 5, T, epoch_of(3, 6), 6).admitted);
+    }
 
     #[test]
     fn fencing_never_goes_back_and_ties_go_to_the_lower_id() {
@@ -49,5 +458,31 @@ mod tests {
         assert!(f.admits(1, 4) && f.admits(1, 2), "same epoch, same or lower leader");
         assert!(!f.admits(1, 5), "same epoch, higher leader");
         assert!(f.admits(2, 9));
+    }
+
+    #[test]
+    fn back_from_a_gap_it_listens_before_commanding_and_never_keeps_an_old_epoch() {
+        // Nobody took over: it keeps its epoch but listens one timeout first.
+        let mut e = leading(4, 1);
+        assert_eq!(e.back_from_gap(5.0, T, "resumed"), None);
+        assert!(!e.may_command(5.0) && e.may_command(5.0 + T));
+        // A newer epoch was claimed meanwhile: it stands down at once.
+        let mut e = leading(4, 1);
+        e.observe_epoch(epoch_of(2, 1));
+        assert!(matches!(e.back_from_gap(5.0, T, "resumed after 300 ms"), Some(Transition::StoodDown { .. })));
+        assert_eq!(e.claimed(), None);
+        // And it yields: even as the most central it does not claim within the timeout.
+        let eligible: Vec<Member> = (1..=6).map(|id| member(id, 5.0)).collect();
+        let v = View {
+            now_s: 5.0 + T / 2.0,
+            me: 4,
+            timeout_s: T,
+            live_count: 6,
+            eligible: &eligible,
+            followed_is_live: false,
+            last_command_s: 0.0,
+        };
+        assert_eq!(e.decide(&v), None);
+        assert!(matches!(e.decide(&View { now_s: 5.0 + 2.0 * T, ..v }), Some(Transition::Claimed { term: 3, .. })));
     }
 }

@@ -15,6 +15,7 @@ pub mod docking;
 pub mod election;
 pub mod fault_detect;
 pub mod floor;
+pub mod hold;
 pub mod io;
 pub mod membership;
 pub mod run;
