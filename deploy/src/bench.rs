@@ -18,6 +18,7 @@ use mrfa_shared::{
     },
 };
 use nix::sys::resource::{UsageWho, getrusage};
+use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
 use std::{
     path::{Path, PathBuf},
@@ -217,7 +218,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         deadline_misses: misses,
         ticks_unanswered: plant["ticks_unanswered"].as_u64().unwrap_or(0),
         floor_deadline_miss_fraction: floor["deadline_misses"].as_u64().unwrap_or(0) as f64
-            / floor["ticks"].as_u64().unwrap_or(0).max(1) as f64,
+            / floor["ticks_published"].as_u64().unwrap_or(0).max(1) as f64,
         deadline_miss_fraction: misses as f64 / flown.max(1) as f64,
         cpu_cores: cpu_run / run.wall_time_s.max(1e-9),
         floor_cpu_cores: cpu_floor / floor_wall.max(1e-9),
@@ -229,19 +230,18 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         let r = &report;
         println!("| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks);
         println!("|---|---|---|---|");
-        let us = |v: Option<f64>| v.map_or_else(|| "undefined".to_string(), |v| format!("{v:.0}"));
         println!(
             "| runtime (plant → agents → leader → agents → plant) | {} | {} | {} |",
-            us(r.tick_latency_us.p50),
-            us(r.tick_latency_us.p99),
-            us(r.tick_latency_us.max)
+            fmt_us(r.tick_latency_us.p50),
+            fmt_us(r.tick_latency_us.p99),
+            fmt_us(r.tick_latency_us.max)
         );
         println!(
             "| bare {} floor, same hops and payloads | {} | {} | {} |",
             r.transport,
-            us(r.floor_latency_us.p50),
-            us(r.floor_latency_us.p99),
-            us(r.floor_latency_us.max)
+            fmt_us(r.floor_latency_us.p50),
+            fmt_us(r.floor_latency_us.p99),
+            fmt_us(r.floor_latency_us.max)
         );
         println!(
             "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); folder {}",

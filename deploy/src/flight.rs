@@ -15,6 +15,7 @@ use mrfa_shared::{
     wire::agent_to_all::{Event, event_kind},
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
 use std::{collections::BTreeMap, path::Path};
 
@@ -115,8 +116,6 @@ pub struct FlySummary {
     /// Stopped by a signal before the end.
     pub interrupted: bool,
 }
-
-use plant_sim::cli::fmt_us;
 
 /// One row of truth.csv.
 #[derive(Debug, Clone, Copy)]

@@ -1,6 +1,9 @@
 //! Command line of the `plant-sim` process (also reachable as `mrfa plant-sim`).
 
-use crate::server::{ServerConfig, run as serve};
+use crate::{
+    server::{ServerConfig, run as serve},
+    tick_latency::fmt_us,
+};
 use anyhow::{Context, Result};
 use clap::Parser;
 use mrfa_shared::{array::ArrayConfig, channels::node_name, scenario::Scenario, transport::any::TransportArgs};
@@ -95,7 +98,7 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(modules) = args.floor_modules {
         let ticks = (cfg.duration_s * cfg.scenario.control.rate_hz).round() as u64;
         let r = crate::floor::run(&instance, modules, cfg.scenario.control.rate_hz, ticks, &cfg.out, &transport, &shutdown)?;
-        eprintln!("plant-sim floor: {} ticks, p50 {} µs, p99 {} µs", r.ticks, fmt_us(r.latency_p50_us), fmt_us(r.latency_p99_us));
+        eprintln!("plant-sim floor: {} ticks, p50 {} µs, p99 {} µs", r.ticks_published, fmt_us(r.latency_p50_us), fmt_us(r.latency_p99_us));
         return Ok(());
     }
     let report = serve(&cfg, &transport, &shutdown)?;
@@ -104,15 +107,10 @@ pub fn run(args: Args) -> Result<()> {
         report.ticks,
         report.sim_time_s,
         report.wall_time_s,
-        fmt_us(report.latency_p50_us),
-        fmt_us(report.latency_p99_us),
-        report.deadline_misses,
+        fmt_us(report.latency.latency_p50_us),
+        fmt_us(report.latency.latency_p99_us),
+        report.latency.deadline_misses,
         report.rejects.total()
     );
     Ok(())
-}
-
-/// A latency percentile for people: undefined ones (the rank is a tick never answered) say so.
-pub fn fmt_us(v: Option<f64>) -> String {
-    v.map_or_else(|| "undefined (unanswered ticks)".into(), |v| format!("{v:.0}"))
 }

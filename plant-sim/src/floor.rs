@@ -2,39 +2,19 @@
 //! real tick (sensor frame → leader → command → every agent → setpoint → plant) over bare
 //! iceoryx2, with no control, allocation, physics or logging in between.
 
-use crate::tick_latency::TickLatency;
+use crate::tick_latency::{LatencyStats, TickLatency};
 use anyhow::Result;
 use mrfa_shared::{
     channels::{Channel, Inbox},
     transport::Transport,
     wire::{Frame, Header, agent_to_plant::MotorSetpoint, name_hash, plant_to_agent::SensorFrame},
 };
-use serde::Serialize;
 use std::{
     io::Write,
     path::Path,
     sync::atomic::{AtomicBool, Ordering},
     time::{Duration, Instant},
 };
-
-/// What the floor run measured.
-#[derive(Debug, Serialize)]
-pub struct FloorReport {
-    /// Ticks published.
-    pub ticks: u64,
-    /// Ticks every agent answered (on time or late).
-    pub ticks_answered: u64,
-    /// Ticks not answered by every agent within a second.
-    pub ticks_unanswered: u64,
-    /// Median, unanswered ticks ranked infinitely late ([`crate::tick_latency`]) [µs].
-    pub latency_p50_us: Option<f64>,
-    /// 99th percentile [µs].
-    pub latency_p99_us: Option<f64>,
-    /// Largest [µs].
-    pub latency_max_us: Option<f64>,
-    /// Ticks not answered by their deadline (late or never).
-    pub deadline_misses: u64,
-}
 
 /// Publishes `ticks` frames at `rate_hz` and times the round trip through `modules` agents.
 pub fn run(
@@ -45,7 +25,7 @@ pub fn run(
     out: &Path,
     transport: &impl Transport,
     shutdown: &AtomicBool,
-) -> Result<FloorReport> {
+) -> Result<LatencyStats> {
     let hash = name_hash(instance);
     let mut sensors = transport.publisher::<SensorFrame>(Channel::Sensors)?;
     let mut setpoints = transport.subscriber::<MotorSetpoint>(Channel::Motor)?;
@@ -89,16 +69,7 @@ pub fn run(
             inbox.wait(deadline - now)?;
         }
     }
-    let stats = latency.finish();
-    let report = FloorReport {
-        ticks: stats.ticks,
-        ticks_answered: stats.answered,
-        ticks_unanswered: stats.unanswered,
-        latency_p50_us: stats.p50_us,
-        latency_p99_us: stats.p99_us,
-        latency_max_us: stats.max_us,
-        deadline_misses: stats.deadline_misses,
-    };
+    let report = latency.finish();
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("floor.json"), serde_json::to_string_pretty(&report)?)?;
     Ok(report)

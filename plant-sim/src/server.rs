@@ -9,7 +9,7 @@
 use crate::{
     World,
     rigid::{MotorFault, RigidPlant},
-    tick_latency::TickLatency,
+    tick_latency::{LatencyStats, TickLatency},
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
@@ -75,25 +75,10 @@ pub struct ServerReport {
     pub sim_time_s: f64,
     /// Wall time from tick 0 [s].
     pub wall_time_s: f64,
-    /// Per answered tick: sensors published → the last expected setpoint computed from that
-    /// frame held, whenever it arrived [µs] ([`crate::tick_latency`]).
-    #[serde(skip)]
-    pub latencies_us: Vec<f64>,
-    /// Median over all ticks, unanswered ticks ranked infinitely late [µs] (null: undefined,
-    /// more than half the ticks were never answered).
-    pub latency_p50_us: Option<f64>,
-    /// 99th percentile, likewise [µs].
-    pub latency_p99_us: Option<f64>,
-    /// Largest [µs] (null when a tick went unanswered).
-    pub latency_max_us: Option<f64>,
-    /// Ticks every expected module answered (on time or late).
-    pub ticks_answered: u64,
-    /// Ticks whose setpoints did not all arrive within a second of wall time (or with nobody
-    /// expected to answer).
-    pub ticks_unanswered: u64,
-    /// Ticks not answered by their deadline (real time: the next tick; lockstep: the guard),
-    /// late or never.
-    pub deadline_misses: u64,
+    /// Tick latency and deadline misses ([`crate::tick_latency`]): a tick is timed from
+    /// publishing its frame to holding the last expected setpoint computed from it.
+    #[serde(flatten)]
+    pub latency: LatencyStats,
     /// Real time: ticks that started more than one period late (the schedule was re-anchored).
     pub overruns: u64,
     /// Setpoints applied.
@@ -227,8 +212,8 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             continue; // paused until the launcher has executed it
         }
         s.pace();
-        let published = s.publish_frame()?;
-        s.await_setpoints(published)?;
+        let deadline = s.publish_frame()?;
+        s.await_setpoints(deadline)?;
         s.step()?;
     }
     s.finish()
@@ -331,7 +316,8 @@ impl<'a> Server<'a> {
         }
     }
 
-    /// Publishes the sensor frame of tick k, wakes the agents, and starts timing the tick.
+    /// Publishes the sensor frame of tick k, wakes the agents, and starts timing the tick;
+    /// returns the tick's deadline.
     fn publish_frame(&mut self) -> Result<Instant> {
         let count = self.plant.module_count().min(MAX_MODULES);
         for i in 0..count {
@@ -374,7 +360,7 @@ impl<'a> Server<'a> {
             !dead.contains(id) && (lockstep || published.duration_since(heard) <= silent_after)
         });
         self.latency.publish(self.k, published, deadline, expected);
-        Ok(published)
+        Ok(deadline)
     }
 
     fn deadline(&self, published: Instant) -> Instant {
@@ -387,8 +373,7 @@ impl<'a> Server<'a> {
 
     /// Applies setpoints and logs commands until tick k is answered (lockstep) or its
     /// deadline passes (real time).
-    fn await_setpoints(&mut self, published: Instant) -> Result<()> {
-        let deadline = self.deadline(published);
+    fn await_setpoints(&mut self, deadline: Instant) -> Result<()> {
         loop {
             self.take_setpoints()?;
             self.log_commands()?;
@@ -528,20 +513,13 @@ impl<'a> Server<'a> {
         report.ticks = self.k;
         report.sim_time_s = self.t_k();
         report.wall_time_s = self.clock.wall0.elapsed().as_secs_f64();
-        let stats = self.latency.finish();
-        report.latency_p50_us = stats.p50_us;
-        report.latency_p99_us = stats.p99_us;
-        report.latency_max_us = stats.max_us;
-        report.ticks_answered = stats.answered;
-        report.ticks_unanswered = stats.unanswered;
-        report.deadline_misses = stats.deadline_misses;
-        report.latencies_us = stats.samples_us;
+        report.latency = self.latency.finish();
         for w in [&mut self.logs.truth, &mut self.logs.applied, &mut self.logs.commands] {
             w.flush()?;
         }
         let out = &self.cfg.out;
         std::fs::write(out.join("plant.json"), serde_json::to_string_pretty(&report)?)?;
-        let lat: Vec<String> = report.latencies_us.iter().map(|l| format!("{l:.1}")).collect();
+        let lat: Vec<String> = report.latency.latencies_us.iter().map(|l| format!("{l:.1}")).collect();
         std::fs::write(out.join("latency_us.txt"), lat.join("\n"))?;
         Ok(report)
     }

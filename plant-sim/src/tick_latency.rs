@@ -18,9 +18,8 @@ struct Pending {
     tick: u64,
     published: Instant,
     deadline: Instant,
-    /// Modules whose setpoint computed from this frame has not arrived yet.
+    /// Modules whose setpoint computed from this frame has not arrived yet (empty: answered).
     waiting: Vec<u16>,
-    done: bool,
 }
 
 /// Tracks every published tick until all its expected modules answer or the window passes.
@@ -36,28 +35,35 @@ pub struct TickLatency {
     late: u64,
 }
 
-/// What a run measured.
+/// What a run measured (these names are the fields of plant.json and floor.json).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct LatencyStats {
     /// Ticks published.
-    pub ticks: u64,
+    pub ticks_published: u64,
     /// Ticks every expected module answered (on time or late).
-    pub answered: u64,
+    pub ticks_answered: u64,
     /// Ticks answered after their deadline.
-    pub late: u64,
-    /// Ticks not answered by every expected module within the window (or with nobody to answer).
-    pub unanswered: u64,
-    /// `late + unanswered`.
+    pub ticks_late: u64,
+    /// Ticks not answered by every expected module within the window (the next `window`
+    /// ticks: about a second), or with nobody expected to answer.
+    pub ticks_unanswered: u64,
+    /// Ticks not answered by their deadline: `ticks_late + ticks_unanswered`.
     pub deadline_misses: u64,
-    /// Median over all ticks, unanswered ones ranked infinitely late [µs] (None: undefined).
-    pub p50_us: Option<f64>,
+    /// Median over all ticks, unanswered ones ranked infinitely late [µs] (null: undefined).
+    pub latency_p50_us: Option<f64>,
     /// 99th percentile, likewise [µs].
-    pub p99_us: Option<f64>,
-    /// Largest (None when any tick went unanswered) [µs].
-    pub max_us: Option<f64>,
+    pub latency_p99_us: Option<f64>,
+    /// Largest (null when any tick went unanswered) [µs].
+    pub latency_max_us: Option<f64>,
     /// Latency of every answered tick, in the order they completed [µs].
     #[serde(skip)]
-    pub samples_us: Vec<f64>,
+    pub latencies_us: Vec<f64>,
+}
+
+/// A latency percentile for people: an undefined one (its rank is a tick never answered)
+/// says so.
+pub fn fmt_us(v: Option<f64>) -> String {
+    v.map_or_else(|| "undefined (unanswered ticks)".into(), |v| format!("{v:.0}"))
 }
 
 impl TickLatency {
@@ -91,7 +97,7 @@ impl TickLatency {
             self.spare.push(waiting);
             return;
         }
-        self.pending.push_back(Pending { tick, published: at, deadline, waiting, done: false });
+        self.pending.push_back(Pending { tick, published: at, deadline, waiting });
     }
 
     /// Module `id` delivered its setpoint computed from frame `tick`, received at `at`.
@@ -100,8 +106,7 @@ impl TickLatency {
         let p = &mut self.pending[i];
         let Some(j) = p.waiting.iter().position(|&w| w == id) else { return };
         p.waiting.swap_remove(j);
-        if p.waiting.is_empty() && !p.done {
-            p.done = true;
+        if p.waiting.is_empty() {
             self.samples_us.push(at.saturating_duration_since(p.published).as_secs_f64() * 1e6);
             if at > p.deadline {
                 self.late += 1;
@@ -111,7 +116,7 @@ impl TickLatency {
     }
 
     fn pop_done(&mut self) {
-        while self.pending.front().is_some_and(|p| p.done) {
+        while self.pending.front().is_some_and(|p| p.waiting.is_empty()) {
             let p = self.pending.pop_front().expect("checked");
             self.spare.push(p.waiting);
         }
@@ -119,7 +124,7 @@ impl TickLatency {
 
     fn give_up_oldest(&mut self) {
         if let Some(p) = self.pending.pop_front() {
-            if !p.done {
+            if !p.waiting.is_empty() {
                 self.unanswered += 1;
             }
             self.spare.push(p.waiting);
@@ -144,15 +149,15 @@ impl TickLatency {
             (i < answered).then(|| sorted[i as usize])
         };
         LatencyStats {
-            ticks: self.published,
-            answered,
-            late: self.late,
-            unanswered: self.unanswered,
+            ticks_published: self.published,
+            ticks_answered: answered,
+            ticks_late: self.late,
+            ticks_unanswered: self.unanswered,
             deadline_misses: self.late + self.unanswered,
-            p50_us: rank(0.5),
-            p99_us: rank(0.99),
-            max_us: if self.unanswered == 0 { sorted.last().copied() } else { None },
-            samples_us: self.samples_us,
+            latency_p50_us: rank(0.5),
+            latency_p99_us: rank(0.99),
+            latency_max_us: if self.unanswered == 0 { sorted.last().copied() } else { None },
+            latencies_us: self.samples_us,
         }
     }
 }
@@ -175,9 +180,9 @@ mod tests {
         l.answer(3, 0, t0 + us(250));
         l.answer(2, 0, t0 + us(400));
         let s = l.finish();
-        assert_eq!((s.ticks, s.answered, s.late, s.unanswered, s.deadline_misses), (1, 1, 0, 0, 0));
-        assert_eq!(s.samples_us, vec![400.0]);
-        assert_eq!((s.p50_us, s.max_us), (Some(400.0), Some(400.0)));
+        assert_eq!((s.ticks_published, s.ticks_answered, s.ticks_late, s.ticks_unanswered, s.deadline_misses), (1, 1, 0, 0, 0));
+        assert_eq!(s.latencies_us, vec![400.0]);
+        assert_eq!((s.latency_p50_us, s.latency_max_us), (Some(400.0), Some(400.0)));
     }
 
     #[test]
@@ -192,8 +197,8 @@ mod tests {
             l.answer(1, k, at + us(1)); // one module answers at once, the other never
         }
         let s = l.finish();
-        assert_eq!((s.ticks, s.answered, s.unanswered, s.deadline_misses), (10, 0, 10, 10));
-        assert_eq!((s.p50_us, s.p99_us, s.max_us), (None, None, None), "no percentile from ticks never answered");
+        assert_eq!((s.ticks_published, s.ticks_answered, s.ticks_unanswered, s.deadline_misses), (10, 0, 10, 10));
+        assert_eq!((s.latency_p50_us, s.latency_p99_us, s.latency_max_us), (None, None, None), "no percentile from ticks never answered");
     }
 
     #[test]
@@ -205,8 +210,8 @@ mod tests {
         l.answer(1, 0, t0 + us(1500)); // tick 0's setpoint lands during tick 1
         l.answer(1, 1, t0 + us(1600));
         let s = l.finish();
-        assert_eq!((s.answered, s.late, s.deadline_misses), (2, 1, 1));
-        assert_eq!(s.samples_us, vec![1500.0, 600.0]);
+        assert_eq!((s.ticks_answered, s.ticks_late, s.deadline_misses), (2, 1, 1));
+        assert_eq!(s.latencies_us, vec![1500.0, 600.0]);
     }
 
     #[test]
@@ -218,7 +223,7 @@ mod tests {
         l.answer(9, 3, t0 + us(10)); // not expected
         l.answer(1, 2, t0 + us(10)); // older than anything pending
         let s = l.finish();
-        assert_eq!((s.answered, s.unanswered), (0, 1));
+        assert_eq!((s.ticks_answered, s.ticks_unanswered), (0, 1));
     }
 
     #[test]
@@ -229,10 +234,10 @@ mod tests {
         l.publish(1, t0, t0 + us(1000), [2]);
         l.answer(2, 1, t0 + us(300));
         let s = l.finish();
-        assert_eq!((s.ticks, s.answered, s.unanswered), (2, 1, 1));
+        assert_eq!((s.ticks_published, s.ticks_answered, s.ticks_unanswered), (2, 1, 1));
         // Two ticks, one answered in 300 µs and one never: the median (rank 1 of 0..=1, rounded)
         // is the unanswered one.
-        assert_eq!(s.p50_us, None);
+        assert_eq!(s.latency_p50_us, None);
     }
 
     #[test]
@@ -247,11 +252,11 @@ mod tests {
             }
         }
         let s = l.finish();
-        assert_eq!((s.answered, s.unanswered), (98, 2));
+        assert_eq!((s.ticks_answered, s.ticks_unanswered), (98, 2));
         // Rank 50 of 0..=99: the answered ticks 0..=49 fill ranks 0..=49, then 51 (tick 50 never).
-        assert_eq!(s.p50_us, Some(151.0));
-        assert_eq!(s.p99_us, None, "ranks 98 and 99 are the unanswered ticks");
-        assert_eq!(s.max_us, None);
+        assert_eq!(s.latency_p50_us, Some(151.0));
+        assert_eq!(s.latency_p99_us, None, "ranks 98 and 99 are the unanswered ticks");
+        assert_eq!(s.latency_max_us, None);
     }
 
     #[test]
@@ -265,6 +270,6 @@ mod tests {
         assert!(l.spare.len() <= 1, "given-up buffers are reused");
         l.answer(1, 0, t0); // already given up: ignored
         let s = l.finish();
-        assert_eq!((s.ticks, s.unanswered), (10, 10));
+        assert_eq!((s.ticks_published, s.ticks_unanswered), (10, 10));
     }
 }
