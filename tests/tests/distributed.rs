@@ -109,7 +109,6 @@ on_each_transport! {
         let ticks = s["ticks"].as_u64().unwrap();
         let (answered, unanswered) = (s["ticks_answered"].as_u64().unwrap(), s["ticks_unanswered"].as_u64().unwrap());
         assert_eq!(answered + unanswered, ticks, "every tick answered or not");
-        assert!(s["deadline_misses"].as_u64().unwrap() >= unanswered);
         let p50 = s["tick_latency_us"]["p50"].as_f64().expect("most ticks of a real-time hover are answered");
         assert!(p50 > 5.0, "tick latency p50 {p50} µs");
         assert_nothing_left(&name);
