@@ -465,6 +465,21 @@ impl AgentCore {
         }
     }
 
+    /// The shell saw this agent not run for `away_s` of wall time (its waits overran:
+    /// [`crate::settle`]) and now holds frame `f`. If frames were published meanwhile, it is
+    /// back from a gap whatever their mission-time distance (a backlog drained after a stop can
+    /// resume 4 ms after the last frame handled): it yields, listens before commanding, and
+    /// stands down if a newer epoch has been seen. A starved agent the plant waited for
+    /// (lockstep: nothing published meanwhile) is unaffected.
+    pub fn on_stall(&mut self, f: &SensorFrame, away_s: f64, out: &mut Outbox) {
+        if f.check(self.hash).is_err() || self.last_tick.is_none_or(|k| f.tick <= k + 1) {
+            return;
+        }
+        let back = format!("did not run for {:.0} ms", away_s * 1e3);
+        let t = self.election.back_from_gap(self.now_s, self.cfg.tuning.member_timeout_s, &back);
+        self.on_transition(t, out);
+    }
+
     /// Handles the sensor frame of a control tick.
     pub fn on_sensors(&mut self, f: &SensorFrame, out: &mut Outbox) {
         if let Err(r) = f.check(self.hash) {

@@ -19,3 +19,4 @@ pub mod hold;
 pub mod io;
 pub mod membership;
 pub mod run;
+pub mod settle;

@@ -4,6 +4,7 @@ use crate::{
     agent::{AgentConfig, AgentCore, Outbox},
     barrier::LockstepBarrier,
     io::{Motor, Sensors, SimMotor, SimSensors},
+    settle::{SETTLE_POLL, Settle, stalled},
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
@@ -64,9 +65,13 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     // Reused every wake-up (no allocation per tick on the hot path).
     let mut presences: Vec<Presence> = Vec::new();
     while !shutdown.load(Ordering::Relaxed) {
+        let asked = Instant::now();
         inbox.wait(IDLE_PERIOD)?;
+        let woke = Instant::now();
+        // How much longer than asked this agent was away: not running (stopped, starved).
+        let mut overslept = (woke - asked).saturating_sub(IDLE_PERIOD);
         let mut out = Outbox::default();
-        let frame = sensors.latest()?;
+        let mut frame = sensors.latest()?;
         if let Some(f) = &frame {
             core.advance_clock(f);
         }
@@ -75,10 +80,28 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
             presences.push(p);
         }
         if let Some(barrier) = &mut barrier {
-            await_peers(frame.as_ref(), &core, &mut *presence_sub, &mut presences, barrier, transport)?;
+            overslept = overslept.max(await_peers(frame.as_ref(), &core, &mut *presence_sub, &mut presences, barrier, transport)?);
+        }
+        let resumed = stalled(overslept) && !transport.causal();
+        if resumed {
+            let began = Instant::now();
+            settle(&mut frame, &mut sensors, &mut *presence_sub, &mut presences, &core)?;
+            if let Some(f) = &frame {
+                core.advance_clock(f);
+            }
+            let at = frame.as_ref().map_or_else(|| "no frame yet".to_string(), |f| format!("then handles frame {}", f.tick));
+            eprintln!(
+                "module-agent {}: did not run for {:.0} ms; drained the links for {:.1} ms before acting ({at})",
+                core.id(),
+                overslept.as_secs_f64() * 1e3,
+                began.elapsed().as_secs_f64() * 1e3
+            );
         }
         for p in &presences {
             core.on_presence(p, &mut out);
+        }
+        if resumed && let Some(f) = &frame {
+            core.on_stall(f, overslept.as_secs_f64(), &mut out);
         }
         if core.wants_liveness() {
             let alive = transport.live_agents();
@@ -113,6 +136,35 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     Ok(core)
 }
 
+/// Back from a stall on a non-causal transport ([`crate::settle`]): polls the links, handing
+/// nothing to the core, until the plant's stream is steady and the presences are as new as
+/// the newest frame. `frame` ends as the newest frame; every presence received is kept in
+/// `presences`, in order.
+fn settle(
+    frame: &mut Option<SensorFrame>,
+    sensors: &mut impl Sensors,
+    presence_sub: &mut dyn Subscriber<Presence>,
+    presences: &mut Vec<Presence>,
+    core: &AgentCore,
+) -> Result<()> {
+    let newest = |f: &Option<SensorFrame>| f.as_ref().filter(|f| core.accepts(*f)).map(|f| (f.tick, f.t_s));
+    let newest_presence = |ps: &[Presence]| ps.iter().filter(|p| core.accepts(*p) && p.id != core.id()).map(|p| p.t_s).reduce(f64::max);
+    let mut s = Settle::new(newest(frame).map(|n| n.0));
+    let began = Instant::now();
+    loop {
+        std::thread::sleep(SETTLE_POLL);
+        if let Some(f) = sensors.latest()? {
+            *frame = Some(f);
+        }
+        while let Some(p) = presence_sub.try_recv()? {
+            presences.push(p);
+        }
+        if s.poll(began.elapsed(), newest(frame), newest_presence(presences), core.presence_period_s()) {
+            return Ok(());
+        }
+    }
+}
+
 /// Lockstep over a non-causal transport ([`crate::barrier`]): before frame k is handled,
 /// every fresh docked peer whose process is alive has been heard from with the presence it
 /// sent while handling k − 1 (or the one before, by its cadence). Every presence in
@@ -126,17 +178,18 @@ fn await_peers(
     presences: &mut Vec<Presence>,
     barrier: &mut LockstepBarrier,
     transport: &impl Transport,
-) -> Result<()> {
+) -> Result<Duration> {
     let Some(f) =
         frame.filter(|f| f.flags & frame_flags::LOCKSTEP != 0 && f.tick > 0 && core.last_tick() == Some(f.tick - 1) && core.accepts(*f))
     else {
         // No frame to keep in step for: only note the presences.
         presences.iter().filter(|p| core.accepts(*p)).for_each(|p| barrier.on_presence(p.id, p.t_s));
-        return Ok(());
+        return Ok(Duration::ZERO);
     };
     let period_s = core.presence_period_s();
     let deadline = Instant::now() + BARRIER_GUARD;
     let mut from = 0;
+    let mut overslept = Duration::ZERO;
     loop {
         for p in &presences[from..] {
             if core.accepts(p) {
@@ -150,14 +203,16 @@ fn await_peers(
         let expected = core.fresh_peers().into_iter().filter(|id| alive.as_ref().is_none_or(|a| a.contains(id)));
         let missing = barrier.missing(f.t_s, period_s, expected);
         if missing.is_empty() {
-            return Ok(());
+            return Ok(overslept);
         }
         if Instant::now() >= deadline {
             barrier.give_up(&missing);
-            return Ok(());
+            return Ok(overslept);
         }
         // Presences wake nobody (they are not per tick): poll.
+        let asked = Instant::now();
         std::thread::sleep(BARRIER_POLL);
+        overslept = overslept.max(asked.elapsed().saturating_sub(BARRIER_POLL));
         while let Some(p) = presence_sub.try_recv()? {
             presences.push(p);
         }

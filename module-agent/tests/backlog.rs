@@ -79,3 +79,55 @@ fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
     assert!(out.command.is_none());
     assert_eq!(leader.claimed_epoch(), None, "stood down for the newer epoch");
 }
+
+/// The failure of `hang-leader` over Zenoh (1 of 7 CI runs, 2 of 8 under two CPU hogs): the
+/// plant's link delivered frame 5 before any presence sent after #4 was stopped, 4 ms after the
+/// last frame it handled (no gap on the mission clock). Told by its shell that it did not run,
+/// with frames published meanwhile, it listens a member timeout before commanding, and stands
+/// down when its peers' newer epoch comes in.
+#[test]
+fn a_leader_told_it_did_not_run_does_not_command_on_the_first_frame_it_finds() {
+    let mut cores: Vec<AgentCore> = [1, 2, 3, 4, 5, 6].into_iter().map(core).collect();
+    for _ in 0..3 {
+        exchange(&mut cores);
+        for c in cores.iter_mut() {
+            c.on_idle(true, &mut Outbox::default());
+        }
+    }
+    let name = "mrfa-1";
+    let mut leader = cores.remove(3);
+    let mut out = Outbox::default();
+    leader.on_sensors(&frame(1, name), &mut out);
+    assert!(out.command.is_some());
+    // Stopped after tick 1; the first frame it finds is tick 5, nothing newer from its peers.
+    let f = frame(5, name);
+    leader.advance_clock(&f);
+    let mut out = Outbox::default();
+    leader.on_stall(&f, 0.3, &mut out);
+    leader.on_sensors(&f, &mut out);
+    assert!(out.command.is_none(), "commanded with its old epoch on a frame found after a stall");
+    // Within the listening timeout its peers' presences show term 2: it stands down.
+    let mut p = cores[0].presence();
+    p.t_s = 0.008;
+    p.epoch_seen = epoch_of(2, 1);
+    leader.on_presence(&p, &mut Outbox::default());
+    let mut out = Outbox::default();
+    leader.on_sensors(&frame(8, name), &mut out);
+    assert!(out.command.is_none());
+    assert_eq!(leader.claimed_epoch(), None, "stood down for the newer epoch");
+    // A starved agent nothing was published for meanwhile (the next frame) is unaffected.
+    let mut fresh: Vec<AgentCore> = [1, 2, 3, 4, 5, 6].into_iter().map(core).collect();
+    for _ in 0..3 {
+        exchange(&mut fresh);
+        for c in fresh.iter_mut() {
+            c.on_idle(true, &mut Outbox::default());
+        }
+    }
+    let mut leader = fresh.remove(3);
+    leader.on_sensors(&frame(1, name), &mut Outbox::default());
+    let f = frame(2, name);
+    let mut out = Outbox::default();
+    leader.on_stall(&f, 0.03, &mut out);
+    leader.on_sensors(&f, &mut out);
+    assert!(out.command.is_some(), "the next frame after a starvation is commanded as usual");
+}

@@ -73,7 +73,6 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "flaky: the resumed leader drains the plant's backlog before its peers' presences and can command once with its old epoch (1 of 7 runs, CI 12-13; issue 5 note)",
     fn a_hung_leader_is_replaced_and_rejoins_as_a_follower_when_it_resumes(t) {
         let _g = serial();
         let name = unique("hl");
