@@ -8,7 +8,6 @@ use mrfa_shared::{
     wire::agent_to_all::{Event, event_kind},
 };
 use serde::Serialize;
-use std::path::Path;
 
 /// How long after an event its excursion is measured [s].
 pub const EXCURSION_WINDOW_S: f64 = 2.0;
@@ -46,32 +45,6 @@ pub struct EventMetrics {
     pub control: Option<String>,
 }
 
-/// A command row of commands.csv.
-#[derive(Debug, Clone, Copy)]
-pub struct CommandRow {
-    /// Tick.
-    pub tick: u64,
-    /// Epoch.
-    pub epoch: u64,
-    /// Leader.
-    pub leader: ModuleId,
-    /// Membership version.
-    pub version: u64,
-}
-
-/// Reads commands.csv.
-pub fn read_commands(path: &Path) -> anyhow::Result<Vec<CommandRow>> {
-    let text = std::fs::read_to_string(path)?;
-    let mut out = Vec::new();
-    for l in text.lines().skip(1) {
-        let f: Vec<&str> = l.split(',').collect();
-        if f.len() == 5 {
-            out.push(CommandRow { tick: f[0].parse()?, epoch: f[1].parse()?, leader: f[2].parse()?, version: f[3].parse()? });
-        }
-    }
-    Ok(out)
-}
-
 /// Per tick: (t_s, |e_z| m, |e_φ|, |e_θ|, |e_ψ| deg).
 pub type ErrorRow = (f64, f64, f64, f64, f64);
 
@@ -82,7 +55,7 @@ pub type AppliedRow = (f64, u64);
 pub fn metrics(
     actions: &[ActionRecord],
     events: &[Event],
-    commands: &[CommandRow],
+    commands: &[crate::plant_logs::CommandRow],
     applied: &[AppliedRow],
     errors: &[ErrorRow],
     dt_s: f64,

@@ -17,7 +17,7 @@ use mrfa_shared::{
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
-use std::{collections::BTreeMap, path::Path};
+use std::path::Path;
 
 /// One election.
 #[derive(Debug, Clone, Serialize)]
@@ -32,7 +32,7 @@ pub struct Election {
     pub term: u64,
 }
 
-/// S1–S3 as checked on the plant's log.
+/// The safety invariants as checked on the plant's logs ([`crate::verify`]).
 #[derive(Debug, Clone, Serialize)]
 pub struct Invariants {
     /// Per motor, applied epochs never decrease.
@@ -44,7 +44,13 @@ pub struct Invariants {
     /// No setpoint applied from a command whose membership excludes that module.
     #[serde(rename = "S3")]
     pub s3: bool,
-    /// Violations found (empty when all hold).
+    /// One body, one controller: no tick applies fresh setpoints of two epochs, but in a
+    /// handover of at most `verify::HANDOVER_TICKS` ticks.
+    #[serde(rename = "S4")]
+    pub s4: bool,
+    /// Commands published with an epoch lower than one before them (fenced).
+    pub stale_epoch_commands: u64,
+    /// Violations found (the first 20; `mrfa verify RUN_DIR --json` lists them all).
     pub violations: Vec<String>,
 }
 
@@ -163,79 +169,13 @@ pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>> {
         .collect()
 }
 
-struct Applied {
-    tick: u64,
-    id: ModuleId,
-    epoch: u64,
-    leader: ModuleId,
-    command_tick: u64,
-}
-
-fn read_applied(path: &Path) -> Result<Vec<Applied>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("failed to read {}", path.display()))?;
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            anyhow::ensure!(f.len() == 9, "applied.csv: bad row {l:?}");
-            Ok(Applied { tick: f[1].parse()?, id: f[2].parse()?, epoch: f[4].parse()?, leader: f[5].parse()?, command_tick: f[7].parse()? })
-        })
-        .collect()
-}
-
-/// Checks S1–S3 from the plant's logs.
+/// The invariants of a run folder, from the one checker (`mrfa verify`, [`crate::verify`]).
 pub fn check_invariants(out: &Path) -> Result<Invariants> {
-    let applied = read_applied(&out.join("applied.csv"))?;
-    let text = std::fs::read_to_string(out.join("commands.csv"))?;
-    // (epoch, leader) → tick → members
-    let mut commands: BTreeMap<(u64, ModuleId), BTreeMap<u64, Vec<ModuleId>>> = BTreeMap::new();
-    let mut leaders_of_epoch: BTreeMap<u64, std::collections::BTreeSet<ModuleId>> = BTreeMap::new();
-    for l in text.lines().skip(1) {
-        let f: Vec<&str> = l.split(',').collect();
-        if f.len() != 5 {
-            continue;
-        }
-        let (tick, epoch, leader): (u64, u64, ModuleId) = (f[0].parse()?, f[1].parse()?, f[2].parse()?);
-        let members = f[4].split(';').filter(|s| !s.is_empty()).map(|s| s.parse()).collect::<std::result::Result<Vec<ModuleId>, _>>()?;
-        commands.entry((epoch, leader)).or_default().insert(tick, members);
-        leaders_of_epoch.entry(epoch).or_default().insert(leader);
-    }
-    let mut violations = Vec::new();
-    let mut last_epoch: BTreeMap<ModuleId, u64> = BTreeMap::new();
-    let (mut s1, mut s3) = (true, true);
-    for a in &applied {
-        leaders_of_epoch.entry(a.epoch).or_default().insert(a.leader);
-        if let Some(&prev) = last_epoch.get(&a.id)
-            && a.epoch < prev
-        {
-            s1 = false;
-            violations.push(format!("S1: motor {} applied epoch {} after {prev} at tick {}", a.id, a.epoch, a.tick));
-        }
-        last_epoch.insert(a.id, a.epoch);
-        if a.epoch == 0 {
-            continue; // a hold before any command: no command to check against
-        }
-        let ok = commands
-            .get(&(a.epoch, a.leader))
-            .and_then(|by_tick| by_tick.get(&a.command_tick))
-            .is_some_and(|members| members.contains(&a.id));
-        if !ok {
-            s3 = false;
-            violations.push(format!(
-                "S3: motor {} applied (epoch {}, leader {}, command tick {}) without a command naming it",
-                a.id, a.epoch, a.leader, a.command_tick
-            ));
-        }
-    }
-    let mut s2 = true;
-    for (epoch, leaders) in &leaders_of_epoch {
-        if *epoch > 0 && leaders.len() > 1 {
-            s2 = false;
-            violations.push(format!("S2: epoch {epoch} has leaders {leaders:?}"));
-        }
-    }
-    violations.truncate(20);
-    Ok(Invariants { s1, s2, s3, violations })
+    let v = crate::verify::verify(out)?;
+    let violations =
+        v.violations.iter().take(20).map(|x| format!("{} tick {} module {}: {}", x.invariant, x.tick, x.module_id, x.detail)).collect();
+    let i = v.invariants;
+    Ok(Invariants { s1: i.s1, s2: i.s2, s3: i.s3, s4: i.s4, stale_epoch_commands: v.stale_epoch_commands, violations })
 }
 
 /// Elections from the events.
@@ -321,8 +261,8 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     }
     let dt = scenario.control_dt_s();
     let applied: Vec<event_metrics::AppliedRow> =
-        read_applied(&run.out.join("applied.csv"))?.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
-    let commands = event_metrics::read_commands(&run.out.join("commands.csv"))?;
+        crate::plant_logs::read_applied(&run.out)?.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
+    let commands = crate::plant_logs::read_commands(&run.out)?;
     let events = event_metrics::metrics(&run.actions, &run.events, &commands, &applied, &errors, dt);
     let ch = |a: [f64; 4]| Channels { z: a[0], phi: a[1], theta: a[2], psi: a[3] };
     let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);
@@ -424,10 +364,12 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
         e.psi.to_degrees()
     );
     t += &format!(
-        "  invariants: S1 {} S2 {} S3 {}{}\n",
+        "  invariants: S1 {} S2 {} S3 {} S4 {}; {} stale-epoch commands (fenced){}\n",
         ok(s.invariants.s1),
         ok(s.invariants.s2),
         ok(s.invariants.s3),
+        ok(s.invariants.s4),
+        s.invariants.stale_epoch_commands,
         if s.invariants.violations.is_empty() { String::new() } else { format!(" ({})", s.invariants.violations.join("; ")) }
     );
     t += &format!(

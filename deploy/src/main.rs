@@ -328,6 +328,15 @@ enum Command {
     /// Run the plant-sim process (what the `plant-sim` binary runs).
     #[command(hide = true, name = "plant-sim")]
     PlantSim(plant_sim::cli::Args),
+    /// Re-check a run folder's safety invariants (S1–S4) from its logs alone; exits non-zero
+    /// when one is broken.
+    Verify {
+        /// Run folder (holds applied.csv and commands.csv).
+        run: PathBuf,
+        /// Print JSON: {"ok", "invariants", "violations", "stale_epoch_commands"}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Reproduce the paper: Figs. 5–12 as PNG and the accumulated-error table.
     Report {
         /// Output folder.
@@ -513,6 +522,14 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::ZenohAcl { modules, hosts }) => {
             let ids = mrfa::router::parse_ids(&modules)?;
             println!("{}", serde_json::to_string_pretty(&mrfa_shared::transport::acl::access_control(&ids, hosts))?);
+            Ok(())
+        }
+        Some(Command::Verify { run, json }) => {
+            let v = mrfa::verify::verify(&run)?;
+            emit(json, &v, |v| mrfa::verify::describe(v, 20))?;
+            if !v.ok {
+                anyhow::bail!("{}: {} invariant violation(s)", run.display(), v.violations.len());
+            }
             Ok(())
         }
         Some(Command::Agent(args)) => module_agent::cli::run(args),

@@ -175,7 +175,7 @@ fn report_writes_the_paper_figures() {
 fn help_explains_every_command() {
     let (ok, out, _) = mrfa(&["--help"]);
     assert!(ok);
-    for cmd in ["check", "alloc", "reaching-law", "sim", "plant", "report"] {
+    for cmd in ["check", "alloc", "reaching-law", "sim", "plant", "report", "verify"] {
         assert!(out.contains(cmd), "--help lacks {cmd}");
     }
 }
