@@ -137,7 +137,7 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
     assert!(o.status.success(), "fly: {}", String::from_utf8_lossy(&o.stderr));
     let s: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(s["transport"], "zenoh");
-    for k in ["S1", "S2", "S3"] {
+    for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
     }
     assert_eq!(s["crashed"], false);

@@ -97,7 +97,7 @@ on_each_transport! {
         let s = fly_on(t, &["hover"], &name, &out);
         assert_eq!(s["lockstep"], false);
         assert_eq!(s["crashed"], false);
-        for k in ["S1", "S2", "S3"] {
+        for k in ["S1", "S2", "S3", "S4"] {
             assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
         }
         assert_eq!(s["elections"][0]["leader"], 4);
@@ -168,7 +168,7 @@ on_each_transport! {
         // lockstep test `a_killed_leader_fails_over_…` pins #1 exactly).
         assert!(matches!(leaders.last(), Some(&1) | Some(&5)), "elections {leaders:?}");
         assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);
-        for k in ["S1", "S2", "S3"] {
+        for k in ["S1", "S2", "S3", "S4"] {
             assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
         }
         assert_nothing_left(&name);
@@ -277,7 +277,7 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     }
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["crashed"], false);
-    for k in ["S1", "S2", "S3"] {
+    for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(summary["invariants"][k], true, "{k}: {}", summary["invariants"]["violations"]);
     }
     assert_nothing_left(&name);

@@ -168,7 +168,7 @@ fn fly_with_a_cut(host: usize) -> Option<(Value, String, usize, usize, Lab, RunD
     }
     assert!(o.status.success(), "fly across namespaces: {}", String::from_utf8_lossy(&o.stderr));
     let s: Value = serde_json::from_slice(&o.stdout).unwrap();
-    for k in ["S1", "S2", "S3"] {
+    for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
     }
     assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);

@@ -23,7 +23,7 @@ fn fly_in(t: &str, scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> 
     args.extend_from_slice(extra);
     let s = fly(&args, name, out);
     assert_eq!(s["crashed"], false, "{scenario}: crashed: {}", s["crash_reason"]);
-    for k in ["S1", "S2", "S3"] {
+    for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(s["invariants"][k], true, "{scenario}: {k} broken: {}", s["invariants"]["violations"]);
     }
     assert_nothing_left(name);
@@ -91,6 +91,7 @@ on_each_transport! {
             })
             .collect();
         assert!(late_old.is_empty(), "commands of the old epoch after the hang: {:?}", &late_old[..late_old.len().min(3)]);
+        assert_eq!(s["invariants"]["stale_epoch_commands"], 0, "mrfa verify: stale-epoch commands");
         let hang = &events(&s)[0];
         assert!(f(&hang["detection_ms"]) <= 15.0, "staleness: {hang}");
         let resume = &events(&s)[1];
@@ -268,7 +269,7 @@ on_each_transport! {
         let o = wait_with_watchdog(up.child, &name, Duration::from_secs(20));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let s: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
-        for k in ["S1", "S2", "S3"] {
+        for k in ["S1", "S2", "S3", "S4"] {
             assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
         }
         let kinds: Vec<&str> = s["events"].as_array().unwrap().iter().map(|e| e["kind"].as_str().unwrap()).collect();

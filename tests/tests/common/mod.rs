@@ -169,7 +169,7 @@ pub fn f(v: &Value) -> f64 {
 
 pub fn assert_flew(s: &Value, leader: u64, what: &str) {
     assert_eq!(s["crashed"], false, "{what}: crashed: {}", s["crash_reason"]);
-    for k in ["S1", "S2", "S3"] {
+    for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(s["invariants"][k], true, "{what}: {k} broken: {}", s["invariants"]["violations"]);
     }
     assert_eq!(s["elections"][0]["leader"].as_u64(), Some(leader), "{what}: first leader");
