@@ -35,19 +35,9 @@ pub struct Election {
 /// The safety invariants as checked on the plant's logs ([`crate::verify`]).
 #[derive(Debug, Clone, Serialize)]
 pub struct Invariants {
-    /// Per motor, applied epochs never decrease.
-    #[serde(rename = "S1")]
-    pub s1: bool,
-    /// At most one leader per epoch.
-    #[serde(rename = "S2")]
-    pub s2: bool,
-    /// No setpoint applied from a command whose membership excludes that module.
-    #[serde(rename = "S3")]
-    pub s3: bool,
-    /// One body, one controller: no tick applies fresh setpoints of two epochs, but in a
-    /// handover of at most `verify::HANDOVER_TICKS` ticks.
-    #[serde(rename = "S4")]
-    pub s4: bool,
+    /// S1–S4 (serialized as keys "S1" … "S4").
+    #[serde(flatten)]
+    pub holds: crate::verify::Holds,
     /// Commands published with an epoch lower than one before them (fenced).
     pub stale_epoch_commands: u64,
     /// Violations found (the first 20; `mrfa verify RUN_DIR --json` lists them all).
@@ -174,8 +164,7 @@ pub fn check_invariants(out: &Path) -> Result<Invariants> {
     let v = crate::verify::verify(out)?;
     let violations =
         v.violations.iter().take(20).map(|x| format!("{} tick {} module {}: {}", x.invariant, x.tick, x.module_id, x.detail)).collect();
-    let i = v.invariants;
-    Ok(Invariants { s1: i.s1, s2: i.s2, s3: i.s3, s4: i.s4, stale_epoch_commands: v.stale_epoch_commands, violations })
+    Ok(Invariants { holds: v.invariants, stale_epoch_commands: v.stale_epoch_commands, violations })
 }
 
 /// Elections from the events.
@@ -365,10 +354,10 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
     );
     t += &format!(
         "  invariants: S1 {} S2 {} S3 {} S4 {}; {} stale-epoch commands (fenced){}\n",
-        ok(s.invariants.s1),
-        ok(s.invariants.s2),
-        ok(s.invariants.s3),
-        ok(s.invariants.s4),
+        ok(s.invariants.holds.s1),
+        ok(s.invariants.holds.s2),
+        ok(s.invariants.holds.s3),
+        ok(s.invariants.holds.s4),
         s.invariants.stale_epoch_commands,
         if s.invariants.violations.is_empty() { String::new() } else { format!(" ({})", s.invariants.violations.join("; ")) }
     );

@@ -44,8 +44,8 @@ fn exchange(cores: &mut [AgentCore]) {
     }
 }
 
-#[test]
-fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
+/// The six agents of MRFA-1 after discovery: #4 has claimed term 1.
+fn elected() -> Vec<AgentCore> {
     let mut cores: Vec<AgentCore> = [1, 2, 3, 4, 5, 6].into_iter().map(core).collect();
     for _ in 0..3 {
         exchange(&mut cores);
@@ -53,6 +53,12 @@ fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
             c.on_idle(true, &mut Outbox::default());
         }
     }
+    cores
+}
+
+#[test]
+fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
+    let mut cores = elected();
     let name = "mrfa-1";
     let mut leader = cores.remove(3);
     assert_eq!(leader.claimed_epoch(), Some(epoch_of(1, 4)), "#4 claimed before the mission");
@@ -87,13 +93,7 @@ fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
 /// down when its peers' newer epoch comes in.
 #[test]
 fn a_leader_told_it_did_not_run_does_not_command_on_the_first_frame_it_finds() {
-    let mut cores: Vec<AgentCore> = [1, 2, 3, 4, 5, 6].into_iter().map(core).collect();
-    for _ in 0..3 {
-        exchange(&mut cores);
-        for c in cores.iter_mut() {
-            c.on_idle(true, &mut Outbox::default());
-        }
-    }
+    let mut cores = elected();
     let name = "mrfa-1";
     let mut leader = cores.remove(3);
     let mut out = Outbox::default();
@@ -116,14 +116,7 @@ fn a_leader_told_it_did_not_run_does_not_command_on_the_first_frame_it_finds() {
     assert!(out.command.is_none());
     assert_eq!(leader.claimed_epoch(), None, "stood down for the newer epoch");
     // A starved agent nothing was published for meanwhile (the next frame) is unaffected.
-    let mut fresh: Vec<AgentCore> = [1, 2, 3, 4, 5, 6].into_iter().map(core).collect();
-    for _ in 0..3 {
-        exchange(&mut fresh);
-        for c in fresh.iter_mut() {
-            c.on_idle(true, &mut Outbox::default());
-        }
-    }
-    let mut leader = fresh.remove(3);
+    let mut leader = elected().remove(3);
     leader.on_sensors(&frame(1, name), &mut Outbox::default());
     let f = frame(2, name);
     let mut out = Outbox::default();
