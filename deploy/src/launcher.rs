@@ -72,7 +72,7 @@ pub enum Slot {
 
 /// Module ids whose mesh ports are checked free at launch (attached modules beyond it still
 /// get `base + 1 + id`, unchecked).
-const MESH_IDS: u16 = 64;
+const MESH_IDS: u16 = mrfa_shared::transport::ports::MESH_PORTS - 2;
 
 /// The transport of a flight. iceoryx2, or Zenoh with the user's config (routed layouts): every
 /// process gets the same arguments. Zenoh on this host without a config: a mesh of peers on
@@ -87,6 +87,8 @@ pub enum FlightTransport {
         args: TransportArgs,
         /// Port of the launcher's slot.
         base: u16,
+        /// The range's reservation while the flight lives (none when the user chose the port).
+        _reserved: Option<std::sync::Arc<mrfa_shared::transport::ports::ReservedPorts>>,
     },
 }
 
@@ -102,26 +104,23 @@ impl FlightTransport {
                 .and_then(|p| p.parse::<u16>().ok())
                 .ok_or_else(|| anyhow!("--zenoh-listen {e}: the mesh needs tcp/127.0.0.1:PORT"))
         });
-        let free = |base: u16| (0..=MESH_IDS + 1).all(|i| std::net::TcpListener::bind(("127.0.0.1", base + i)).is_ok());
-        let base = match asked {
-            Some(p) => p?,
-            None if fixed_port => 7447,
+        let width = MESH_IDS + 2;
+        let (base, reserved) = match asked {
+            Some(p) => (p?, None),
+            None if fixed_port => (7447, None),
             None => {
-                let seed =
-                    std::process::id() as u64 ^ std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_nanos() as u64;
-                (0..64u64)
-                    .map(|k| 20_000 + ((seed.wrapping_mul(2654435761).wrapping_add(k * 7919)) % 40_000) as u16)
-                    .find(|&b| free(b))
-                    .context("no free loopback port range for the Zenoh mesh")?
+                let r = mrfa_shared::transport::ports::reserve_loopback_range(width)?;
+                (r.base, Some(std::sync::Arc::new(r)))
             }
         };
-        if !free(base) {
+        let free = (0..width).all(|i| base.checked_add(i).is_some_and(|p| std::net::TcpListener::bind(("127.0.0.1", p)).is_ok()));
+        if !free {
             bail!(
                 "loopback ports {base}..{} are not all free (the Zenoh mesh of this array needs them); pick another --zenoh-listen",
                 base + MESH_IDS + 1
             );
         }
-        Ok(Self::Mesh { args: TransportArgs { zenoh_listen: Vec::new(), ..args.clone() }, base })
+        Ok(Self::Mesh { args: TransportArgs { zenoh_listen: Vec::new(), ..args.clone() }, base, _reserved: reserved })
     }
 
     fn port(base: u16, slot: Slot) -> u16 {
@@ -136,7 +135,7 @@ impl FlightTransport {
     pub fn args_for(&self, me: Slot, others: &[Slot]) -> TransportArgs {
         match self {
             Self::Same(a) => a.clone(),
-            Self::Mesh { args, base } => {
+            Self::Mesh { args, base, .. } => {
                 let ep = |s: Slot| format!("tcp/127.0.0.1:{}", Self::port(*base, s));
                 let mut a = args.clone();
                 a.zenoh_config = None;

@@ -65,7 +65,8 @@ fn peer(listen: u16, connect: &[u16]) -> ZenohOptions {
 
 #[test]
 fn a_peer_mesh_carries_frames_directly_and_serves_its_clients() {
-    let ports: Vec<u16> = (0..2).map(|_| mrfa_shared::transport::zenoh::free_loopback_port().unwrap()).collect();
+    let reserved = mrfa_shared::transport::ports::reserve_loopback_range(2).unwrap();
+    let ports = [reserved.base, reserved.base + 1];
     let plant = Zenoh::new("zt-m", "plant", &peer(ports[0], &[ports[1]])).unwrap();
     let agent = Zenoh::new("zt-m", "agent-2", &peer(ports[1], &[ports[0]])).unwrap();
     // A tool is a client of one peer (the launcher's, in `mrfa up`).

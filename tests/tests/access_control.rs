@@ -8,7 +8,8 @@ use mrfa_shared::{
     codec::Codec,
     transport::{
         Transport,
-        zenoh::{Zenoh, ZenohOptions, free_loopback_port},
+        ports::reserve_loopback_port,
+        zenoh::{Zenoh, ZenohOptions},
     },
     wire::{Header, agent_to_all::Presence, agent_to_plant::MotorSetpoint, coordinator_to_agent::ArrayCommand, name_hash},
 };
@@ -55,7 +56,8 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
         &["module-1", "module-2", "module-3", "module-4", "module-5", "module-6", "plant", "launcher", "ground-station", "mallory"],
     )
     .unwrap();
-    let port = free_loopback_port().unwrap();
+    let reserved = reserve_loopback_port().unwrap();
+    let port = reserved.base;
     let endpoint = format!("quic/127.0.0.1:{port}");
     let mut router_cmd = Command::new(bin("mrfa"));
     router_cmd.args(["router", "--config", &multihost("router.json5"), "--listen", &endpoint, "--set", "connect/endpoints=[]"]);

@@ -7,6 +7,7 @@
 pub mod acl;
 pub mod any;
 pub mod iceoryx;
+pub mod ports;
 pub mod zenoh;
 
 use crate::{

@@ -462,17 +462,10 @@ impl Router {
         if !listen.is_empty() {
             return Self::open(router_config(None, listen, &[], &[])?);
         }
-        let port = free_loopback_port()?;
-        Self::open(router_config(None, &[format!("tcp/127.0.0.1:{port}")], &[], &[])?)
+        // Held until the router has bound the port.
+        let port = super::ports::reserve_loopback_port()?;
+        Self::open(router_config(None, &[format!("tcp/127.0.0.1:{}", port.base)], &[], &[])?)
     }
-}
-
-/// A loopback TCP port that nothing listens on right now.
-pub fn free_loopback_port() -> Result<u16, TransportError> {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .map_err(|e| open_err("a free loopback port", e))
 }
 
 impl Drop for Router {

@@ -187,6 +187,8 @@ pub fn assert_flew(s: &Value, leader: u64, what: &str) {
 pub struct Up {
     pub child: Child,
     pub tool_args: Vec<String>,
+    /// The Zenoh mesh's port range, reserved while the test runs.
+    pub ports: Option<mrfa_shared::transport::ports::ReservedPorts>,
 }
 
 /// Starts `mrfa up mrfa-1` as `instance` over transport `t` (Zenoh: a loopback mesh on a free
@@ -194,8 +196,11 @@ pub struct Up {
 pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
     let mut up_args = vec!["--transport".to_string(), t.to_string()];
     let mut tool_args = up_args.clone();
+    let mut ports = None;
     if t == "zenoh" {
-        let port = mrfa_shared::transport::zenoh::free_loopback_port().unwrap();
+        let reserved = mrfa_shared::transport::ports::reserve_loopback_range(mrfa_shared::transport::ports::MESH_PORTS).unwrap();
+        let port = reserved.base;
+        ports = Some(reserved);
         up_args.extend(["--zenoh-listen".into(), format!("tcp/127.0.0.1:{port}")]);
         tool_args.extend(["--zenoh-connect".into(), format!("tcp/127.0.0.1:{port}")]);
     }
@@ -209,7 +214,7 @@ pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
         .unwrap();
     // Ready when the plant is ticking: the truth log grows.
     wait_for_truth(out, 10_000, Duration::from_secs(30), &format!("mrfa up {instance}"));
-    Up { child, tool_args }
+    Up { child, tool_args, ports }
 }
 
 /// Waits until the run's truth.csv holds `bytes` (the plant is ticking), at most `limit`.
