@@ -9,28 +9,13 @@ use crate::{
 };
 use anyhow::{Context, Result};
 use array_coordinator::control::ftsmc::wrap_angle;
-use mrfa_shared::{
-    ModuleId,
-    scenario::Scenario,
-    wire::agent_to_all::{Event, event_kind},
-};
+use mrfa_shared::scenario::Scenario;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
 use std::path::Path;
 
-/// One election.
-#[derive(Debug, Clone, Serialize)]
-pub struct Election {
-    /// Mission time [s].
-    pub t_s: f64,
-    /// New leader.
-    pub leader: ModuleId,
-    /// Its epoch (fencing token, see `mrfa_shared::wire::epoch_of`).
-    pub epoch: u64,
-    /// The epoch's term (1, 2, …).
-    pub term: u64,
-}
+pub use crate::attribution::{Cause, Election, MotorVerdict};
 
 /// The safety invariants as checked on the plant's logs ([`crate::verify`]).
 #[derive(Debug, Clone, Serialize)]
@@ -88,8 +73,14 @@ pub struct FlySummary {
     pub tracking: Tracking,
     /// Seed of the flight (sensor noise, gusts, soak incidents).
     pub seed: u64,
-    /// Every election (t_s, leader, epoch, term).
+    /// Every election (t_s, leader, epoch, term, cause).
     pub elections: Vec<Election>,
+    /// Elections no injected action explains ([`Cause::Spurious`]).
+    pub spurious_elections: u64,
+    /// Every motor verdict of the modules' own agents, and whether a fault was injected there.
+    pub motor_verdicts: Vec<MotorVerdict>,
+    /// Non-healthy verdicts on motors with no injected fault.
+    pub false_fault_verdicts: u64,
     /// Every executed or refused fault-injection and reconfiguration action, with its numbers.
     pub events: Vec<EventMetrics>,
     /// S1–S3.
@@ -167,15 +158,6 @@ pub fn check_invariants(out: &Path) -> Result<Invariants> {
     Ok(Invariants { holds: v.invariants, stale_epoch_commands: v.stale_epoch_commands, violations })
 }
 
-/// Elections from the events.
-pub fn elections(events: &[Event]) -> Vec<Election> {
-    events
-        .iter()
-        .filter(|e| e.kind == event_kind::ELECTED)
-        .map(|e| Election { t_s: e.t_s, leader: e.id, epoch: e.epoch, term: mrfa_shared::wire::term_of(e.epoch) })
-        .collect()
-}
-
 /// One truth row against the profile, at the point the tracking is measured.
 #[derive(Debug, Clone, Copy)]
 pub struct Tracked {
@@ -227,7 +209,8 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     )?;
     let truth = read_truth(&run.out.join("truth.csv"))?;
     let array = mrfa_shared::array::ArrayConfig::from_file(&run.out.join("config/array.toml"))?;
-    let elections = elections(&run.events);
+    let elections = crate::attribution::elections(&run.events, &run.actions);
+    let motor_verdicts = crate::attribution::motor_verdicts(&run.events, &run.actions);
     let leader = elections.first().map(|e| e.leader).unwrap_or(array.origin);
     let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
     let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
@@ -267,6 +250,9 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         wall_time_s: run.wall_time_s,
         tracking: Tracking { accumulated_error: ch(acc), max_abs_error: ch(max) },
         seed: run.seed,
+        spurious_elections: elections.iter().filter(|e| e.cause == Cause::Spurious).count() as u64,
+        false_fault_verdicts: crate::attribution::false_fault_verdicts(&motor_verdicts),
+        motor_verdicts,
         elections,
         events,
         invariants: check_invariants(&run.out)?,

@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod attribution;
 pub mod bench;
 pub mod bench_reconfig;
 pub mod certs;

@@ -12,7 +12,7 @@ use mrfa_shared::{
     ModuleId, ModuleSpec,
     array::ArrayConfig,
     channels::{Channel, Inbox},
-    events::{Action, Signal},
+    events::{Action, FaultSpec, Signal},
     lattice::disconnected_cells,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
@@ -52,6 +52,9 @@ pub struct ActionRecord {
     pub message: String,
     /// Scheduled by the scenario (false: a live CLI request).
     pub scheduled: bool,
+    /// The fault injected (fault actions only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault: Option<FaultSpec>,
 }
 
 /// The ports the supervisor uses.
@@ -507,7 +510,11 @@ impl Supervisor {
         if scheduled {
             let _ = self.resume(silent);
         }
-        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled };
+        let fault = match *action {
+            Action::Fault { fault, .. } => Some(fault),
+            _ => None,
+        };
+        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled, fault };
         self.log.push(rec.clone());
         let ev = Event::new(
             Header::new(self.hash, 0, 0),
@@ -540,7 +547,7 @@ impl Supervisor {
 
 /// The action a supervisor request asks for.
 pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
-    use mrfa_shared::{Cell, Hand, events::FaultSpec};
+    use mrfa_shared::{Cell, Hand};
     let id = req.id;
     Ok(match req.kind {
         kind::KILL => Action::Kill { id, signal: Signal::from_code(req.fault).ok_or(format!("unknown signal code {}", req.fault))? },

@@ -26,12 +26,19 @@ fn fly_in(t: &str, scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> 
     for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(s["invariants"][k], true, "{scenario}: {k} broken: {}", s["invariants"]["violations"]);
     }
+    assert_eq!(s["spurious_elections"], 0, "{scenario}: an election nothing explains: {}", s["elections"]);
+    assert_eq!(s["false_fault_verdicts"], 0, "{scenario}: a motor verdict nothing explains: {}", s["motor_verdicts"]);
     assert_nothing_left(name);
     s
 }
 
 fn events(s: &Value) -> &Vec<Value> {
     s["events"].as_array().expect("events")
+}
+
+/// The cause of each election, in order.
+fn causes(s: &Value) -> Vec<&str> {
+    s["elections"].as_array().unwrap().iter().map(|e| e["cause"].as_str().unwrap()).collect()
 }
 
 fn elections(s: &Value) -> Vec<(u64, u64)> {
@@ -66,6 +73,7 @@ on_each_transport! {
         let _g = serial();
         let s = fly_scenario(t, "kill-leader", "kl", &[]);
         assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "#1 is next most central (tie with #5: lowest id)");
+        assert_eq!(causes(&s), ["start", "leader killed"]);
         let e = &events(&s)[0];
         assert!(!e["failover_ms"].is_null() && f(&e["failover_ms"]) <= 20.0, "{e}");
         assert_excursions(&s, 1.0, 1.0, "kill-leader");
@@ -79,6 +87,7 @@ on_each_transport! {
         let out = RunDir::new(&name);
         let s = fly_in(t, "hang-leader", &name, &[], &out);
         assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "no election after the resume: #4 follows");
+        assert_eq!(causes(&s), ["start", "leader hung"]);
         // The resumed #4 never commanded again with its old epoch (the plant logs every command).
         let old_epoch = s["elections"][0]["epoch"].as_u64().unwrap();
         let commands = std::fs::read_to_string(out.0.join("commands.csv")).unwrap();
@@ -111,6 +120,11 @@ on_each_transport! {
             assert!(!e["detection_ms"].is_null(), "{scenario}: the module's agent reported it: {e}");
             assert!(!e["reallocation_ms"].is_null(), "{scenario}: {e}");
             assert_eq!(elections(&s).len(), 1, "{scenario}: no failover");
+            let verdicts = s["motor_verdicts"].as_array().unwrap();
+            assert!(
+                verdicts.iter().any(|v| v["module"].as_u64() == Some(id) && v["verdict"] != "healthy" && v["fault_injected"] == true),
+                "{scenario}: the verdict on #{id} is recorded as explained by the fault: {verdicts:?}"
+            );
             assert_excursions(&s, 1.0, 1.0, scenario);
         }
     }
@@ -220,6 +234,7 @@ on_each_transport! {
         assert_eq!(el.len(), 2, "{el:?}");
         assert_eq!(el[0], (10, 1), "the centre of hex-19 led");
         assert_ne!(el[1].0, 10, "another module took over");
+        assert_eq!(causes(&s), ["start", "leader left"]);
         assert_excursions(&s, 1.0, 1.0, "detach-leader");
     }
 }
@@ -229,6 +244,7 @@ on_each_transport! {
         let _g = serial();
         let s = fly_scenario(t, "flagship", "flag", &[]);
         assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "one failover (the leader kill); restarts rejoin as followers");
+        assert_eq!(causes(&s), ["start", "leader killed"]);
         assert!(events(&s).iter().all(|e| e["ok"] == true));
         assert_excursions(&s, 1.0, 2.0, "flagship");
     }

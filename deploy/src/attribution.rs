@@ -1,0 +1,208 @@
+//! What explains what the array did: each election and each motor verdict of a flight set
+//! against the actions that were injected (scheduled or live). An election no injected action
+//! explains is `spurious`; a non-healthy motor verdict on a motor nobody faulted is a false
+//! fault verdict. Pure functions of the logs.
+
+use crate::supervisor::ActionRecord;
+use mrfa_shared::{
+    ModuleId,
+    events::FaultSpec,
+    wire::agent_to_all::{Event, event_kind, health},
+};
+use serde::Serialize;
+
+/// How long after an action an election it explains may come [s, mission time]: detection
+/// (a few member timeouts) plus the claim, with room for a loaded machine.
+pub const EXPLAIN_WINDOW_S: f64 = 1.0;
+
+/// Why an election happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Cause {
+    /// The first leader of the flight.
+    Start,
+    /// The leader's agent was killed (SIGKILL).
+    #[serde(rename = "leader killed")]
+    LeaderKilled,
+    /// The leader's agent was stopped (SIGSTOP).
+    #[serde(rename = "leader hung")]
+    LeaderHung,
+    /// The leader detached gracefully and handed over.
+    #[serde(rename = "leader left")]
+    LeaderLeft,
+    /// The leader's host was cut off from the others.
+    Partition,
+    /// A leader change no injected action explains.
+    Spurious,
+}
+
+/// One election.
+#[derive(Debug, Clone, Serialize)]
+pub struct Election {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// New leader.
+    pub leader: ModuleId,
+    /// Its epoch (fencing token, see `mrfa_shared::wire::epoch_of`).
+    pub epoch: u64,
+    /// The epoch's term (1, 2, …).
+    pub term: u64,
+    /// Why.
+    pub cause: Cause,
+}
+
+/// The cause an action gives an election of the leader it hit, if any.
+fn cause_of(kind: &str) -> Option<Cause> {
+    match kind {
+        "kill" => Some(Cause::LeaderKilled),
+        "hang" => Some(Cause::LeaderHung),
+        "detach" => Some(Cause::LeaderLeft),
+        "cut" => Some(Cause::Partition),
+        _ => None,
+    }
+}
+
+/// The elections among `events` (in order), each with its cause from `actions`: an executed
+/// action that hit the leader in office then (kill, hang, detach, cut) explains the first
+/// election within [`EXPLAIN_WINDOW_S`] after it, and only that one.
+pub fn elections(events: &[Event], actions: &[ActionRecord]) -> Vec<Election> {
+    let mut used = vec![false; actions.len()];
+    let mut out: Vec<Election> = Vec::new();
+    for e in events.iter().filter(|e| e.kind == event_kind::ELECTED) {
+        let cause = if out.is_empty() {
+            Cause::Start
+        } else {
+            let explaining = actions.iter().enumerate().find(|(i, a)| {
+                let in_office = out.iter().rev().find(|el| el.t_s <= a.t_s).map(|el| el.leader);
+                !used[*i]
+                    && a.ok
+                    && a.t_s <= e.t_s
+                    && e.t_s - a.t_s <= EXPLAIN_WINDOW_S
+                    && cause_of(&a.kind).is_some()
+                    && (a.kind == "cut" || in_office == Some(a.id))
+            });
+            match explaining {
+                Some((i, a)) => {
+                    used[i] = true;
+                    cause_of(&a.kind).unwrap_or(Cause::Spurious)
+                }
+                None => Cause::Spurious,
+            }
+        };
+        out.push(Election { t_s: e.t_s, leader: e.id, epoch: e.epoch, term: mrfa_shared::wire::term_of(e.epoch), cause });
+    }
+    out
+}
+
+/// One motor verdict of a module's own agent (from ESC telemetry).
+#[derive(Debug, Clone, Serialize)]
+pub struct MotorVerdict {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// Module whose motor it is.
+    pub module: ModuleId,
+    /// healthy | dead | stuck | degraded.
+    pub verdict: &'static str,
+    /// The agent's words (with the estimated value).
+    pub detail: String,
+    /// A fault was injected on that motor before the verdict (and not cleared since).
+    pub fault_injected: bool,
+}
+
+fn verdict_name(code: f64) -> &'static str {
+    match code as u8 {
+        health::HEALTHY => "healthy",
+        health::DEAD => "dead",
+        health::STUCK => "stuck",
+        health::DEGRADED => "degraded",
+        _ => "unknown",
+    }
+}
+
+/// Every motor verdict among `events`, each told whether an injected fault explains it.
+pub fn motor_verdicts(events: &[Event], actions: &[ActionRecord]) -> Vec<MotorVerdict> {
+    events
+        .iter()
+        .filter(|e| e.kind == event_kind::HEALTH)
+        .map(|e| {
+            // The last executed fault action on this motor before the verdict (actions are in
+            // mission-time order); `clear` undoes it.
+            let last = actions.iter().rev().find(|a| a.ok && a.kind == "fault" && a.id == e.id && a.t_s <= e.t_s);
+            let fault_injected = last.is_some_and(|a| a.fault != Some(FaultSpec::Clear));
+            MotorVerdict { t_s: e.t_s, module: e.id, verdict: verdict_name(e.value), detail: e.text().to_string(), fault_injected }
+        })
+        .collect()
+}
+
+/// Non-healthy verdicts on motors with no injected fault.
+pub fn false_fault_verdicts(verdicts: &[MotorVerdict]) -> u64 {
+    verdicts.iter().filter(|v| v.verdict != "healthy" && !v.fault_injected).count() as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrfa_shared::wire::{Header, epoch_of};
+
+    fn elected(t_s: f64, id: ModuleId, term: u64) -> Event {
+        Event::new(Header::new(1, id, 0), t_s, event_kind::ELECTED, id, id, epoch_of(term, id), 0.0, "")
+    }
+    fn health(t_s: f64, id: ModuleId, code: u8) -> Event {
+        Event::new(Header::new(1, id, 0), t_s, event_kind::HEALTH, id, 0, 0, f64::from(code), "module: motor")
+    }
+    fn action(t_s: f64, kind: &str, id: ModuleId, message: &str) -> ActionRecord {
+        let fault = match (kind, message) {
+            ("fault", "clear") => Some(FaultSpec::Clear),
+            ("fault", _) => Some(FaultSpec::Off),
+            _ => None,
+        };
+        ActionRecord { t_s, kind: kind.into(), id, ok: true, message: message.into(), scheduled: true, fault }
+    }
+    fn causes(events: &[Event], actions: &[ActionRecord]) -> Vec<Cause> {
+        elections(events, actions).iter().map(|e| e.cause).collect()
+    }
+
+    #[test]
+    fn each_election_gets_the_cause_of_the_action_that_hit_the_leader() {
+        let events = [elected(0.1, 4, 1), elected(5.02, 1, 2), elected(8.03, 2, 3), elected(12.1, 3, 4)];
+        let actions = [action(5.0, "kill", 4, "SIGKILL"), action(8.0, "hang", 1, "SIGSTOP"), action(12.0, "detach", 2, "left")];
+        use Cause::*;
+        assert_eq!(causes(&events, &actions), [Start, LeaderKilled, LeaderHung, LeaderLeft]);
+    }
+
+    #[test]
+    fn a_leader_change_nothing_explains_is_spurious() {
+        use Cause::*;
+        // No action at all.
+        assert_eq!(causes(&[elected(0.1, 4, 1), elected(3.0, 1, 2)], &[]), [Start, Spurious]);
+        // A kill of a module that was not leading.
+        assert_eq!(causes(&[elected(0.1, 4, 1), elected(5.01, 1, 2)], &[action(5.0, "kill", 2, "")]), [Start, Spurious]);
+        // Too late after the kill to be its consequence.
+        assert_eq!(causes(&[elected(0.1, 4, 1), elected(6.5, 1, 2)], &[action(5.0, "kill", 4, "")]), [Start, Spurious]);
+        // One kill explains one election: the flap after it is spurious.
+        let flap = [elected(0.1, 4, 1), elected(5.02, 1, 2), elected(5.2, 2, 3)];
+        assert_eq!(causes(&flap, &[action(5.0, "kill", 4, "")]), [Start, LeaderKilled, Spurious]);
+        // A refused action explains nothing.
+        let refused = ActionRecord { ok: false, ..action(5.0, "detach", 4, "refused") };
+        assert_eq!(causes(&[elected(0.1, 4, 1), elected(5.02, 1, 2)], &[refused]), [Start, Spurious]);
+        // Faults, gusts and restarts do not move leadership.
+        assert_eq!(causes(&[elected(0.1, 4, 1), elected(5.02, 1, 2)], &[action(5.0, "fault", 4, "off")]), [Start, Spurious]);
+    }
+
+    #[test]
+    fn a_verdict_on_a_motor_nobody_faulted_is_false() {
+        let actions = [action(3.0, "fault", 2, "off"), action(6.0, "fault", 2, "clear"), action(1.0, "kill", 5, "")];
+        let events = [
+            health(3.1, 2, health::DEAD),     // injected
+            health(6.2, 2, health::HEALTHY),  // recovered after the clear
+            health(7.0, 2, health::DEGRADED), // after the clear: false
+            health(2.0, 3, health::DEGRADED), // never faulted: false
+            health(2.5, 2, health::STUCK),    // before the fault: false
+            health(4.0, 6, health::HEALTHY),  // healthy verdicts are never false
+        ];
+        let v = motor_verdicts(&events, &actions);
+        assert_eq!(v.iter().map(|v| v.fault_injected).collect::<Vec<_>>(), [true, false, false, false, false, false]);
+        assert_eq!(v[0].verdict, "dead");
+        assert_eq!(false_fault_verdicts(&v), 3);
+    }
+}
