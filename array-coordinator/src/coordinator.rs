@@ -291,7 +291,13 @@ impl Coordinator {
         }
         let mut tau: Vector4<f64> = control.tau;
         tau[0] -= self.model.b_e2[(0, 0)] * self.model.mass_kg * p.gravity_m_s2; // net convention
-        let wrench = self.model.motor_wrench(&tau);
+        let mut wrench = self.model.motor_wrench(&tau);
+        if self.options.acceleration_feedforward {
+            // The vertical acceleration the height law commands (its T_z back through (30)).
+            let tilt = state.euler_rad[0].cos() * state.euler_rad[1].cos();
+            let a_z = control.tau[0] * tilt / self.model.mass_kg - p.gravity_m_s2;
+            wrench += self.model.acceleration_moment(a_z);
+        }
         let allocation = if self.options.saturation { self.allocator.bounded(&wrench) } else { self.allocator.unbounded(&wrench) };
         let u = allocation.u.clone();
         TickOutput { u, control, allocation: Some(allocation), armed, state }

@@ -175,3 +175,17 @@ fn losing_3_and_4_is_rejected_as_rank_3_and_names_the_lost_axis() {
     let err = Allocator::new(&m, &h).unwrap_err();
     assert!(err.to_string().contains("rank 3"), "{err}");
 }
+
+#[test]
+fn the_acceleration_moment_is_the_weight_moment_scaled_by_a_over_g_and_vanishes_about_the_com() {
+    let a = load("mrfa-1");
+    let m = a.model(ModelKind::Origin);
+    let g = m.params.gravity_m_s2;
+    // MRFA-1's CoM is 0.1732 m along +x from #4: m r_c × a ẑ = (0, −m x_c a, 0) about #4.
+    let am = m.acceleration_moment(2.0);
+    assert!((am[2] - m.gravity_wrench()[2] * 2.0 / g).abs() < 1e-12);
+    assert!((am[2] + 1.41 * 0.173_205 * 2.0).abs() < 1e-4, "{am}");
+    assert!(am[0] == 0.0 && am[3] == 0.0 && am[1].abs() < 1e-12);
+    let about_com = a.model(ModelKind::Com).acceleration_moment(2.0);
+    assert!(about_com.norm() < 1e-12, "{about_com}");
+}

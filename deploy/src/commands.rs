@@ -35,7 +35,7 @@ pub fn fly(opts: &launcher::FlyOptions, json: bool) -> Result<()> {
 pub fn default_flight() -> Result<()> {
     println!("MRFA-1 flies the `flagship` scenario as 7 processes over iceoryx2: plant-sim + 6 module agents.");
     println!("The `flyable` profile (MATH.md §15) with a follower killed at 4 s (restarted at 8 s) and the leader killed");
-    println!("at 11.7 s (failover to the next most central module in a higher epoch; restarted at 14 s).");
+    println!("mid-turn at 14.5 s (failover to the next most central module in a higher epoch; restarted at 16.5 s).");
     println!("(In-process alternatives: `mrfa sim`, `mrfa report`; everything else: `mrfa --help`.)");
     let opts = launcher::FlyOptions {
         scenario: "flagship".into(),

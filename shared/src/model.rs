@@ -222,6 +222,15 @@ impl ArrayModel {
     pub fn hover_virtual_input(&self) -> Vector4<f64> {
         if self.b_e2[(0, 0)] == 0.0 { Vector4::new(self.mass_kg * self.params.gravity_m_s2, 0.0, 0.0, 0.0) } else { Vector4::zeros() }
     }
+    /// The moment about the reference point that accelerating the array vertically by
+    /// `a_z_m_s2` takes, on top of (10): Σ m_i r_i × a_z ẑ, i.e. the τ_x, τ_y rows of B_e2 G
+    /// scaled by a_z / g (zero about the centre of mass). The paper's model leaves it to the
+    /// controller's robustness; off the centre of mass it tilts the array while it climbs or
+    /// brakes a descent (MATH.md §4, the note on the inertial coupling).
+    pub fn acceleration_moment(&self, a_z_m_s2: f64) -> Vector4<f64> {
+        let k = a_z_m_s2 / self.params.gravity_m_s2;
+        Vector4::new(0.0, self.gravity_wrench[1] * k, self.gravity_wrench[2] * k, 0.0)
+    }
     /// Required motor effort (10): τ + B_e2 G.
     pub fn motor_wrench(&self, tau: &Vector4<f64>) -> Vector4<f64> {
         tau + self.gravity_wrench()

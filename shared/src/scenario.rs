@@ -41,6 +41,9 @@ pub struct ControlOptions {
     pub model: ModelKind,
     /// true: bounded allocation u ∈ [0, 1] (MATH.md §13); false: plain (12), unbounded.
     pub saturation: bool,
+    /// true: feed the commanded vertical acceleration's moment about the reference point
+    /// forward ([`crate::model::ArrayModel::acceleration_moment`]); false: the paper's (10) only.
+    pub acceleration_feedforward: bool,
     /// Control rate [Hz].
     pub rate_hz: f64,
     /// Motors are held at 0 until this time [s].
@@ -56,6 +59,7 @@ impl Default for ControlOptions {
             gains: "table-iii".into(),
             model: ModelKind::Origin,
             saturation: false,
+            acceleration_feedforward: false,
             rate_hz: 1000.0,
             arm_s: 0.0,
             land_after_s: None,

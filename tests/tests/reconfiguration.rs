@@ -246,7 +246,12 @@ on_each_transport! {
         assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "one failover (the leader kill); restarts rejoin as followers");
         assert_eq!(causes(&s), ["start", "leader killed"]);
         assert!(events(&s).iter().all(|e| e["ok"] == true));
-        assert_excursions(&s, 1.0, 2.0, "flagship");
+        assert_excursions(&s, 1.0, 1.0, "flagship");
+        let m = &s["tracking"]["max_abs_error"];
+        assert!(f(&m["z"]) <= 0.01, "flagship altitude {} m", m["z"]);
+        for k in ["phi", "theta", "psi"] {
+            assert!(f(&m[k]).to_degrees() <= 1.0, "flagship {k} {}°", f(&m[k]).to_degrees());
+        }
     }
 }
 
