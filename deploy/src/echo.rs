@@ -32,7 +32,7 @@ pub fn sensors_json(f: &SensorFrame) -> Value {
         .iter()
         .map(|m| {
             json!({ "id": m.id, "esc_failsafe": m.esc_failsafe, "z_m": m.z_m, "vz_m_s": m.vz_m_s, "euler_rad": m.euler_rad,
-                    "body_rate_rad_s": m.body_rate_rad_s, "esc_output": m.esc_output })
+                    "body_rate_rad_s": m.body_rate_rad_s, "esc_output": m.esc_output, "esc_input": m.esc_input })
         })
         .collect();
     json!({ "header": header(&f.header), "tick": f.tick, "t_s": f.t_s, "count": f.count, "flags": f.flags, "modules": modules })

@@ -135,6 +135,7 @@ pub struct AgentCore {
     now_s: f64,
     last_tick: Option<u64>,
     hold: Hold,
+    hold_log: crate::hold_log::HoldLog,
     last_presence_s: f64,
     last_frame_s: f64,
     /// Newest mission time seen in a peer's presence (how far the others have got).
@@ -158,10 +159,6 @@ pub struct AgentCore {
     /// Last commanded PWM per module and when (for the predicted output of a lost motor).
     last_u: BTreeMap<ModuleId, (f64, f64)>,
     detector: FaultDetector,
-    /// PWM this agent sent to its motor for the latest tick.
-    sent_u: Option<(u64, f64)>,
-    /// The one sent before it.
-    sent_before: Option<(u64, f64)>,
     /// Leader: the live set of the previous tick (membership-change events).
     last_live: Option<Vec<ModuleId>>,
     refused: BTreeSet<ModuleId>,
@@ -189,8 +186,6 @@ impl AgentCore {
             liveness_checked_s: f64::NEG_INFINITY,
             last_u: BTreeMap::new(),
             detector,
-            sent_u: None,
-            sent_before: None,
             last_live: None,
             refused: BTreeSet::new(),
             pending_detach: BTreeMap::new(),
@@ -203,6 +198,7 @@ impl AgentCore {
             now_s: 0.0,
             last_tick: None,
             hold: Hold::default(),
+            hold_log: Default::default(),
             last_presence_s: f64::NEG_INFINITY,
             last_frame_s: 0.0,
             peers_clock_s: 0.0,
@@ -561,18 +557,14 @@ impl AgentCore {
         }
     }
 
-    /// ESC telemetry against what this agent commanded (see [`crate::fault_detect`]).
+    /// ESC telemetry against what reached the ESC (see [`crate::fault_detect`]).
     fn detect_fault(&mut self, f: &SensorFrame, out: &mut Outbox) {
         let Some(reading) = f.reading(self.cfg.me.id) else { return };
-        // What acted over the last tick: over a network the command of this very tick can
-        // arrive (from the leader's link) before this frame (from the plant's), so the newest
-        // setpoint sent may already be this tick's.
-        let last = [self.sent_u, self.sent_before].into_iter().flatten().find(|&(tick, _)| tick < f.tick);
-        let commanded = match last {
-            Some((tick, u)) if reading.esc_failsafe == 0 && tick + 1 >= f.tick => Some(u),
-            _ => None,
-        };
-        if let Some(h) = self.detector.update(reading.esc_output, commanded) {
+        // What acted over the last tick is what the ESC reports it followed, not the agent's
+        // last setpoint: on a loaded machine that one can reach the plant a tick late, and the
+        // older setpoint held meanwhile read as a weak motor (false Degraded verdicts, issue 12).
+        let commanded = (reading.esc_failsafe == 0).then_some(reading.esc_input);
+        if let Some(h) = self.detector.update(f.tick, reading.esc_output, commanded) {
             self.own_health = h;
             let text = format!("module {}: motor {h:?} (from ESC telemetry)", self.cfg.me.id);
             let code = match h {
@@ -755,8 +747,11 @@ impl AgentCore {
         let Some(u) = c.slot(me) else { return }; // S3: never act on a membership without me
         self.election.accept(c.epoch, c.leader_id);
         self.hold.on_command(c.tick, c.t_s, u, self.cfg.tuning.hold_window_s);
+        if let Some((ms, text)) = self.hold_log.on_command(self.now_s) {
+            let e = self.event(event_kind::HOLDING, ms, &text);
+            out.events.push(e);
+        }
         let u = probe(self.own_health, u, c.t_s);
-        self.sent_before = self.sent_u.replace((c.tick, u));
         let header = self.header();
         out.setpoints.push(MotorSetpoint {
             header,
@@ -779,11 +774,10 @@ impl AgentCore {
             HoldTuning { grace_s: t.hold_grace_s, window_s: t.hold_window_s, timeout_s: t.hold_timeout_s, ramp_per_s: t.ramp_per_s };
         let Some(step) = self.hold.step(self.now_s, &tuning) else { return };
         let last = step.command_tick;
-        if step.started {
-            let e = self.event(event_kind::HOLDING, last as f64, &format!("no valid command since tick {last}: holding"));
+        if let Some((ms, text)) = self.hold_log.on_hold(self.now_s, &step) {
+            let e = self.event(event_kind::HOLDING, ms, &text);
             out.events.push(e);
         }
-        self.sent_before = self.sent_u.replace((tick, step.u));
         let header = self.header();
         let fencing = self.election.fencing();
         out.setpoints.push(MotorSetpoint {

@@ -48,13 +48,15 @@ pub struct FaultDetector {
     predicted: f64,
     window: VecDeque<(f64, f64)>,
     health: MotorHealth,
+    /// Tick of the last sample.
+    last_tick: Option<u64>,
 }
 
 impl FaultDetector {
     /// A detector for a motor with lag `tau_s`, sampled every `dt_s`.
     pub fn new(tau_s: f64, dt_s: f64) -> Self {
         let decay = if tau_s > 0.0 { (-dt_s / tau_s).exp() } else { 0.0 };
-        Self { decay, predicted: 0.0, window: VecDeque::with_capacity(WINDOW + 1), health: MotorHealth::Healthy }
+        Self { decay, predicted: 0.0, window: VecDeque::with_capacity(WINDOW + 1), health: MotorHealth::Healthy, last_tick: None }
     }
 
     /// The current verdict.
@@ -62,12 +64,17 @@ impl FaultDetector {
         self.health
     }
 
-    /// One sample: `telemetry` is the output read at this tick, `commanded` what the motor was
-    /// told over the previous tick (None: the ESC had no fresh setpoint; no evidence). Returns
-    /// the new verdict when it changed.
-    pub fn update(&mut self, telemetry: f64, commanded: Option<f64>) -> Option<MotorHealth> {
-        let Some(u) = commanded else {
-            // The ESC timed out or nothing was commanded: track the telemetry, decide nothing.
+    /// One sample: `telemetry` is the output read at control tick `tick`, `commanded` what the
+    /// motor was told over the previous tick (None: the ESC had no fresh setpoint; no
+    /// evidence). Returns the new verdict when it changed. A sample that does not follow the
+    /// last one (frames skipped after a stall) starts the window again: the motor moved over
+    /// ticks this detector did not see.
+    pub fn update(&mut self, tick: u64, telemetry: f64, commanded: Option<f64>) -> Option<MotorHealth> {
+        let follows = self.last_tick.is_none_or(|t| tick == t + 1);
+        self.last_tick = Some(tick);
+        let Some(u) = commanded.filter(|_| follows) else {
+            // The ESC timed out, nothing was commanded or ticks were missed: track the
+            // telemetry, decide nothing.
             self.predicted = telemetry;
             self.window.clear();
             return None;
@@ -151,7 +158,7 @@ mod tests {
             let t = k as f64 * dt;
             // Telemetry at t_k: the output after u_prev acted over the last tick.
             let tele = if k >= 100 { fault(w_true, u_prev) } else { w_true };
-            if let Some(h) = d.update(tele, Some(u_prev)) {
+            if let Some(h) = d.update(k as u64, tele, Some(u_prev)) {
                 changes.push((k, h));
             }
             let cmd = probe(d.health(), 0.3 + 0.02 * (t * 7.0).sin(), t);
@@ -178,10 +185,29 @@ mod tests {
     }
 
     #[test]
+    fn skipped_frames_are_not_read_as_a_weak_motor() {
+        // A healthy motor whose agent, after stalls, sees only every 4th frame for a while (it
+        // drains to the newest): the output moved over ticks the detector did not see.
+        let (tau, dt): (f64, f64) = (0.02, 0.001);
+        let decay = (-dt / tau).exp();
+        let mut d = FaultDetector::new(tau, dt);
+        let (mut w, mut u_prev) = (0.0, 0.0);
+        for k in 0..2000u64 {
+            let seen = !(500..900).contains(&k) || k % 4 == 0;
+            if seen {
+                assert_eq!(d.update(k, w, Some(u_prev)), None, "tick {k}: a healthy motor flagged");
+            }
+            let cmd = if (k / 15) % 2 == 0 { 0.25 } else { 0.35 };
+            w = cmd + (w - cmd) * decay;
+            u_prev = cmd;
+        }
+    }
+
+    #[test]
     fn nothing_is_decided_without_evidence() {
         let mut d = FaultDetector::new(0.02, 0.001);
-        for _ in 0..100 {
-            assert_eq!(d.update(0.0, Some(0.0)), None);
+        for k in 0..100 {
+            assert_eq!(d.update(k, 0.0, Some(0.0)), None);
         }
         assert_eq!(d.health(), MotorHealth::Healthy);
     }

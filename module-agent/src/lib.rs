@@ -16,6 +16,7 @@ pub mod election;
 pub mod fault_detect;
 pub mod floor;
 pub mod hold;
+pub mod hold_log;
 pub mod io;
 pub mod membership;
 pub mod run;

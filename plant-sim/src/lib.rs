@@ -45,6 +45,10 @@ pub struct ModuleSensors {
     pub body_rate_rad_s: [f64; 3],
     /// ESC telemetry: actual motor output w ∈ [0, 1].
     pub esc_output: f64,
+    /// The ESC's input averaged over the time since this module's last reading (0 while in
+    /// fail-safe): what reached the motor, which over a loaded transport can be an older
+    /// setpoint than the agent's last, or a new one for part of the tick.
+    pub esc_input: f64,
     /// True when the ESC has timed out and commands 0.
     pub esc_failsafe: bool,
 }

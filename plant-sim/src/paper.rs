@@ -113,6 +113,7 @@ impl World for PaperPlant {
             // The paper's kinematics identify body rates with Euler rates (ω ≈ Θ̇).
             body_rate_rad_s: [x[9], x[10], x[11]],
             esc_output: self.u[index],
+            esc_input: self.u[index],
             esc_failsafe: false,
         }
     }

@@ -41,6 +41,10 @@ struct Motor {
     command_t_s: Option<f64>,
     output: f64,
     fault: MotorFault,
+    /// ∫ target dt and the time since this module's last sensor reading: the ESC's input over
+    /// that interval (a setpoint that arrived mid-tick counts for the part it acted).
+    input_integral: f64,
+    input_time_s: f64,
     /// This module's own sensor-noise stream, so that reading one module's sensors never
     /// shifts another's noise (the in-process simulator reads only the coordinator's module).
     sensor_rng: Rng,
@@ -139,6 +143,8 @@ impl RigidPlant {
                 command_t_s: None,
                 output: 0.0,
                 fault: MotorFault::None,
+                input_integral: 0.0,
+                input_time_s: 0.0,
                 sensor_rng: Rng::new(seed, 1000 + spec.id as u64),
             })
             .collect();
@@ -262,6 +268,8 @@ impl RigidPlant {
             command_t_s: None,
             output: 0.0,
             fault: MotorFault::None,
+            input_integral: 0.0,
+            input_time_s: 0.0,
             sensor_rng: Rng::new(self.seed, 1000 + spec.id as u64),
         };
         let at = self.motors.partition_point(|m| m.spec.id < spec.id);
@@ -379,6 +387,8 @@ impl World for RigidPlant {
         for i in 0..self.motors.len() {
             let target = self.target(&self.motors[i]);
             let m = &mut self.motors[i];
+            m.input_integral += target * dt;
+            m.input_time_s += dt;
             if !matches!(m.fault, MotorFault::Stuck | MotorFault::Off) {
                 m.output = (target + (m.output - target) * decay).clamp(0.0, 1.0);
             }
@@ -428,7 +438,10 @@ impl World for RigidPlant {
     fn sense_module(&mut self, index: usize) -> ModuleSensors {
         let noise = &self.env.sensor_noise;
         let (roll, pitch, yaw) = self.att.euler_angles();
+        let current = self.target(&self.motors[index]);
         let m = &mut self.motors[index];
+        let esc_input = if m.input_time_s > 0.0 { m.input_integral / m.input_time_s } else { current };
+        (m.input_integral, m.input_time_s) = (0.0, 0.0);
         let r = m.centre_lattice_m - self.com_lattice_m;
         let pos = self.pos_m + self.att * r;
         let vel = self.vel_m_s + self.att * self.rate_rad_s.cross(&r);
@@ -447,6 +460,7 @@ impl World for RigidPlant {
             ],
             // Telemetry reports the delivered output (a degraded motor spins slower).
             esc_output: if let MotorFault::Degraded(eta) = m.fault { m.output * eta } else { m.output },
+            esc_input,
             esc_failsafe: !fresh,
         }
     }

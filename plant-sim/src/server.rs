@@ -331,6 +331,7 @@ impl<'a> Server<'a> {
                 euler_rad: s.euler_rad,
                 body_rate_rad_s: s.body_rate_rad_s,
                 esc_output: s.esc_output,
+                esc_input: s.esc_input,
             };
         }
         self.seq += 1;

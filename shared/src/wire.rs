@@ -9,7 +9,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Wire version of every frame in this module.
-pub const WIRE_VERSION: u16 = 2;
+pub const WIRE_VERSION: u16 = 3;
 
 /// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
 pub const MAX_MODULES: usize = 64;
@@ -164,6 +164,9 @@ pub mod plant_to_agent {
         pub body_rate_rad_s: [f64; 3],
         /// ESC telemetry: actual output w ∈ [0, 1].
         pub esc_output: f64,
+        /// The setpoint the ESC followed over the last step, 0 in fail-safe (the agent's own
+        /// wire to its ESC: what reached the motor, late setpoints included).
+        pub esc_input: f64,
     }
 
     /// One control tick of the world: every docked module's sensors.
@@ -218,7 +221,7 @@ pub mod plant_to_agent {
                 && self
                     .readings()
                     .iter()
-                    .all(|m| finite(&[m.z_m, m.vz_m_s, m.esc_output]) && finite(&m.euler_rad) && finite(&m.body_rate_rad_s))
+                    .all(|m| finite(&[m.z_m, m.vz_m_s, m.esc_output, m.esc_input]) && finite(&m.euler_rad) && finite(&m.body_rate_rad_s))
         }
     }
 }
@@ -297,7 +300,8 @@ pub mod agent_to_all {
         pub const REJECTED: u16 = 4;
         /// A module became ready.
         pub const READY: u16 = 5;
-        /// An agent started holding its setpoint (no valid command).
+        /// An agent held its setpoint (no valid command): an episode's end with the ticks it
+        /// held (value; rate-limited, later short holds folded in) or the start of a fail-safe.
         pub const HOLDING: u16 = 6;
         /// The leader's membership lost module `id` (value: 1 = transport says dead, 0 = stale).
         pub const MEMBER_LOST: u16 = 7;
@@ -612,8 +616,8 @@ mod tests {
 
     #[test]
     fn payload_sizes_are_fixed() {
-        assert_eq!(core::mem::size_of::<plant_to_agent::ModuleReading>(), 80);
-        assert_eq!(core::mem::size_of::<plant_to_agent::SensorFrame>(), 16 + 24 + 64 * 80);
+        assert_eq!(core::mem::size_of::<plant_to_agent::ModuleReading>(), 88);
+        assert_eq!(core::mem::size_of::<plant_to_agent::SensorFrame>(), 16 + 24 + 64 * 88);
         assert_eq!(core::mem::size_of::<agent_to_plant::MotorSetpoint>(), 56);
         // docs/wire.md states these sizes and offsets.
         assert_eq!(core::mem::size_of::<Header>(), 16);
