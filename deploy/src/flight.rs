@@ -87,8 +87,11 @@ pub struct FlySummary {
     pub invariants: Invariants,
     /// The plant logged a crash.
     pub crashed: bool,
-    /// Why.
+    /// Why: the first cause seen in the seconds before, what followed, and the plant's crash
+    /// ([`crate::crash::explain`]).
     pub crash_reason: Option<String>,
+    /// What was seen before the crash, in order (empty without a crash).
+    pub crash_timeline: Vec<crate::crash::Incident>,
     /// Sensors published → all setpoints of the tick held.
     pub tick_latency_us: Latency,
     /// Ticks whose setpoints missed the deadline (real time) or the guard (lockstep): late or
@@ -232,13 +235,21 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         }
     }
     let dt = scenario.control_dt_s();
-    let applied: Vec<event_metrics::AppliedRow> =
-        crate::plant_logs::read_applied(&run.out)?.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
+    let applied_rows = crate::plant_logs::read_applied(&run.out)?;
+    let applied: Vec<event_metrics::AppliedRow> = applied_rows.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
     let commands = crate::plant_logs::read_commands(&run.out)?;
     let events = event_metrics::metrics(&run.actions, &run.events, &commands, &applied, &errors, dt);
     let ch = |a: [f64; 4]| Channels { z: a[0], phi: a[1], theta: a[2], psi: a[3] };
     let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);
     let crash = plant["crash"].as_str().map(str::to_string);
+    let (crash_reason, crash_timeline) = match &crash {
+        Some(c) => {
+            let t = crate::crash::crash_time(c).unwrap_or(get("sim_time_s"));
+            let (reason, seen) = crate::crash::explain(c, t, &applied_rows, dt, &elections, &motor_verdicts, &run.actions);
+            (Some(reason), seen)
+        }
+        None => (None, Vec::new()),
+    };
     let summary = FlySummary {
         transport: run.transport.into(),
         lockstep,
@@ -257,7 +268,8 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         events,
         invariants: check_invariants(&run.out)?,
         crashed: crash.is_some(),
-        crash_reason: crash,
+        crash_reason,
+        crash_timeline,
         tick_latency_us: Latency {
             p50: plant["latency_p50_us"].as_f64(),
             p99: plant["latency_p99_us"].as_f64(),

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod bench_reconfig;
 pub mod certs;
 pub mod commands;
+pub mod crash;
 pub mod echo;
 pub mod event_metrics;
 pub mod files;

@@ -298,3 +298,21 @@ on_each_transport! {
         assert_nothing_left(&name);
     }
 }
+
+#[test]
+fn a_crash_is_explained_from_its_first_cause_not_only_the_final_tilt() {
+    let _g = serial();
+    let name = unique("crash");
+    let s = fly(&[concat!(env!("CARGO_MANIFEST_DIR"), "/data/crash.toml"), "--lockstep"], &name, &RunDir::new(&name));
+    assert_eq!(s["crashed"], true, "three motors lost on one side: the array cannot stay up");
+    let reason = s["crash_reason"].as_str().unwrap();
+    assert!(reason.starts_with("first fault #"), "the injected faults come first: {reason}");
+    let timeline: Vec<&str> = s["crash_timeline"].as_array().unwrap().iter().map(|i| i["what"].as_str().unwrap()).collect();
+    for id in [2, 5, 6] {
+        assert!(timeline.contains(&format!("#{id} motor verdict dead (injected fault)").as_str()), "#{id}: {timeline:?}");
+    }
+    assert!(timeline.iter().any(|w| w.ends_with("saturated at 0 or 1")), "the three left saturate: {timeline:?}");
+    assert!(reason.contains("crashed t = ") && (reason.contains("ground impact") || reason.contains("tilt")), "{reason}");
+    assert_eq!(s["false_fault_verdicts"], 0);
+    assert_nothing_left(&name);
+}
