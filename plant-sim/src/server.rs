@@ -187,11 +187,16 @@ struct Server<'a> {
     /// Real time: when each module's last setpoint arrived (wall clock).
     last_heard: BTreeMap<u16, Instant>,
     k: u64,
+    /// The last setpoint taken (module, hold code, tick): named when a lockstep tick is slow.
+    last_taken: Option<(u16, u8, u64)>,
     dt: f64,
     substeps: usize,
     frame: SensorFrame,
     wait: TickWait,
 }
+
+/// A lockstep tick slower than this is logged with what came last.
+const SLOW_TICK: Duration = Duration::from_millis(100);
 
 /// Runs plant-sim until the mission ends, a STOP request, or `shutdown`.
 pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool) -> Result<ServerReport> {
@@ -245,6 +250,7 @@ impl<'a> Server<'a> {
             seq: 0,
             dead: BTreeSet::new(),
             last_heard: BTreeMap::new(),
+            last_taken: None,
             k: 0,
             dt,
             substeps,
@@ -375,6 +381,8 @@ impl<'a> Server<'a> {
     /// Applies setpoints and logs commands until tick k is answered (lockstep) or its
     /// deadline passes (real time).
     fn await_setpoints(&mut self, deadline: Instant) -> Result<()> {
+        let entered = Instant::now();
+        let mut wakes = 0u32;
         loop {
             self.take_setpoints()?;
             self.log_commands()?;
@@ -390,6 +398,15 @@ impl<'a> Server<'a> {
                 false // real time: the tick lasts its period whatever arrives
             };
             if answered {
+                let waited = entered.elapsed();
+                if waited > SLOW_TICK {
+                    eprintln!(
+                        "plant-sim: lockstep tick {} took {:.1} ms ({wakes} wake-ups); last setpoint from {:?}",
+                        self.k,
+                        waited.as_secs_f64() * 1e3,
+                        self.last_taken
+                    );
+                }
                 return Ok(());
             }
             let now = Instant::now();
@@ -398,11 +415,23 @@ impl<'a> Server<'a> {
                     // Whoever stayed silent is not waited for again (until a setpoint of
                     // theirs arrives): a dead or hung agent costs one guard, not one per tick.
                     let w = &self.wait;
+                    let missing = |set: &BTreeSet<u16>, of: &[u16]| -> Vec<u16> {
+                        of.iter().copied().filter(|id| !set.contains(id) && !dead.contains(id)).collect()
+                    };
+                    let commanded: Vec<u16> = w.commanded.iter().copied().filter(|id| w.docked.contains(id)).collect();
+                    eprintln!(
+                        "plant-sim: lockstep guard at tick {}: no ack from {:?}, no setpoint from {:?} (commanded {:?})",
+                        self.k,
+                        missing(&w.acked, &w.docked),
+                        missing(&w.held, &commanded),
+                        commanded
+                    );
                     self.dead.extend(w.docked.iter().copied().filter(|id| !w.held.contains(id)));
                 }
                 return Ok(());
             }
             self.ports.inbox.wait(deadline - now)?;
+            wakes += 1;
         }
     }
 
@@ -415,6 +444,7 @@ impl<'a> Server<'a> {
                 continue;
             }
             let now = Instant::now();
+            self.last_taken = Some((sp.id, sp.hold, sp.tick));
             self.latency.answer(sp.id, sp.tick, now);
             if let Some(heard) = self.last_heard.get_mut(&sp.id) {
                 *heard = now;

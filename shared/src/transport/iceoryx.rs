@@ -241,6 +241,24 @@ impl Listener for IoxInbox {
         // scheduler ticks (4 ms here) — useless for a 1 kHz loop. So: a precise ppoll on the
         // descriptors, then a non-blocking drain of every inbox. A signal (SIGTERM to stop us,
         // SIGCONT after a SIGSTOP) is just an early wake-up: the caller checks its flag.
+        //
+        // Drain first, though: iceoryx2 coalesces notifications. A notifier that finds the
+        // listener's state NOTIFIED sets its event bit and sends no datagram; if our previous
+        // drain swallowed the datagram of that NOTIFIED state, the socket stays empty while an
+        // event is pending, and ppoll would sleep through it to the timeout (the plant waited
+        // out its 1 s lockstep guard a few times a flight with every setpoint already in).
+        let mut pending = false;
+        for (i, p) in self.ports.iter().enumerate() {
+            let mut got = false;
+            match p.try_wait(|_| got = true) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(err(&e)),
+            }
+            pending |= got && mask & (1 << i) != 0;
+        }
+        if pending {
+            return Ok(true);
+        }
         let fds: Vec<std::os::fd::BorrowedFd<'_>> = self
             .ports
             .iter()
@@ -314,5 +332,37 @@ impl Transport for Iceoryx {
         ids.sort_unstable();
         ids.dedup();
         Some(ids)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Instant;
+
+    #[test]
+    fn a_coalesced_notification_wakes_the_inbox_at_once() {
+        let array = format!("t-coalesce-{}", std::process::id());
+        {
+            let t = Iceoryx::new(&array, "plant").unwrap();
+            let (_, svc) = t.event(Inbox::Plant).unwrap();
+            let mut inbox = IoxInbox { name: "plant".into(), ports: vec![svc.listener_builder().create().unwrap()] };
+            let (mut a, mut b) = (t.notifier(Inbox::Plant).unwrap(), t.notifier(Inbox::Plant).unwrap());
+            a.notify().unwrap(); // the listener's state is now NOTIFIED, one datagram queued
+            // What a drain racing a notifier leaves: that datagram gone, the state still NOTIFIED.
+            let mut buf = [0u8; 64];
+            // SAFETY: the listener's descriptor, alive for the test; a non-blocking recv into a
+            // local buffer.
+            let n = unsafe {
+                let fd = inbox.ports[0].file_descriptor().native_handle();
+                libc::recv(fd, buf.as_mut_ptr().cast(), buf.len(), libc::MSG_DONTWAIT)
+            };
+            assert!(n > 0, "a datagram was queued");
+            b.notify().unwrap(); // finds NOTIFIED: sets its bit, sends no datagram
+            let t0 = Instant::now();
+            assert!(inbox.wait(Duration::from_secs(10)).unwrap(), "the pending event is reported");
+            assert!(t0.elapsed() < Duration::from_secs(5), "woke at once, not at the timeout: {:?}", t0.elapsed());
+        }
+        remove_namespace(&array).unwrap();
     }
 }
