@@ -74,6 +74,8 @@ pub struct LoopReport {
     pub cpu_cores: f64,
     /// Same for the floor run.
     pub floor_cpu_cores: f64,
+    /// The real-time scheduling the runtime's processes were granted (distinct answers).
+    pub realtime: Vec<String>,
 }
 
 fn children_cpu_s() -> f64 {
@@ -108,6 +110,7 @@ struct FloorSetup<'a> {
     modules: usize,
     leader: u16,
     transport: &'a TransportArgs,
+    realtime: mrfa_shared::realtime::RealtimeMode,
 }
 
 fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
@@ -126,7 +129,7 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
         for id in &ids {
             let mut c = launcher::role_command(&agent_launch, "module-agent");
             c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
-            c.args(["--instance", instance, "--floor-leader", &leader.to_string()])
+            c.args(["--instance", instance, "--floor-leader", &leader.to_string(), "--realtime", &setup.realtime.to_string()])
                 .args(mesh.args_for(Slot::Agent(*id), &lower(*id)).to_args());
             children.push(launcher::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
         }
@@ -135,7 +138,8 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
         }
         let mut c = launcher::role_command(&plant_launch, "plant-sim");
         c.arg("--array").arg(array).arg("--scenario").arg(scenario).args(["--instance", instance, "--out"]).arg(dir);
-        c.args(["--floor-modules", &n.to_string()]).args(mesh.args_for(Slot::Plant, &all).to_args());
+        c.args(["--floor-modules", &n.to_string(), "--realtime", &setup.realtime.to_string()])
+            .args(mesh.args_for(Slot::Plant, &all).to_args());
         children.insert(0, launcher::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
         let status = children[0].child.wait()?;
         if !status.success() {
@@ -152,7 +156,14 @@ fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_jso
 }
 
 /// Runs the benchmark and prints the report.
-pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: &TransportArgs) -> Result<()> {
+pub fn bench_loop(
+    modules: usize,
+    rate: f64,
+    ticks: u64,
+    json: bool,
+    transport: &TransportArgs,
+    realtime: mrfa_shared::realtime::RealtimeMode,
+) -> Result<()> {
     if !(4..=mrfa_shared::wire::MAX_MODULES).contains(&modules) {
         bail!("--modules {modules} must be in 4..={}", mrfa_shared::wire::MAX_MODULES);
     }
@@ -194,6 +205,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         progress: false,
         transport: transport.clone(),
         hosts: None,
+        realtime,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
     let cpu_run = children_cpu_s() - cpu0;
@@ -201,7 +213,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
     let cpu1 = children_cpu_s();
     let t_floor = Instant::now();
     let leader = run.events.iter().find(|e| e.kind == mrfa_shared::wire::agent_to_all::event_kind::ELECTED).map(|e| e.id).unwrap_or(1);
-    let setup = FloorSetup { array: &array, scenario: &scenario, gains: &gains, modules, leader, transport };
+    let setup = FloorSetup { array: &array, scenario: &scenario, gains: &gains, modules, leader, transport, realtime };
     let floor = floor_run(&dir.join("floor"), &format!("{instance}f"), &setup)?;
     let cpu_floor = children_cpu_s() - cpu1;
     let floor_wall = t_floor.elapsed().as_secs_f64();
@@ -222,6 +234,12 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
         deadline_miss_fraction: misses as f64 / flown.max(1) as f64,
         cpu_cores: cpu_run / run.wall_time_s.max(1e-9),
         floor_cpu_cores: cpu_floor / floor_wall.max(1e-9),
+        realtime: {
+            let mut g: Vec<String> = run.processes.iter().map(|p| p.realtime.clone().unwrap_or_else(|| "not reported".into())).collect();
+            g.sort();
+            g.dedup();
+            g
+        },
     };
     std::fs::write(dir.join("bench.json"), serde_json::to_string_pretty(&report)?)?;
     if json {
@@ -244,7 +262,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
             fmt_us(r.floor_latency_us.max)
         );
         println!(
-            "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); folder {}",
+            "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); realtime {}; folder {}",
             r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
             r.deadline_misses,
             100.0 * r.deadline_miss_fraction,
@@ -252,6 +270,7 @@ pub fn bench_loop(modules: usize, rate: f64, ticks: u64, json: bool, transport: 
             100.0 * r.floor_deadline_miss_fraction,
             r.cpu_cores,
             r.floor_cpu_cores,
+            r.realtime.join(" / "),
             dir.display()
         );
     }

@@ -85,6 +85,7 @@ fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flight::FlySumm
         duration_s: None,
         progress: false,
         transport: Default::default(),
+        realtime: Default::default(),
         hosts: None,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false))).with_context(|| format!("flying {name}"))?;

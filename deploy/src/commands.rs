@@ -48,6 +48,7 @@ pub fn default_flight() -> Result<()> {
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         transport: Default::default(),
         hosts: None,
+        realtime: Default::default(),
     };
     fly(&opts, false)
 }

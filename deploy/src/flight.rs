@@ -325,8 +325,20 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
         s.wall_time_s
     );
     for el in &s.elections {
-        t += &format!("  election at t = {:.3} s: module {} leads in term {} (epoch {})\n", el.t_s, el.leader, el.term, el.epoch);
+        let cause = serde_json::to_value(el.cause).ok().and_then(|c| c.as_str().map(str::to_string)).unwrap_or_default();
+        t += &format!("  election at t = {:.3} s: module {} leads in term {} (epoch {}): {cause}\n", el.t_s, el.leader, el.term, el.epoch);
     }
+    t += &format!(
+        "  {} spurious elections; {} motor verdicts, {} false (no fault injected)\n",
+        s.spurious_elections,
+        s.motor_verdicts.len(),
+        s.false_fault_verdicts
+    );
+    let mut grants: Vec<String> =
+        s.processes.iter().map(|p| format!("{} {}", p.role, p.realtime.as_deref().unwrap_or("not reported"))).collect();
+    grants.sort();
+    grants.dedup();
+    t += &format!("  realtime: {}\n", grants.join("; "));
     for ev in &s.events {
         let opt = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.0} ms"));
         t += &format!(

@@ -57,6 +57,8 @@ pub struct FlyOptions {
     pub transport: TransportArgs,
     /// Where the plant and the agents run (multi-host layouts): [`crate::hosts`].
     pub hosts: Option<PathBuf>,
+    /// Real-time scheduling of plant-sim and the agents (`--realtime auto|on|off`).
+    pub realtime: mrfa_shared::realtime::RealtimeMode,
 }
 
 /// A process's place in a flight's Zenoh mesh.
@@ -164,6 +166,8 @@ pub struct ProcessInfo {
     pub module_id: Option<u16>,
     /// OS process id.
     pub pid: u32,
+    /// What real-time scheduling it was granted (`--realtime`), as it reported it.
+    pub realtime: Option<String>,
 }
 
 /// What `fly` hands to the summary.
@@ -242,8 +246,12 @@ pub fn role_command(launch: &Launch, role: &str) -> Command {
     }
 }
 
-/// Spawns one child with its stderr to `log`; `ready` receives its pid when it prints `ready`.
-pub fn spawn(mut cmd: Command, info_role: &str, module_id: Option<u16>, log: &Path, ready: mpsc::Sender<u32>) -> Result<Running> {
+/// A child is ready: its pid and the real-time grant it printed (`realtime: …`) before `ready`.
+pub type Ready = (u32, Option<String>);
+
+/// Spawns one child with its stderr to `log`; `ready` receives its pid (and its real-time
+/// grant) when it prints `ready`.
+pub fn spawn(mut cmd: Command, info_role: &str, module_id: Option<u16>, log: &Path, ready: mpsc::Sender<Ready>) -> Result<Running> {
     let stderr = std::fs::File::create(log).with_context(|| format!("failed to create {}", log.display()))?;
     cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(stderr);
     // If the launcher dies (even by SIGKILL), the kernel stops its children.
@@ -254,13 +262,17 @@ pub fn spawn(mut cmd: Command, info_role: &str, module_id: Option<u16>, log: &Pa
     let pid = child.id();
     let stdout = child.stdout.take().expect("piped");
     std::thread::spawn(move || {
+        let mut realtime = None;
         for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(grant) = line.strip_prefix("realtime: ") {
+                realtime = Some(grant.trim().to_string());
+            }
             if line.trim() == "ready" {
-                let _ = ready.send(pid);
+                let _ = ready.send((pid, realtime.take()));
             }
         }
     });
-    Ok(Running { info: ProcessInfo { role: info_role.into(), module_id, pid }, child, exited: false })
+    Ok(Running { info: ProcessInfo { role: info_role.into(), module_id, pid, realtime: None }, child, exited: false })
 }
 
 fn signal(pid: u32, sig: nix::sys::signal::Signal) {
@@ -365,6 +377,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         transport: mesh.clone(),
         hosts: hosts.clone(),
         lockstep: opts.lockstep,
+        realtime: opts.realtime,
     };
     let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
     let result = (|| -> Result<(f64, bool)> {
@@ -377,7 +390,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             .arg(&scenario_file)
             .args(["--instance", &instance, "--wait-start", "--out"])
             .arg(&out)
-            .args(["--seed", &seed.to_string()]);
+            .args(["--seed", &seed.to_string(), "--realtime", &opts.realtime.to_string()]);
         if opts.lockstep {
             plant.arg("--lockstep");
         }

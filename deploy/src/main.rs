@@ -174,6 +174,10 @@ enum Command {
         /// Hosts file: where the plant and each module's agent run (multi-host layouts).
         #[arg(long)]
         hosts: Option<PathBuf>,
+        /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
+        /// where permitted, else normal scheduling, saying why), on (required) or off.
+        #[arg(long, default_value = "auto")]
+        realtime: mrfa_shared::realtime::RealtimeMode,
     },
     /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
     Up {
@@ -190,6 +194,10 @@ enum Command {
         /// Run folder.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
+        /// where permitted, else normal scheduling, saying why), on (required) or off.
+        #[arg(long, default_value = "auto")]
+        realtime: mrfa_shared::realtime::RealtimeMode,
     },
     /// Signal a module's agent process of a running array (KILL: it dies; STOP: it hangs; CONT: it resumes).
     Kill {
@@ -376,6 +384,10 @@ enum BenchCommand {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
+        /// where permitted, else normal scheduling, saying why), on (required) or off.
+        #[arg(long, default_value = "auto")]
+        realtime: mrfa_shared::realtime::RealtimeMode,
     },
 }
 
@@ -449,7 +461,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, hosts }) => {
+        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, hosts, realtime }) => {
             let progress = !json && std::io::stderr().is_terminal();
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
@@ -462,10 +474,11 @@ fn run(cli: Cli) -> Result<()> {
                 progress,
                 transport,
                 hosts,
+                realtime,
             };
             mrfa::commands::fly(&opts, json)
         }
-        Some(Command::Up { array, scenario, name, transport, out }) => {
+        Some(Command::Up { array, scenario, name, transport, out, realtime }) => {
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
                 array: Some(array),
@@ -477,6 +490,7 @@ fn run(cli: Cli) -> Result<()> {
                 progress: std::io::stderr().is_terminal(),
                 transport,
                 hosts: None,
+                realtime,
             };
             mrfa::commands::fly(&opts, false)
         }
@@ -501,8 +515,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Detach { array, id, transport }) => live(&array, Action::Detach { id }, &transport),
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
-        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json } }) => {
-            mrfa::bench::bench_loop(modules, rate, ticks, json, &transport)
+        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json, realtime } }) => {
+            mrfa::bench::bench_loop(modules, rate, ticks, json, &transport, realtime)
         }
         Some(Command::Router { config, listen, connect, set }) => mrfa::router::run(config.as_deref(), &listen, &connect, &set),
         Some(Command::Certs { out, router, modules, client }) => {

@@ -6,7 +6,7 @@
 //! attaches and detaches (admin channel), the plant docks and releases bodies and injects motor
 //! faults (world channel), and the supervisor only starts and signals processes.
 
-use crate::launcher::{FlightTransport, Launch, Running, Slot, role_command, spawn};
+use crate::launcher::{FlightTransport, Launch, Ready, Running, Slot, role_command, spawn};
 use anyhow::{Result, anyhow, bail};
 use mrfa_shared::{
     ModuleId, ModuleSpec,
@@ -113,12 +113,13 @@ pub struct Supervisor {
     transport: FlightTransport,
     hosts: crate::hosts::Hosts,
     lockstep: bool,
+    realtime: mrfa_shared::realtime::RealtimeMode,
     scenario_file: PathBuf,
     gains_file: PathBuf,
     /// Child processes (plant first).
     pub children: Vec<Running>,
-    ready_tx: mpsc::Sender<u32>,
-    ready_rx: mpsc::Receiver<u32>,
+    ready_tx: mpsc::Sender<Ready>,
+    ready_rx: mpsc::Receiver<Ready>,
     request_id: u64,
     /// Every event received so far.
     pub events: Vec<Event>,
@@ -153,11 +154,13 @@ pub struct SupervisorSetup {
     pub hosts: crate::hosts::Hosts,
     /// The plant runs in lockstep (agents are told, see `module-agent --lockstep`).
     pub lockstep: bool,
+    /// Real-time scheduling asked of the agents.
+    pub realtime: mrfa_shared::realtime::RealtimeMode,
 }
 
 impl Supervisor {
     /// A supervisor over `ports`.
-    pub fn new(setup: SupervisorSetup, ports: Ports, ready: (mpsc::Sender<u32>, mpsc::Receiver<u32>)) -> Self {
+    pub fn new(setup: SupervisorSetup, ports: Ports, ready: (mpsc::Sender<Ready>, mpsc::Receiver<Ready>)) -> Self {
         let hash = mrfa_shared::wire::name_hash(&setup.instance);
         Self {
             ports,
@@ -170,6 +173,7 @@ impl Supervisor {
             transport: setup.transport,
             hosts: setup.hosts,
             lockstep: setup.lockstep,
+            realtime: setup.realtime,
             scenario_file: setup.scenario_file,
             gains_file: setup.gains_file,
             children: Vec::new(),
@@ -186,7 +190,7 @@ impl Supervisor {
     }
 
     /// A sender for readiness lines of new children.
-    pub fn ready_sender(&self) -> mpsc::Sender<u32> {
+    pub fn ready_sender(&self) -> mpsc::Sender<Ready> {
         self.ready_tx.clone()
     }
 
@@ -197,7 +201,12 @@ impl Supervisor {
         while ready < n {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.ready_rx.recv_timeout(left.min(Duration::from_millis(100))) {
-                Ok(_) => ready += 1,
+                Ok((pid, realtime)) => {
+                    if let Some(c) = self.children.iter_mut().find(|c| c.info.pid == pid) {
+                        c.info.realtime = realtime;
+                    }
+                    ready += 1;
+                }
                 Err(_) if Instant::now() >= deadline => {
                     bail!("only {ready} of {n} processes became ready within {timeout:?} (logs in {}/logs)", self.out.display())
                 }
@@ -340,7 +349,8 @@ impl Supervisor {
             .arg(&self.scenario_file)
             .arg("--gains")
             .arg(&self.gains_file)
-            .args(["--instance", &self.instance]);
+            .args(["--instance", &self.instance])
+            .args(["--realtime", &self.realtime.to_string()]);
         if self.lockstep {
             agent.arg("--lockstep");
         }

@@ -40,6 +40,10 @@ pub struct Args {
     /// Member timeout on the mission clock [ms].
     #[arg(long, default_value_t = 12.0)]
     pub member_timeout_ms: f64,
+    /// Real-time scheduling: auto (SCHED_FIFO and locked memory where permitted, else normal
+    /// scheduling, saying why), on (required: an error when refused) or off.
+    #[arg(long, default_value = "auto")]
+    pub realtime: mrfa_shared::realtime::RealtimeMode,
     /// Transport.
     #[command(flatten)]
     pub transport: TransportArgs,
@@ -62,6 +66,10 @@ pub fn main() {
 
 /// Runs the process with parsed arguments.
 pub fn run(args: Args) -> Result<()> {
+    // First, before any thread exists: threads started later inherit the policy.
+    let grant = mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::AGENT_PRIORITY)?;
+    println!("realtime: {grant}");
+    eprintln!("module-agent: realtime: {grant}");
     let array = ArrayConfig::from_file(&args.array)?;
     let me = *array.module(args.id).with_context(|| format!("module {} is not in {}", args.id, args.array.display()))?;
     let scenario = Scenario::from_file(&args.scenario)?;

@@ -33,6 +33,8 @@ const IDLE_PERIOD: Duration = Duration::from_millis(10);
 const BARRIER_GUARD: Duration = Duration::from_millis(250);
 /// Poll period of that wait (presences raise no inbox event).
 const BARRIER_POLL: Duration = Duration::from_micros(50);
+/// A stall this long is logged (whatever the transport; over Zenoh the links are drained too).
+const LONG_STALL: Duration = Duration::from_millis(50);
 
 /// Runs an agent until `shutdown` is set. Prints `ready` on stdout once its ports are open.
 /// `lockstep`: the plant runs in lockstep (over a non-causal transport the agent then follows
@@ -70,6 +72,9 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
         let woke = Instant::now();
         // How much longer than asked this agent was away: not running (stopped, starved).
         let mut overslept = (woke - asked).saturating_sub(IDLE_PERIOD);
+        if overslept > LONG_STALL {
+            eprintln!("module-agent {}: did not run for {:.0} ms (scheduling stall)", core.id(), overslept.as_secs_f64() * 1e3);
+        }
         let mut out = Outbox::default();
         let mut frame = sensors.latest()?;
         if let Some(f) = &frame {

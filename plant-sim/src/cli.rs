@@ -50,6 +50,10 @@ pub struct Args {
     /// Pause before each scheduled scenario event and announce it for the launcher.
     #[arg(long)]
     pub events: bool,
+    /// Real-time scheduling: auto (SCHED_FIFO and locked memory where permitted, else normal
+    /// scheduling, saying why), on (required: an error when refused) or off.
+    #[arg(long, default_value = "auto")]
+    pub realtime: mrfa_shared::realtime::RealtimeMode,
     /// Transport.
     #[command(flatten)]
     pub transport: TransportArgs,
@@ -72,6 +76,10 @@ pub fn main() {
 
 /// Runs the process with parsed arguments.
 pub fn run(args: Args) -> Result<()> {
+    // First, before any thread exists: threads started later inherit the policy.
+    let grant = mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::PLANT_PRIORITY)?;
+    println!("realtime: {grant}");
+    eprintln!("plant-sim: realtime: {grant}");
     let array = ArrayConfig::from_file(&args.array)?;
     let scenario = Scenario::from_file(&args.scenario)?;
     let instance = args.instance.unwrap_or_else(|| array.name.clone());

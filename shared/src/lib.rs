@@ -22,6 +22,7 @@ pub mod lattice;
 pub mod model;
 pub mod params;
 pub mod profile;
+pub mod realtime;
 pub mod rng;
 pub mod scenario;
 pub mod transport;

@@ -69,20 +69,39 @@ fn flyable_flies_on_all_four_arrays_with_both_models() {
             assert!(s.saturated_fraction < 0.01, "{array} {model:?}: saturated {}", s.saturated_fraction);
             assert_eq!(s.unattained_fraction, 0.0, "{array} {model:?}: wrench not attained");
             assert!(s.final_state.grounded, "{array} {model:?}: landed and disarmed");
-            // Roll and pitch are worst where the CoM is offset from the origin (MATH.md §16).
-            let attitude_bound = if model == ModelKind::Com { 1.0 } else { 4.0 };
-            assert!(e.phi.to_degrees() < attitude_bound && e.theta.to_degrees() < attitude_bound, "{array} {model:?}: {e:?}");
+            // The origin model was worst where the CoM is offset from the origin (MATH.md §16:
+            // MRFA-2 roll 2.8°); with the acceleration feed-forward both stay within 1°.
+            assert!(e.phi.to_degrees() < 1.0 && e.theta.to_degrees() < 1.0, "{array} {model:?}: {e:?}");
         }
     }
     println!("{table}");
 }
 
+/// `flyable` on MRFA-2 with `model`, the acceleration feed-forward on or off.
+fn mrfa2_roll(model: ModelKind, feedforward: bool) -> f64 {
+    let mut sc = files::load_scenario("flyable").unwrap();
+    sc.control.acceleration_feedforward = feedforward;
+    let mut setup = SimSetup::new(files::load_array("mrfa-2").unwrap(), sc, files::load_gains("fly").unwrap());
+    setup.model = model;
+    sim::run(&setup, &mut |_| {}).unwrap().summary.max_abs_error.phi
+}
+
 #[test]
-fn the_com_model_tracks_offset_axes_better_than_the_origin_model() {
-    // MATH.md §16: MRFA-2 roll 2.8° vs 0.3°, MRFA-1 pitch 0.98° vs 0.17°.
-    let o = fly("flyable", Some("mrfa-2"), None, Some(ModelKind::Origin)).summary.max_abs_error;
-    let c = fly("flyable", Some("mrfa-2"), None, Some(ModelKind::Com)).summary.max_abs_error;
-    assert!(c.phi * 3.0 < o.phi, "MRFA-2 roll: com {} vs origin {}", c.phi, o.phi);
+fn the_com_model_tracks_offset_axes_better_than_the_paper_origin_model() {
+    // MATH.md §16, the paper's (10) alone: MRFA-2 roll 2.8° vs 0.3°.
+    let (o, c) = (mrfa2_roll(ModelKind::Origin, false), mrfa2_roll(ModelKind::Com, false));
+    assert!(c * 3.0 < o, "MRFA-2 roll: com {c} vs origin {o}");
+}
+
+#[test]
+fn the_acceleration_feedforward_closes_most_of_the_origin_models_gap() {
+    // Most of §16's gap is m r_c × a, the moment of the vertical acceleration about an origin
+    // off the centre of mass, which (10) leaves out (ArrayModel::acceleration_moment).
+    let paper = mrfa2_roll(ModelKind::Origin, false);
+    let fed = mrfa2_roll(ModelKind::Origin, true);
+    let com = mrfa2_roll(ModelKind::Com, true);
+    assert!(fed * 3.0 < paper, "origin model: {fed} with the feed-forward vs {paper} without");
+    assert!(fed < 2.0 * com, "origin model with the feed-forward {fed} vs the CoM model {com}");
 }
 
 #[test]

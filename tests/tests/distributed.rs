@@ -9,7 +9,10 @@ use mrfa_shared::{
     wire::{Header, WIRE_VERSION, agent_to_plant::MotorSetpoint, coordinator_to_agent::ArrayCommand, name_hash},
 };
 use serde_json::Value;
-use std::{process::Command, time::Duration};
+use std::{
+    process::{Command, Stdio},
+    time::Duration,
+};
 
 #[macro_use]
 mod common;
@@ -279,6 +282,36 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     assert_eq!(summary["crashed"], false);
     for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(summary["invariants"][k], true, "{k}: {}", summary["invariants"]["violations"]);
+    }
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn realtime_on_is_granted_to_every_process_or_refused_with_the_reason() {
+    let _g = serial();
+    let name = unique("rt");
+    let out = RunDir::new(&name);
+    let child = Command::new(bin("mrfa"))
+        .args(["fly", "hover", "--lockstep", "--realtime", "on", "--name", &name, "--json", "--out"])
+        .arg(&out.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let o = wait_with_watchdog(child, &name, Duration::from_secs(180));
+    if o.status.success() {
+        let s: Value = serde_json::from_slice(&o.stdout).unwrap();
+        for p in s["processes"].as_array().unwrap() {
+            let want = if p["role"] == "plant-sim" { "SCHED_FIFO 50, memory locked" } else { "SCHED_FIFO 40, memory locked" };
+            assert_eq!(p["realtime"], want, "{p}");
+        }
+        assert_eq!(s["crashed"], false);
+    } else {
+        // Not permitted here: the processes said why, and the launcher passed it on.
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("exited during start-up"), "{err}");
+        let log = std::fs::read_to_string(out.0.join("logs/plant-sim.log")).unwrap_or_default();
+        assert!(log.contains("--realtime on: ") && log.contains("use --realtime auto to fall back"), "{log}");
     }
     assert_nothing_left(&name);
 }

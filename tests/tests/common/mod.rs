@@ -176,10 +176,14 @@ pub fn assert_flew(s: &Value, leader: u64, what: &str) {
     let e = &s["tracking"]["max_abs_error"];
     assert!(f(&e["z"]) <= 0.01, "{what}: altitude error {} m", e["z"]);
     assert!(f(&e["psi"]).to_degrees() <= 1.0, "{what}: yaw error {} rad", e["psi"]);
-    assert!(f(&e["phi"]).to_degrees() <= 4.0 && f(&e["theta"]).to_degrees() <= 4.0, "{what}: attitude {e}");
+    assert!(f(&e["phi"]).to_degrees() <= 1.0 && f(&e["theta"]).to_degrees() <= 1.0, "{what}: attitude {e}");
     let agents = s["processes"].as_array().unwrap().iter().filter(|p| p["role"] == "module-agent").count();
     assert!(agents >= 6, "{what}: {agents} agent processes");
     assert!(s["processes"].as_array().unwrap().iter().all(|p| p["pid"].as_u64().unwrap() > 0));
+    for p in s["processes"].as_array().unwrap() {
+        let rt = p["realtime"].as_str().unwrap_or_else(|| panic!("{what}: no realtime grant recorded for {p}"));
+        assert!(rt.starts_with("SCHED_FIFO ") || rt.starts_with("normal scheduling ("), "{what}: realtime {rt:?}");
+    }
 }
 
 /// The arguments tools (`mrfa status | echo | kill …`) need to reach an array started by
