@@ -427,6 +427,11 @@ impl AgentCore {
             eligible: &eligible,
             followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
             last_command_s: self.hold.last_command_s(),
+            reported_leader: live
+                .iter()
+                .filter(|m| m.spec.id != self.cfg.me.id && m.leader_seen != 0)
+                .max_by_key(|m| m.epoch_seen)
+                .map_or(0, |m| m.leader_seen),
         };
         let transition = self.election.decide(&view);
         self.on_transition(transition, out);

@@ -94,6 +94,8 @@ pub struct View<'a> {
     pub followed_is_live: bool,
     /// Mission time of the newest command accepted [s].
     pub last_command_s: f64,
+    /// The leader the other live members' presences name (with the newest epoch), 0 if none.
+    pub reported_leader: ModuleId,
 }
 
 /// What a received command means for the election.
@@ -197,6 +199,16 @@ impl Election {
         };
         self.candidate = best.unwrap_or(0);
         let incumbent = followed != 0 && followed != v.me && v.now_s - v.last_command_s <= v.timeout_s && v.followed_is_live;
+        // A newcomer (a restarted or attached agent that has accepted no command yet) defers to
+        // the live leader the others follow: it has not heard that leader's commands, but they
+        // have. Without this a restarted #4, the most central, claimed 70 ms after coming back
+        // with a membership of only the three presences it had heard (bench failover).
+        let reported = v.reported_leader;
+        let deferring = followed == 0
+            && reported != 0
+            && reported != v.me
+            && v.eligible.iter().any(|m| m.spec.id == reported && v.now_s - m.last_seen_s <= v.timeout_s);
+        let incumbent = incumbent || deferring;
         // An incumbent keeps leading whatever the live count (holding would be worse); fewer
         // than four live modules only keep a new leader from claiming.
         if let Some(mine) = self.claimed {
@@ -291,6 +303,8 @@ mod tests {
         since_command_s: f64,
         /// Whether the followed leader counts as live.
         followed_is_live: bool,
+        /// The leader the others' presences name (0: none).
+        reported: u16,
         /// Expected: claims, and whom the view elects.
         claims: bool,
         candidate: u16,
@@ -307,6 +321,7 @@ mod tests {
                 following: 0,
                 since_command_s: 0.0,
                 followed_is_live: false,
+                reported: 0,
                 claims: true,
                 candidate: 4,
             },
@@ -317,6 +332,7 @@ mod tests {
                 following: 0,
                 since_command_s: 0.0,
                 followed_is_live: false,
+                reported: 0,
                 claims: false,
                 candidate: 4,
             },
@@ -327,6 +343,7 @@ mod tests {
                 following: 0,
                 since_command_s: 0.0,
                 followed_is_live: false,
+                reported: 0,
                 claims: false,
                 candidate: 0,
             },
@@ -337,6 +354,7 @@ mod tests {
                 following: 1,
                 since_command_s: 0.001,
                 followed_is_live: true,
+                reported: 0,
                 claims: false,
                 candidate: 4,
             },
@@ -347,6 +365,7 @@ mod tests {
                 following: 1,
                 since_command_s: 2.0 * T,
                 followed_is_live: true,
+                reported: 0,
                 claims: true,
                 candidate: 4,
             },
@@ -357,7 +376,30 @@ mod tests {
                 following: 0,
                 since_command_s: 0.0,
                 followed_is_live: false,
+                reported: 0,
                 claims: false,
+                candidate: 4,
+            },
+            Round {
+                name: "a newcomer defers to the live leader the others follow",
+                me: 4,
+                seen: all,
+                following: 0,
+                since_command_s: 0.0,
+                followed_is_live: false,
+                reported: 1,
+                claims: false,
+                candidate: 4,
+            },
+            Round {
+                name: "…but not to one that is not live",
+                me: 4,
+                seen: &[(2, 0.0), (3, 0.0), (4, 0.0), (5, 0.0), (6, 0.0)],
+                following: 0,
+                since_command_s: 0.0,
+                followed_is_live: false,
+                reported: 1,
+                claims: true,
                 candidate: 4,
             },
             Round {
@@ -367,6 +409,7 @@ mod tests {
                 following: 4,
                 since_command_s: 1.5 * T,
                 followed_is_live: false,
+                reported: 0,
                 claims: true,
                 candidate: 1,
             },
@@ -388,6 +431,7 @@ mod tests {
                 eligible: &eligible,
                 followed_is_live: r.followed_is_live,
                 last_command_s: now - r.since_command_s,
+                reported_leader: r.reported,
             };
             let t = e.decide(&v);
             assert_eq!(matches!(t, Some(Transition::Claimed { .. })), r.claims, "{}: {t:?}", r.name);
@@ -404,7 +448,16 @@ mod tests {
         let mut e = Election::default();
         e.observe_epoch(epoch_of(term - 1, 9));
         let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
-        let v = View { now_s: 1.0, me, timeout_s: T, live_count: 6, eligible: &eligible, followed_is_live: false, last_command_s: 0.0 };
+        let v = View {
+            now_s: 1.0,
+            me,
+            timeout_s: T,
+            live_count: 6,
+            eligible: &eligible,
+            followed_is_live: false,
+            last_command_s: 0.0,
+            reported_leader: 0,
+        };
         // Make `me` the only eligible one so it claims whatever its cell.
         let only: Vec<Member> = eligible.iter().filter(|m| m.spec.id == me).copied().collect();
         let t = e.decide(&View { eligible: &only, ..v });
@@ -418,7 +471,16 @@ mod tests {
         let mut e = leading(4, 1);
         e.observe_epoch(epoch_of(2, 1));
         let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
-        let v = View { now_s: 1.0, me: 4, timeout_s: T, live_count: 6, eligible: &eligible, followed_is_live: false, last_command_s: 0.0 };
+        let v = View {
+            now_s: 1.0,
+            me: 4,
+            timeout_s: T,
+            live_count: 6,
+            eligible: &eligible,
+            followed_is_live: false,
+            last_command_s: 0.0,
+            reported_leader: 0,
+        };
         assert!(matches!(e.decide(&v), Some(Transition::StoodDown { epoch, .. }) if epoch == epoch_of(1, 4)));
         assert_eq!(e.claimed(), None);
     }
@@ -481,6 +543,7 @@ mod tests {
             eligible: &eligible,
             followed_is_live: false,
             last_command_s: 0.0,
+            reported_leader: 0,
         };
         assert_eq!(e.decide(&v), None);
         assert!(matches!(e.decide(&View { now_s: 5.0 + 2.0 * T, ..v }), Some(Transition::Claimed { term: 3, .. })));
