@@ -3,7 +3,7 @@
 //! explains is `spurious`; a non-healthy motor verdict on a motor nobody faulted is a false
 //! fault verdict. Pure functions of the logs.
 
-use crate::supervisor::ActionRecord;
+use crate::{plant_logs::CommandRow, supervisor::ActionRecord};
 use mrfa_shared::{
     ModuleId,
     events::FaultSpec,
@@ -62,13 +62,29 @@ fn cause_of(kind: &str) -> Option<Cause> {
     }
 }
 
-/// The elections among `events` (in order), each with its cause from `actions`: an executed
+/// The claims of a flight: every ELECTED event, and every epoch the plant saw commanding
+/// (`commands`, at its first command's tick × `dt`) whose claim event the launcher never heard
+/// (over Zenoh an event published before the launcher's subscription reached the publisher is
+/// lost: a leader elected before the mission started). In epoch order, one per epoch.
+pub fn claims(events: &[Event], commands: &[CommandRow], dt: f64) -> Vec<(f64, ModuleId, u64)> {
+    let mut out: Vec<(f64, ModuleId, u64)> =
+        events.iter().filter(|e| e.kind == event_kind::ELECTED).map(|e| (e.t_s, e.id, e.epoch)).collect();
+    for c in commands {
+        if !out.iter().any(|&(_, _, epoch)| epoch == c.epoch) {
+            out.push((c.tick as f64 * dt, c.leader, c.epoch));
+        }
+    }
+    out.sort_by_key(|&(_, _, epoch)| epoch);
+    out
+}
+
+/// The elections of a flight ([`claims`]), each with its cause from `actions`: an executed
 /// action that hit the leader in office then (kill, hang, detach, cut) explains the first
 /// election within [`EXPLAIN_WINDOW_S`] after it, and only that one.
-pub fn elections(events: &[Event], actions: &[ActionRecord]) -> Vec<Election> {
+pub fn elections(events: &[Event], commands: &[CommandRow], dt: f64, actions: &[ActionRecord]) -> Vec<Election> {
     let mut used = vec![false; actions.len()];
     let mut out: Vec<Election> = Vec::new();
-    for e in events.iter().filter(|e| e.kind == event_kind::ELECTED) {
+    for (t_s, leader, epoch) in claims(events, commands, dt) {
         let cause = if out.is_empty() {
             Cause::Start
         } else {
@@ -76,8 +92,8 @@ pub fn elections(events: &[Event], actions: &[ActionRecord]) -> Vec<Election> {
                 let in_office = out.iter().rev().find(|el| el.t_s <= a.t_s).map(|el| el.leader);
                 !used[*i]
                     && a.ok
-                    && a.t_s <= e.t_s
-                    && e.t_s - a.t_s <= EXPLAIN_WINDOW_S
+                    && a.t_s <= t_s
+                    && t_s - a.t_s <= EXPLAIN_WINDOW_S
                     && cause_of(&a.kind).is_some()
                     && (a.kind == "cut" || in_office == Some(a.id))
             });
@@ -89,7 +105,7 @@ pub fn elections(events: &[Event], actions: &[ActionRecord]) -> Vec<Election> {
                 None => Cause::Spurious,
             }
         };
-        out.push(Election { t_s: e.t_s, leader: e.id, epoch: e.epoch, term: mrfa_shared::wire::term_of(e.epoch), cause });
+        out.push(Election { t_s, leader, epoch, term: mrfa_shared::wire::term_of(epoch), cause });
     }
     out
 }
@@ -159,7 +175,23 @@ mod tests {
         ActionRecord { t_s, kind: kind.into(), id, ok: true, message: message.into(), scheduled: true, fault }
     }
     fn causes(events: &[Event], actions: &[ActionRecord]) -> Vec<Cause> {
-        elections(events, actions).iter().map(|e| e.cause).collect()
+        elections(events, &[], 0.001, actions).iter().map(|e| e.cause).collect()
+    }
+
+    fn command(tick: u64, leader: ModuleId, term: u64) -> CommandRow {
+        CommandRow { line: 0, tick, epoch: epoch_of(term, leader), leader, version: 1, members: vec![1, 2, 3, 4, 5, 6] }
+    }
+
+    #[test]
+    fn a_claim_whose_event_was_lost_is_taken_from_the_plants_commands() {
+        // #4's claim event never reached the launcher; the plant logged its commands from tick 0.
+        let events = [elected(1.599, 1, 2)];
+        let commands = [command(0, 4, 1), command(1, 4, 1), command(1599, 1, 2), command(1600, 1, 2)];
+        let el = elections(&events, &commands, 0.001, &[action(1.5, "kill", 4, "SIGKILL")]);
+        let got: Vec<(ModuleId, u64, Cause)> = el.iter().map(|e| (e.leader, e.term, e.cause)).collect();
+        assert_eq!(got, [(4, 1, Cause::Start), (1, 2, Cause::LeaderKilled)]);
+        assert_eq!(el[0].t_s, 0.0);
+        assert_eq!(el[1].t_s, 1.599, "the event's time wins over the first command's");
     }
 
     #[test]

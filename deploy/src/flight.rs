@@ -212,7 +212,8 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     )?;
     let truth = read_truth(&run.out.join("truth.csv"))?;
     let array = mrfa_shared::array::ArrayConfig::from_file(&run.out.join("config/array.toml"))?;
-    let elections = crate::attribution::elections(&run.events, &run.actions);
+    let commands = crate::plant_logs::read_commands(&run.out)?;
+    let elections = crate::attribution::elections(&run.events, &commands, scenario.control_dt_s(), &run.actions);
     let motor_verdicts = crate::attribution::motor_verdicts(&run.events, &run.actions);
     let leader = elections.first().map(|e| e.leader).unwrap_or(array.origin);
     let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
@@ -237,7 +238,6 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let dt = scenario.control_dt_s();
     let applied_rows = crate::plant_logs::read_applied(&run.out)?;
     let applied: Vec<event_metrics::AppliedRow> = applied_rows.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
-    let commands = crate::plant_logs::read_commands(&run.out)?;
     let events = event_metrics::metrics(&run.actions, &run.events, &commands, &applied, &errors, dt);
     let ch = |a: [f64; 4]| Channels { z: a[0], phi: a[1], theta: a[2], psi: a[3] };
     let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);

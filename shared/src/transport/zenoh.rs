@@ -187,7 +187,12 @@ pub struct Zenoh {
 
 /// Quietens Zenoh's logging unless `RUST_LOG` asks for it (TRANSPORT.md pitfall 9).
 pub fn init_logging() {
-    zenoh::init_log_from_env_or("error");
+    // Not zenoh::init_log_from_env_or: it logs to stdout, where `mrfa fly --json` prints its
+    // summary and the launcher reads its children's `ready` (Zenoh's shutdown errors broke a
+    // test's JSON). Logs go to stderr (the process's log file), RUST_LOG or errors only.
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("error"));
+    let _ =
+        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(false).with_thread_names(true).try_init();
 }
 
 fn alive_key(array: &str, node: &str) -> String {
