@@ -5,6 +5,7 @@
 pub mod analysis;
 pub mod attribution;
 pub mod bench;
+pub mod bench_failover;
 pub mod bench_reconfig;
 pub mod certs;
 pub mod commands;

@@ -368,6 +368,25 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Failover on the wall clock: MRFA-1 hovers in real time, K times the current leader gets
+    /// the signal; times from the request to the new leader's claim, its first command and the
+    /// new epoch's setpoints from every live module, and the excursions after each.
+    Failover {
+        /// KILL (the agent dies; it is restarted after) or STOP (it hangs for 300 ms).
+        #[arg(long, default_value = "KILL")]
+        signal: String,
+        /// Signals sent.
+        #[arg(long, default_value_t = 20)]
+        kills: usize,
+        #[command(flatten)]
+        transport: TransportArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Real-time scheduling of plant-sim and the agents.
+        #[arg(long, default_value = "auto")]
+        realtime: mrfa_shared::realtime::RealtimeMode,
+    },
     /// Tick latency of the real runtime against the bare-iceoryx2 floor of the same hops.
     Loop {
         /// Number of modules (6 = MRFA-1, 19 = hex-19, otherwise a compact hexagonal blob).
@@ -515,6 +534,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Detach { array, id, transport }) => live(&array, Action::Detach { id }, &transport),
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
+        Some(Command::Bench { what: BenchCommand::Failover { signal, kills, transport, json, realtime } }) => {
+            let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
+            let opts = mrfa::bench_failover::FailoverOptions { transport, signal, kills, realtime };
+            mrfa::bench_failover::bench_failover(&opts, json).map(|_| ())
+        }
         Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json, realtime } }) => {
             mrfa::bench::bench_loop(modules, rate, ticks, json, &transport, realtime)
         }

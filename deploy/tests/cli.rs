@@ -175,7 +175,28 @@ fn report_writes_the_paper_figures() {
 fn help_explains_every_command() {
     let (ok, out, _) = mrfa(&["--help"]);
     assert!(ok);
-    for cmd in ["check", "alloc", "reaching-law", "sim", "plant", "report", "verify"] {
-        assert!(out.contains(cmd), "--help lacks {cmd}");
+    // Every command clap lists answers --help with its own usage; the list is read from the
+    // top-level help, so a new command is covered without editing this test.
+    let listed: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    for cmd in ["check", "alloc", "reaching-law", "sim", "plant", "report", "verify", "fly", "up", "bench", "kill", "status"] {
+        assert!(listed.contains(&cmd), "--help lacks {cmd}: {listed:?}");
+    }
+    let bench = ["bench loop", "bench reconfig", "bench failover"];
+    for cmd in listed.iter().map(|c| c.to_string()).chain(bench.iter().map(|c| c.to_string())) {
+        let mut args: Vec<&str> = cmd.split(' ').collect();
+        args.push("--help");
+        let (ok, text, err) = mrfa(&args);
+        assert!(ok && text.contains("Usage: mrfa"), "mrfa {cmd} --help: {text}{err}");
+    }
+    let (_, bench_help, _) = mrfa(&["bench", "--help"]);
+    for sub in ["loop", "reconfig", "failover"] {
+        assert!(bench_help.contains(sub), "bench --help lacks {sub}");
     }
 }
