@@ -263,7 +263,8 @@ pub fn bench_failover(opts: &FailoverOptions, json: bool) -> Result<FailoverRepo
     if opts.signal == Signal::Cont {
         bail!("--signal CONT resumes; the leader gets KILL or STOP");
     }
-    let own = mrfa_shared::realtime::apply(RealtimeMode::Auto, BENCH_PRIORITY)?;
+    let zenoh = opts.transport.transport == TransportKind::Zenoh;
+    let own = mrfa_shared::realtime::apply(RealtimeMode::Auto, BENCH_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
     let name = format!("failover{}", std::process::id());
     let out = PathBuf::from(format!("runs/bench-failover-{}", std::process::id()));
     let reserved = match opts.transport.transport {

@@ -67,7 +67,9 @@ pub fn main() {
 /// Runs the process with parsed arguments.
 pub fn run(args: Args) -> Result<()> {
     // First, before any thread exists: threads started later inherit the policy.
-    let grant = mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::AGENT_PRIORITY)?;
+    let zenoh = args.transport.transport == mrfa_shared::transport::any::TransportKind::Zenoh;
+    let grant =
+        mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::AGENT_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
     println!("realtime: {grant}");
     eprintln!("module-agent: realtime: {grant}");
     let array = ArrayConfig::from_file(&args.array)?;

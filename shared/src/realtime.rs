@@ -104,11 +104,24 @@ fn lock_memory() -> Result<(), String> {
     mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).map_err(|e| format!("mlockall refused: {e}"))
 }
 
-/// Applies `mode` for a process of `priority` (call first in `main`, before any thread starts).
-pub fn apply(mode: RealtimeMode, priority: i32) -> Result<Grant, RealtimeError> {
+/// Why `auto` leaves a process on a transport at normal scheduling, if it does: the Zenoh loop
+/// of an array is CPU-bound on a small machine (1.8-1.9 of 2 cores at 1 kHz), and at SCHED_FIFO
+/// it starved the launcher and every tool (a bench's requests went unanswered for 30 s). `on`
+/// overrides it.
+pub fn veto_for_zenoh(zenoh: bool) -> Option<&'static str> {
+    zenoh.then_some("auto: not over Zenoh, whose loop is CPU-bound and would starve the launcher and tools at SCHED_FIFO")
+}
+
+/// Applies `mode` for a process of `priority` (call first in `main`, before any thread starts);
+/// `veto` keeps `auto` at normal scheduling with that reason.
+pub fn apply(mode: RealtimeMode, priority: i32, veto: Option<&str>) -> Result<Grant, RealtimeError> {
     let mut g = Grant { fifo_priority: None, memory_locked: false, refused: Vec::new() };
     if mode == RealtimeMode::Off {
         g.refused.push("--realtime off".into());
+        return Ok(g);
+    }
+    if let (RealtimeMode::Auto, Some(why)) = (mode, veto) {
+        g.refused.push(why.into());
         return Ok(g);
     }
     let fail = |why: String, g: &mut Grant| -> Result<(), RealtimeError> {
@@ -155,8 +168,11 @@ mod tests {
 
     #[test]
     fn off_changes_nothing() {
-        let g = apply(RealtimeMode::Off, AGENT_PRIORITY).unwrap();
+        let g = apply(RealtimeMode::Off, AGENT_PRIORITY, None).unwrap();
         assert_eq!(g.fifo_priority, None);
         assert!(!g.memory_locked);
+        let vetoed = apply(RealtimeMode::Auto, AGENT_PRIORITY, veto_for_zenoh(true)).unwrap();
+        assert_eq!(vetoed.fifo_priority, None);
+        assert!(vetoed.to_string().starts_with("normal scheduling (auto: not over Zenoh"), "{vetoed}");
     }
 }
