@@ -340,9 +340,18 @@ mod tests {
     use super::*;
     use std::time::Instant;
 
+    /// Removes the test's namespace when dropped, also when the test panics.
+    struct Namespace(String);
+    impl Drop for Namespace {
+        fn drop(&mut self) {
+            let _ = remove_namespace(&self.0);
+        }
+    }
+
     #[test]
     fn a_coalesced_notification_wakes_the_inbox_at_once() {
         let array = format!("t-coalesce-{}", std::process::id());
+        let _cleanup = Namespace(array.clone());
         {
             let t = Iceoryx::new(&array, "plant").unwrap();
             let (_, svc) = t.event(Inbox::Plant).unwrap();
@@ -363,6 +372,5 @@ mod tests {
             assert!(inbox.wait(Duration::from_secs(10)).unwrap(), "the pending event is reported");
             assert!(t0.elapsed() < Duration::from_secs(5), "woke at once, not at the timeout: {:?}", t0.elapsed());
         }
-        remove_namespace(&array).unwrap();
     }
 }
