@@ -62,8 +62,11 @@ fn fits(frame: &'static str, len: usize) -> Result<(), CodecError> {
     if len > MAX_MODULES { Err(CodecError::TooLong { frame, len, max: MAX_MODULES }) } else { Ok(()) }
 }
 
+/// Decodes one whole frame: bytes left over after it are malformed too (postcard's
+/// `from_bytes` would ignore them, so a frame glued to garbage passed).
 fn from<'a, T: Deserialize<'a>>(frame: &'static str, bytes: &'a [u8]) -> Result<T, CodecError> {
-    postcard::from_bytes(bytes).map_err(|e| CodecError::Malformed { frame, reason: e.to_string() })
+    let (value, rest) = postcard::take_from_bytes(bytes).map_err(|e| CodecError::Malformed { frame, reason: e.to_string() })?;
+    if rest.is_empty() { Ok(value) } else { Err(CodecError::Malformed { frame, reason: format!("{} bytes after the frame", rest.len()) }) }
 }
 
 macro_rules! plain {
