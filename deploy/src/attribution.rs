@@ -36,6 +36,20 @@ pub enum Cause {
     Spurious,
 }
 
+impl Cause {
+    /// The name summary.json uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Start => "start",
+            Self::LeaderKilled => "leader killed",
+            Self::LeaderHung => "leader hung",
+            Self::LeaderLeft => "leader left",
+            Self::Partition => "partition",
+            Self::Spurious => "spurious",
+        }
+    }
+}
+
 /// One election.
 #[derive(Debug, Clone, Serialize)]
 pub struct Election {

@@ -14,7 +14,7 @@ use crate::supervisor::request_of;
 use anyhow::{Context, Result, bail};
 use mrfa_shared::{
     ModuleId,
-    channels::{Channel, Inbox, node_name},
+    channels::{Channel, Inbox},
     events::{Action, Signal},
     realtime::RealtimeMode,
     transport::{
@@ -127,8 +127,8 @@ struct Probe {
 }
 
 impl Probe {
-    fn open(array: &str, targs: &TransportArgs) -> Result<Self> {
-        let t = targs.open_tool(array, &node_name(&format!("bench{}", std::process::id()), 0))?;
+    /// Ports on `t`, a tool's transport on the running array `array`.
+    fn new(array: &str, t: AnyTransport) -> Result<Self> {
         Ok(Self {
             hash: name_hash(array),
             events: t.subscriber(Channel::Events)?,
@@ -335,8 +335,8 @@ fn run_kills(name: &str, out: &Path, opts: &FailoverOptions, tool: &TransportArg
             bail!("mrfa up exited during start-up ({status}); see {}/launcher.log", out.display());
         }
         match crate::live::open_running(name, "bench", tool) {
-            Ok((_, nodes)) if nodes.iter().any(|n| n == "launcher") && nodes.iter().filter(|n| n.starts_with("agent")).count() >= 6 => {
-                break Probe::open(name, tool)?;
+            Ok((t, nodes)) if nodes.iter().any(|n| n == "launcher") && nodes.iter().filter(|n| n.starts_with("agent")).count() >= 6 => {
+                break Probe::new(name, t)?;
             }
             _ if Instant::now() >= deadline => bail!("mrfa up {name} did not come up within 30 s; see {}/launcher.log", out.display()),
             _ => std::thread::sleep(Duration::from_millis(100)),

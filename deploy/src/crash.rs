@@ -125,8 +125,7 @@ pub fn explain(
         seen.push(Incident { t_s: v.t_s, what: format!("#{} motor verdict {} ({why})", v.module, v.verdict) });
     }
     for e in elections.iter().filter(|e| window(e.t_s)) {
-        let cause = serde_json::to_value(e.cause).ok().and_then(|c| c.as_str().map(str::to_string)).unwrap_or_default();
-        seen.push(Incident { t_s: e.t_s, what: format!("#{} elected ({cause})", e.leader) });
+        seen.push(Incident { t_s: e.t_s, what: format!("#{} elected ({})", e.leader, e.cause.name()) });
     }
     seen.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     let told: Vec<String> = seen.iter().map(|i| format!("{} at t = {:.3} s", i.what, i.t_s)).collect();

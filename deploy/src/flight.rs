@@ -153,12 +153,12 @@ pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>> {
         .collect()
 }
 
-/// The invariants of a run folder, from the one checker (`mrfa verify`, [`crate::verify`]).
-pub fn check_invariants(out: &Path) -> Result<Invariants> {
-    let v = crate::verify::verify(out)?;
+/// The invariants of a run's logs, from the one checker (`mrfa verify`, [`crate::verify`]).
+pub fn check_invariants(applied: &[crate::plant_logs::AppliedRow], commands: &[crate::plant_logs::CommandRow]) -> Invariants {
+    let v = crate::verify::check(applied, commands);
     let violations =
         v.violations.iter().take(20).map(|x| format!("{} tick {} module {}: {}", x.invariant, x.tick, x.module_id, x.detail)).collect();
-    Ok(Invariants { holds: v.invariants, stale_epoch_commands: v.stale_epoch_commands, violations })
+    Invariants { holds: v.invariants, stale_epoch_commands: v.stale_epoch_commands, violations }
 }
 
 /// One truth row against the profile, at the point the tracking is measured.
@@ -266,7 +266,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         motor_verdicts,
         elections,
         events,
-        invariants: check_invariants(&run.out)?,
+        invariants: check_invariants(&applied_rows, &commands),
         crashed: crash.is_some(),
         crash_reason,
         crash_timeline,
@@ -325,8 +325,14 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
         s.wall_time_s
     );
     for el in &s.elections {
-        let cause = serde_json::to_value(el.cause).ok().and_then(|c| c.as_str().map(str::to_string)).unwrap_or_default();
-        t += &format!("  election at t = {:.3} s: module {} leads in term {} (epoch {}): {cause}\n", el.t_s, el.leader, el.term, el.epoch);
+        t += &format!(
+            "  election at t = {:.3} s: module {} leads in term {} (epoch {}): {}\n",
+            el.t_s,
+            el.leader,
+            el.term,
+            el.epoch,
+            el.cause.name()
+        );
     }
     t += &format!(
         "  {} spurious elections; {} motor verdicts, {} false (no fault injected)\n",

@@ -174,10 +174,8 @@ enum Command {
         /// Hosts file: where the plant and each module's agent run (multi-host layouts).
         #[arg(long)]
         hosts: Option<PathBuf>,
-        /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
-        /// where permitted, else normal scheduling, saying why), on (required) or off.
-        #[arg(long, default_value = "auto")]
-        realtime: mrfa_shared::realtime::RealtimeMode,
+        #[command(flatten)]
+        realtime: RealtimeArg,
     },
     /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
     Up {
@@ -194,10 +192,8 @@ enum Command {
         /// Run folder.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
-        /// where permitted, else normal scheduling, saying why), on (required) or off.
-        #[arg(long, default_value = "auto")]
-        realtime: mrfa_shared::realtime::RealtimeMode,
+        #[command(flatten)]
+        realtime: RealtimeArg,
     },
     /// Signal a module's agent process of a running array (KILL: it dies; STOP: it hangs; CONT: it resumes).
     Kill {
@@ -383,9 +379,8 @@ enum BenchCommand {
         /// Print JSON.
         #[arg(long)]
         json: bool,
-        /// Real-time scheduling of plant-sim and the agents.
-        #[arg(long, default_value = "auto")]
-        realtime: mrfa_shared::realtime::RealtimeMode,
+        #[command(flatten)]
+        realtime: RealtimeArg,
     },
     /// Tick latency of the real runtime against the bare-iceoryx2 floor of the same hops.
     Loop {
@@ -403,10 +398,8 @@ enum BenchCommand {
         /// Print JSON.
         #[arg(long)]
         json: bool,
-        /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
-        /// where permitted, else normal scheduling, saying why), on (required) or off.
-        #[arg(long, default_value = "auto")]
-        realtime: mrfa_shared::realtime::RealtimeMode,
+        #[command(flatten)]
+        realtime: RealtimeArg,
     },
 }
 
@@ -470,6 +463,15 @@ fn fmt_row(v: &[f64]) -> String {
     v.iter().map(|x| format!("{x:>9.4}")).collect::<Vec<_>>().join(" ")
 }
 
+/// `--realtime` of the commands that start the role processes.
+#[derive(Debug, Clone, Copy, clap::Args)]
+struct RealtimeArg {
+    /// Real-time scheduling of plant-sim and the agents: auto (SCHED_FIFO and locked memory
+    /// where permitted, else normal scheduling, saying why), on (required) or off.
+    #[arg(long = "realtime", default_value = "auto")]
+    mode: mrfa_shared::realtime::RealtimeMode,
+}
+
 fn main() {
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
@@ -493,7 +495,7 @@ fn run(cli: Cli) -> Result<()> {
                 progress,
                 transport,
                 hosts,
-                realtime,
+                realtime: realtime.mode,
             };
             mrfa::commands::fly(&opts, json)
         }
@@ -509,7 +511,7 @@ fn run(cli: Cli) -> Result<()> {
                 progress: std::io::stderr().is_terminal(),
                 transport,
                 hosts: None,
-                realtime,
+                realtime: realtime.mode,
             };
             mrfa::commands::fly(&opts, false)
         }
@@ -536,11 +538,11 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
         Some(Command::Bench { what: BenchCommand::Failover { signal, kills, transport, json, realtime } }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
-            let opts = mrfa::bench_failover::FailoverOptions { transport, signal, kills, realtime };
+            let opts = mrfa::bench_failover::FailoverOptions { transport, signal, kills, realtime: realtime.mode };
             mrfa::bench_failover::bench_failover(&opts, json).map(|_| ())
         }
         Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json, realtime } }) => {
-            mrfa::bench::bench_loop(modules, rate, ticks, json, &transport, realtime)
+            mrfa::bench::bench_loop(modules, rate, ticks, json, &transport, realtime.mode)
         }
         Some(Command::Router { config, listen, connect, set }) => mrfa::router::run(config.as_deref(), &listen, &connect, &set),
         Some(Command::Certs { out, router, modules, client }) => {

@@ -292,6 +292,11 @@ mod tests {
 
     const T: f64 = 0.012;
 
+    /// A view at `now_s` of six live members, `eligible` of them candidates, no leader followed.
+    fn view(eligible: &[Member], now_s: f64) -> View<'_> {
+        View { now_s, me: 4, timeout_s: T, live_count: 6, eligible, followed_is_live: false, last_command_s: 0.0, reported_leader: 0 }
+    }
+
     struct Round {
         name: &'static str,
         me: u16,
@@ -448,16 +453,7 @@ mod tests {
         let mut e = Election::default();
         e.observe_epoch(epoch_of(term - 1, 9));
         let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
-        let v = View {
-            now_s: 1.0,
-            me,
-            timeout_s: T,
-            live_count: 6,
-            eligible: &eligible,
-            followed_is_live: false,
-            last_command_s: 0.0,
-            reported_leader: 0,
-        };
+        let v = View { me, ..view(&eligible, 1.0) };
         // Make `me` the only eligible one so it claims whatever its cell.
         let only: Vec<Member> = eligible.iter().filter(|m| m.spec.id == me).copied().collect();
         let t = e.decide(&View { eligible: &only, ..v });
@@ -471,16 +467,7 @@ mod tests {
         let mut e = leading(4, 1);
         e.observe_epoch(epoch_of(2, 1));
         let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
-        let v = View {
-            now_s: 1.0,
-            me: 4,
-            timeout_s: T,
-            live_count: 6,
-            eligible: &eligible,
-            followed_is_live: false,
-            last_command_s: 0.0,
-            reported_leader: 0,
-        };
+        let v = view(&eligible, 1.0);
         assert!(matches!(e.decide(&v), Some(Transition::StoodDown { epoch, .. }) if epoch == epoch_of(1, 4)));
         assert_eq!(e.claimed(), None);
     }
@@ -535,16 +522,7 @@ mod tests {
         assert_eq!(e.claimed(), None);
         // And it yields: even as the most central it does not claim within the timeout.
         let eligible: Vec<Member> = (1..=6).map(|id| member(id, 5.0)).collect();
-        let v = View {
-            now_s: 5.0 + T / 2.0,
-            me: 4,
-            timeout_s: T,
-            live_count: 6,
-            eligible: &eligible,
-            followed_is_live: false,
-            last_command_s: 0.0,
-            reported_leader: 0,
-        };
+        let v = view(&eligible, 5.0 + T / 2.0);
         assert_eq!(e.decide(&v), None);
         assert!(matches!(e.decide(&View { now_s: 5.0 + 2.0 * T, ..v }), Some(Transition::Claimed { term: 3, .. })));
     }

@@ -314,6 +314,21 @@ mod tests {
         assert!(Presence::decode(&[]).unwrap_err().to_string().contains("Presence"));
     }
 
+    #[test]
+    fn more_entries_than_a_frame_holds_is_an_error_naming_the_limit() {
+        let msg = CommandMsg {
+            header: header(),
+            epoch: 1,
+            membership_version: 1,
+            tick: 1,
+            t_s: 0.0,
+            leader_id: 1,
+            members: vec![(1, 0.5); MAX_MODULES + 1],
+        };
+        let e = ArrayCommand::decode(&to_vec(&msg)).unwrap_err();
+        assert_eq!(e.to_string(), format!("ArrayCommand: {} entries > {MAX_MODULES}", MAX_MODULES + 1));
+    }
+
     /// postcard bytes of the frames above (hex), in that order.
     const GOLDEN: [&str; 7] = [
         "030499eb93d8090788270000000000001440010104000000000000000040000000000000e0bf9a9999999999b93f9a9999999999c9bf333333333333d33f000000000000000000000000000000000000000000000000000000000000d03f333333333333d33f",

@@ -176,29 +176,3 @@ proptest! {
         exact(&r);
     }
 }
-
-#[test]
-fn more_entries_than_a_frame_holds_is_an_error_naming_the_limit() {
-    // A command with 65 members, written the way the codec writes one.
-    #[derive(serde::Serialize)]
-    struct CommandMsg {
-        header: Header,
-        epoch: u64,
-        membership_version: u64,
-        tick: u64,
-        t_s: f64,
-        leader_id: u16,
-        members: Vec<(u16, f64)>,
-    }
-    let msg = CommandMsg {
-        header: Header::default(),
-        epoch: 1,
-        membership_version: 1,
-        tick: 1,
-        t_s: 0.0,
-        leader_id: 1,
-        members: vec![(1, 0.5); 65],
-    };
-    let e = ArrayCommand::decode(&postcard::to_stdvec(&msg).unwrap()).unwrap_err();
-    assert_eq!(e.to_string(), format!("ArrayCommand: 65 entries > {MAX_MODULES}"));
-}
