@@ -21,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod command_audit;
 pub mod floor;
 pub mod paper;
 pub mod rigid;

@@ -8,6 +8,7 @@
 
 use crate::{
     World,
+    command_audit::CommandAudit,
     rigid::{MotorFault, RigidPlant},
     tick_latency::{LatencyStats, TickLatency},
 };
@@ -83,6 +84,12 @@ pub struct ServerReport {
     pub overruns: u64,
     /// Setpoints applied.
     pub setpoints_applied: u64,
+    /// Commands named by applied setpoints that had not arrived yet when the run stopped
+    /// (setpoints that overtook their command: Zenoh does not order frames of two senders).
+    pub commands_in_flight_at_stop: u64,
+    /// Of those, the ones that had still not arrived after waiting for them: `mrfa verify`
+    /// reports each as an S3 violation.
+    pub commands_missing_at_stop: u64,
     /// Frames dropped.
     pub rejects: RejectCounts,
     /// First crash: "t = … s: why".
@@ -193,10 +200,14 @@ struct Server<'a> {
     substeps: usize,
     frame: SensorFrame,
     wait: TickWait,
+    audit: CommandAudit,
 }
 
 /// A lockstep tick slower than this is logged with what came last.
 const SLOW_TICK: Duration = Duration::from_millis(100);
+
+/// Longest wait at stop for commands that applied setpoints name and that have not arrived.
+const SETTLE: Duration = Duration::from_millis(500);
 
 /// Runs plant-sim until the mission ends, a STOP request, or `shutdown`.
 pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool) -> Result<ServerReport> {
@@ -256,6 +267,7 @@ impl<'a> Server<'a> {
             substeps,
             frame: SensorFrame::default(),
             wait: TickWait::default(),
+            audit: CommandAudit::default(),
             plant,
             cfg,
         })
@@ -461,6 +473,7 @@ impl<'a> Server<'a> {
                 continue;
             }
             self.report.setpoints_applied += 1;
+            self.audit.applied((sp.epoch, sp.leader_id, sp.command_tick));
             writeln!(
                 self.logs.applied,
                 "{t_k:.6},{k},{},{:.12},{},{},{},{},{}",
@@ -483,6 +496,7 @@ impl<'a> Server<'a> {
             if c.tick == self.k {
                 self.wait.commanded.extend(c.members().iter().copied());
             }
+            self.audit.logged((c.epoch, c.leader_id, c.tick));
             write!(self.logs.commands, "{},{},{},{},", c.tick, c.epoch, c.leader_id, c.membership_version)?;
             for (i, m) in c.members().iter().enumerate() {
                 write!(self.logs.commands, "{}{m}", if i == 0 { "" } else { ";" })?;
@@ -538,8 +552,25 @@ impl<'a> Server<'a> {
         Ok(())
     }
 
+    /// Logs the commands still in flight that applied setpoints name (over Zenoh a setpoint can
+    /// overtake its command), for at most [`SETTLE`]; what never comes is left for the checker.
+    fn settle_commands(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        self.log_commands()?;
+        self.report.commands_in_flight_at_stop = self.audit.awaited() as u64;
+        loop {
+            self.log_commands()?;
+            if self.audit.awaited() == 0 || t0.elapsed() >= SETTLE {
+                self.report.commands_missing_at_stop = self.audit.awaited() as u64;
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
     /// Writes plant.json and latency_us.txt.
     fn finish(mut self) -> Result<ServerReport> {
+        self.settle_commands()?;
         let mut report = std::mem::take(&mut self.report);
         report.ticks = self.k;
         report.sim_time_s = self.t_k();
