@@ -50,6 +50,28 @@ fn every_shipped_config_turns_scouting_off_uses_explicit_endpoints_and_one_lease
 }
 
 #[test]
+fn the_configs_of_one_deployment_speak_one_transport() {
+    // Lowlatency is negotiated per link: a QoS client of a lowlatency peer got a mixed link that
+    // stopped delivering after seconds (issue 15). Loopback configs are all lowlatency without
+    // QoS; the multi-host ones all keep the default (QoS priorities across the network).
+    let mut flavours: std::collections::BTreeMap<PathBuf, Vec<(String, serde_json::Value, serde_json::Value)>> = Default::default();
+    for p in shipped() {
+        let c = load(&p);
+        let f = (
+            p.file_name().unwrap().to_string_lossy().to_string(),
+            json(&c, "transport/unicast/lowlatency"),
+            json(&c, "transport/unicast/qos/enabled"),
+        );
+        flavours.entry(p.parent().unwrap().to_path_buf()).or_default().push(f);
+    }
+    for (dir, fs) in &flavours {
+        assert!(fs.iter().all(|f| (&f.1, &f.2) == (&fs[0].1, &fs[0].2)), "{}: {fs:?}", dir.display());
+        let lowlatency = fs[0].1 == serde_json::Value::Bool(true);
+        assert_eq!(lowlatency, !dir.ends_with("multihost"), "{}: {fs:?}", dir.display());
+    }
+}
+
+#[test]
 fn a_config_that_scouts_or_names_no_endpoint_is_refused_with_the_field() {
     let dir = std::env::temp_dir().join(format!("mrfa-zcfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
