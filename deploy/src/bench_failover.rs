@@ -104,6 +104,10 @@ pub struct FailoverReport {
     pub crashes: u64,
     /// Elections no injected action explains.
     pub spurious_elections: u64,
+    /// S1-S4 held over the whole flight (`mrfa verify` on its folder).
+    pub invariants_hold: bool,
+    /// How many violations `mrfa verify` lists.
+    pub invariant_violations: usize,
     /// What the array's processes were granted.
     pub realtime: Vec<String>,
     /// Run folder.
@@ -313,6 +317,8 @@ pub fn bench_failover(opts: &FailoverOptions, json: bool) -> Result<FailoverRepo
         max_attitude_excursion_deg: worst("max_attitude_excursion_deg"),
         crashes: u64::from(summary["crashed"] == true),
         spurious_elections: summary["spurious_elections"].as_u64().unwrap_or(0),
+        invariants_hold: ["S1", "S2", "S3", "S4"].iter().all(|k| summary["invariants"][k] == true),
+        invariant_violations: summary["invariants"]["violations"].as_array().map_or(0, Vec::len),
         realtime,
         out,
     };
@@ -396,12 +402,17 @@ pub fn describe(r: &FailoverReport) -> String {
     t += &row("request → the new leader's first command", &r.first_command_ms);
     t += &row("request → new-epoch setpoint from every live module", &r.applied_ms);
     t += &format!(
-        "{} failovers not complete within 3 s; worst 2 s after a signal: {:.2} cm, {:.2}° (mission time); {} crash(es); {} spurious elections; realtime {}; folder {}\n",
+        "{} failovers not complete within 3 s; worst 2 s after a signal: {:.2} cm, {:.2}° (mission time); {} crash(es); {} spurious elections; S1-S4 {}; realtime {}; folder {}\n",
         r.timeouts,
         r.max_altitude_excursion_m * 100.0,
         r.max_attitude_excursion_deg,
         r.crashes,
         r.spurious_elections,
+        if r.invariants_hold {
+            "hold".to_string()
+        } else {
+            format!("BROKEN ({} violations: mrfa verify {})", r.invariant_violations, r.out.display())
+        },
         r.realtime.join(" / "),
         r.out.display()
     );

@@ -7,7 +7,7 @@ use mrfa_shared::ModuleId;
 use std::{path::Path, str::FromStr};
 
 /// The header of applied.csv.
-pub const APPLIED_HEADER: &str = "t_s,tick,id,u,epoch,leader,setpoint_tick,command_tick,hold";
+pub const APPLIED_HEADER: &str = "t_s,tick,id,u,epoch,leader,setpoint_tick,command_tick,hold,membership_version";
 /// The header of commands.csv.
 pub const COMMANDS_HEADER: &str = "tick,epoch,leader,membership_version,members";
 
@@ -32,6 +32,8 @@ pub struct AppliedRow {
     pub command_tick: u64,
     /// 0 command, 1 hold, 2 fail-safe.
     pub hold: u8,
+    /// Membership version of the command it applies.
+    pub membership_version: u64,
 }
 
 impl AppliedRow {
@@ -94,6 +96,7 @@ pub fn parse_applied(text: &str, file: &str) -> Result<Vec<AppliedRow>> {
                 setpoint_tick: field(file, line, "setpoint_tick", f[6])?,
                 command_tick: field(file, line, "command_tick", f[7])?,
                 hold: field(file, line, "hold", f[8])?,
+                membership_version: field(file, line, "membership_version", f[9])?,
             })
         })
         .collect()
@@ -140,14 +143,14 @@ mod tests {
 
     #[test]
     fn rows_parse_and_bad_ones_name_file_line_and_field() {
-        let ok = format!("{APPLIED_HEADER}\n0.001000,1,4,0.3,131067,4,1,1,0\n");
+        let ok = format!("{APPLIED_HEADER}\n0.001000,1,4,0.3,131067,4,1,1,0,1\n");
         let rows = parse_applied(&ok, "applied.csv").unwrap();
         assert_eq!(rows[0].line, 2);
         assert_eq!((rows[0].tick, rows[0].id, rows[0].epoch, rows[0].hold), (1, 4, 131067, 0));
-        let truncated = format!("{APPLIED_HEADER}\n0.001000,1,4,0.3,131067,4,1,1,0\n0.002000,2,4,0.3,13");
+        let truncated = format!("{APPLIED_HEADER}\n0.001000,1,4,0.3,131067,4,1,1,0,1\n0.002000,2,4,0.3,13");
         let e = parse_applied(&truncated, "applied.csv").unwrap_err().to_string();
-        assert!(e.starts_with("applied.csv:3: 5 fields, expected 9"), "{e}");
-        let bad = format!("{APPLIED_HEADER}\n0.001000,1,4,0.3,x,4,1,1,0\n");
+        assert!(e.starts_with("applied.csv:3: 5 fields, expected 10"), "{e}");
+        let bad = format!("{APPLIED_HEADER}\n0.001000,1,4,0.3,x,4,1,1,0,1\n");
         let e = parse_applied(&bad, "applied.csv").unwrap_err().to_string();
         assert!(e.starts_with("applied.csv:2: field epoch = \"x\""), "{e}");
         let e = parse_commands("tick,epoch\n", "commands.csv").unwrap_err().to_string();

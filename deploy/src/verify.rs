@@ -4,7 +4,9 @@
 //! * **S1** per motor, the epochs of applied setpoints never decrease;
 //! * **S2** at most one leader per epoch (holds by construction of the epoch encoding: a cheap
 //!   check that the logs are what they claim);
-//! * **S3** no setpoint is applied from a command whose membership excludes that module;
+//! * **S3** no setpoint is applied from a command whose membership excludes that module (a
+//!   command missing from commands.csv is judged by another of the same epoch, leader and
+//!   membership version, which the setpoint carries; counted as `unlogged_commands`);
 //! * **S4** one body, one controller: in no plant tick are fresh (non-hold) setpoints of two
 //!   epochs applied, except in the handover window of [`HANDOVER_TICKS`] ticks after the newer
 //!   epoch's first applied setpoint (in real time a follower's setpoint from the old leader's
@@ -68,6 +70,10 @@ pub struct Verdict {
     pub violations: Vec<Violation>,
     /// Commands published with an epoch lower than one published before them.
     pub stale_epoch_commands: u64,
+    /// Commands that applied setpoints name but commands.csv lacks, checked through another
+    /// command of the same (epoch, leader, membership version): a killed leader's last commands
+    /// reach modules but can be lost to the plant with its sockets.
+    pub unlogged_commands: u64,
 }
 
 /// Checks the invariants on the rows of one run.
@@ -91,17 +97,35 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
     }
     // S3: a setpoint of epoch e (not a hold before any command: e = 0) applies a command of
     // (e, its leader) at its command tick that names the module.
+    // Within one (epoch, leader) a membership version names one membership: when the exact
+    // command is not in the log, another of its version says whom it named.
     let mut named: BTreeMap<(u64, ModuleId, u64), &CommandRow> = BTreeMap::new();
+    let mut by_version: BTreeMap<(u64, ModuleId, u64), &CommandRow> = BTreeMap::new();
     for c in commands {
         named.insert((c.epoch, c.leader, c.tick), c);
+        by_version.entry((c.epoch, c.leader, c.version)).or_insert(c);
     }
+    let mut unlogged = BTreeSet::new();
     for a in applied.iter().filter(|a| a.epoch != 0) {
-        let command = named.get(&(a.epoch, a.leader, a.command_tick));
-        if command.is_none_or(|c| !c.members.contains(&a.id)) {
-            let why = match command {
-                Some(c) => format!("commands.csv:{} names {:?}", c.line, c.members),
-                None => "no such command in commands.csv".into(),
-            };
+        let why = match named.get(&(a.epoch, a.leader, a.command_tick)) {
+            Some(c) if !c.members.contains(&a.id) => Some(format!("commands.csv:{} names {:?}", c.line, c.members)),
+            Some(c) if c.version != a.membership_version => {
+                Some(format!("it names membership version {}, commands.csv:{} has {}", a.membership_version, c.line, c.version))
+            }
+            Some(_) => None,
+            None => {
+                unlogged.insert((a.epoch, a.leader, a.command_tick));
+                match by_version.get(&(a.epoch, a.leader, a.membership_version)) {
+                    Some(c) if !c.members.contains(&a.id) => Some(format!(
+                        "not in commands.csv; membership version {} (commands.csv:{}) names {:?}",
+                        a.membership_version, c.line, c.members
+                    )),
+                    Some(_) => None,
+                    None => Some(format!("no such command in commands.csv, nor any of membership version {}", a.membership_version)),
+                }
+            }
+        };
+        if let Some(why) = why {
             violations.push(Violation {
                 invariant: "S3",
                 tick: a.tick,
@@ -168,7 +192,7 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
     }
     let holds = |inv: &str| violations.iter().all(|v| v.invariant != inv);
     let invariants = Holds { s1: holds("S1"), s2: holds("S2"), s3: holds("S3"), s4: holds("S4") };
-    Verdict { ok: violations.is_empty(), invariants, violations, stale_epoch_commands }
+    Verdict { ok: violations.is_empty(), invariants, violations, stale_epoch_commands, unlogged_commands: unlogged.len() as u64 }
 }
 
 /// Checks a run folder.
@@ -181,12 +205,13 @@ pub fn describe(v: &Verdict, max: usize) -> String {
     let ok = |b: bool| if b { "holds" } else { "BROKEN" };
     let i = &v.invariants;
     let mut t = format!(
-        "S1 {} · S2 {} · S3 {} · S4 {} · {} stale-epoch commands (fenced)\n",
+        "S1 {} · S2 {} · S3 {} · S4 {} · {} stale-epoch commands (fenced) · {} commands not in commands.csv\n",
         ok(i.s1),
         ok(i.s2),
         ok(i.s3),
         ok(i.s4),
-        v.stale_epoch_commands
+        v.stale_epoch_commands,
+        v.unlogged_commands
     );
     for x in v.violations.iter().take(max) {
         t += &format!("  {} tick {} module {} epoch {}: {}\n", x.invariant, x.tick, x.module_id, x.epoch, x.detail);
@@ -213,16 +238,16 @@ mod tests {
         for k in 1..=3 {
             commands += &format!("{k},{E1},4,1,2;3;5\n");
             for id in [2, 3, 5] {
-                applied += &format!("0.0,{k},{id},0.3,{E1},4,{k},{k},0\n");
+                applied += &format!("0.0,{k},{id},0.3,{E1},4,{k},{k},0,1\n");
             }
         }
         for k in 4..=8 {
             commands += &format!("{k},{E2},1,2,2;3;5\n");
         }
-        applied += &format!("0.0,4,2,0.3,{E2},1,4,4,0\n0.0,4,3,0.3,{E2},1,4,4,0\n0.0,4,5,0.3,{E1},4,3,3,0\n");
+        applied += &format!("0.0,4,2,0.3,{E2},1,4,4,0,2\n0.0,4,3,0.3,{E2},1,4,4,0,2\n0.0,4,5,0.3,{E1},4,3,3,0,1\n");
         for k in 5..=8 {
             for id in [2, 3, 5] {
-                applied += &format!("0.0,{k},{id},0.3,{E2},1,{k},{k},0\n");
+                applied += &format!("0.0,{k},{id},0.3,{E2},1,{k},{k},0,2\n");
             }
         }
         (applied, commands)
@@ -243,7 +268,7 @@ mod tests {
     #[test]
     fn s1_an_older_epoch_applied_after_a_newer_one() {
         let (a, c) = clean();
-        let a = a + &format!("0.0,9,2,0.3,{E1},4,3,3,1\n"); // a hold of the old epoch
+        let a = a + &format!("0.0,9,2,0.3,{E1},4,3,3,1,1\n"); // a hold of the old epoch
         let v = run(&a, &c);
         assert_eq!(v.violations.len(), 1, "{:?}", v.violations);
         let x = &v.violations[0];
@@ -268,8 +293,8 @@ mod tests {
         let (a, c) = clean();
         // The deposed #4 still commands #5 in tick 8, four ticks after #1 took over (S1 holds:
         // #5 never saw epoch 2). Its command is logged too: a stale-epoch command.
-        let a = a.replace(&format!("0.0,8,5,0.3,{E2},1,8,8,0"), &format!("0.0,8,5,0.3,{E1},4,8,8,0"));
-        let a = (5..=7).fold(a, |a, k| a.replace(&format!("0.0,{k},5,0.3,{E2},1,{k},{k},0\n"), ""));
+        let a = a.replace(&format!("0.0,8,5,0.3,{E2},1,8,8,0,2"), &format!("0.0,8,5,0.3,{E1},4,8,8,0,1"));
+        let a = (5..=7).fold(a, |a, k| a.replace(&format!("0.0,{k},5,0.3,{E2},1,{k},{k},0,2\n"), ""));
         let c = c + &format!("8,{E1},4,1,5\n");
         let v = run(&a, &c);
         assert_eq!(v.violations.len(), 1, "{:?}", v.violations);
@@ -278,6 +303,34 @@ mod tests {
         assert!(x.detail.contains("4 ticks after epoch"), "{}", x.detail);
         assert_eq!(v.stale_epoch_commands, 1);
         assert!(v.invariants.s1 && v.invariants.s3 && !v.invariants.s4);
+    }
+
+    #[test]
+    fn s3_a_command_missing_from_the_log_is_judged_by_its_membership_version() {
+        // #1's command of tick 7 never reached the plant (killed leader, lost socket).
+        let (a, c) = clean();
+        let c = c.replace(&format!("7,{E2},1,2,2;3;5\n"), "");
+        let v = run(&a, &c);
+        assert!(v.ok, "version 2 of (E2, #1) names 2, 3, 5: {:?}", v.violations);
+        assert_eq!(v.unlogged_commands, 1);
+        // The same, but the setpoints name a version nothing in the log has: unverifiable.
+        let a2 = a.replace(&format!("0.0,7,5,0.3,{E2},1,7,7,0,2"), &format!("0.0,7,5,0.3,{E2},1,7,7,0,3"));
+        let v = run(&a2, &c);
+        assert_eq!(v.violations.len(), 1, "{:?}", v.violations);
+        assert!(v.violations[0].detail.contains("nor any of membership version 3"), "{}", v.violations[0].detail);
+        // A version whose membership leaves the module out breaks S3.
+        let c3 = c.replace(&format!("8,{E2},1,2,2;3;5"), &format!("8,{E2},1,3,2;3")) + "";
+        let a3 = a.replace(&format!("0.0,7,5,0.3,{E2},1,7,7,0,2"), &format!("0.0,7,5,0.3,{E2},1,7,7,0,3"));
+        let v = run(&a3, &c3);
+        assert!(
+            v.violations.iter().any(|x| x.invariant == "S3" && x.tick == 7 && x.detail.contains("membership version 3")),
+            "{:?}",
+            v.violations
+        );
+        // A logged command whose version differs from the setpoint's: S3 (the setpoint lies).
+        let a4 = a.replace(&format!("0.0,6,5,0.3,{E2},1,6,6,0,2"), &format!("0.0,6,5,0.3,{E2},1,6,6,0,9"));
+        let v = run(&a4, &c);
+        assert!(v.violations.iter().any(|x| x.tick == 6 && x.detail.contains("names membership version 9")), "{:?}", v.violations);
     }
 
     #[test]

@@ -33,6 +33,12 @@ pub fn choose_leader(live: &[Member]) -> Option<ModuleId> {
 /// Fewest live modules that control thrust, roll, pitch and yaw: below it nobody new claims.
 pub const MIN_LIVE_TO_CLAIM: usize = 4;
 
+/// For how many member timeouts a newcomer, or a leader that stood down for an epoch it only
+/// heard of, believes the leader the others report without hearing it (8 × 12 ms: Zenoh links
+/// of a restarted process came up within 16 ms here; a dead reported leader delays a claim by
+/// at most this).
+pub const TRUST_REPORTS_TIMEOUTS: f64 = 8.0;
+
 /// Which commands an agent may apply.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Fencing {
@@ -118,6 +124,13 @@ pub struct Election {
     /// A leader back from a gap commands again only from this time on: presences showing a
     /// newer epoch may still be on their way.
     command_after_s: f64,
+    /// Until then (mission clock) it believes the leader the others report even unheard: it
+    /// has just joined mid-flight or stood down for an epoch it only heard of, and its links
+    /// to that leader may not be up yet.
+    trust_reports_until_s: f64,
+    /// The last command fencing admitted from another leader (leader, mission time), whether
+    /// or not it named this module: who is commanding the array now.
+    last_rival_command: (ModuleId, f64),
     /// Whom its own view elects (before any command arrives, that is whom it follows).
     candidate: ModuleId,
     /// The O(n²) centrality is recomputed only when the candidates change.
@@ -132,6 +145,8 @@ impl Default for Election {
             highest_epoch: 0,
             yield_until_s: f64::NEG_INFINITY,
             command_after_s: f64::NEG_INFINITY,
+            trust_reports_until_s: f64::NEG_INFINITY,
+            last_rival_command: (0, f64::NEG_INFINITY),
             candidate: 0,
             cache: None,
         }
@@ -178,9 +193,13 @@ impl Election {
     pub fn invalidate(&mut self) {
         self.cache = None;
     }
-    /// Do not claim before `t_s` (started mid-flight: find the leader instead of competing).
-    pub fn yield_until(&mut self, t_s: f64) {
-        self.yield_until_s = t_s;
+    /// Started mid-flight (attached, restarted) at `now_s`: it listens one timeout before it
+    /// may claim, so that it finds the leader instead of competing with it, and for
+    /// [`TRUST_REPORTS_TIMEOUTS`] it defers to the leader the others report even before it
+    /// hears that leader itself (its links come up one by one).
+    pub fn joined_mid_flight(&mut self, now_s: f64, timeout_s: f64) {
+        self.yield_until_s = now_s + timeout_s;
+        self.trust_reports_until_s = now_s + TRUST_REPORTS_TIMEOUTS * timeout_s;
     }
 
     /// One election round; returns the change of own leadership, if any.
@@ -204,15 +223,28 @@ impl Election {
         // have. Without this a restarted #4, the most central, claimed 70 ms after coming back
         // with a membership of only the three presences it had heard (bench failover).
         let reported = v.reported_leader;
-        let deferring = followed == 0
-            && reported != 0
+        let heard = |id: ModuleId| v.eligible.iter().any(|m| m.spec.id == id && v.now_s - m.last_seen_s <= v.timeout_s);
+        let rival = self.last_rival_command;
+        let deferring = reported != 0
             && reported != v.me
-            && v.eligible.iter().any(|m| m.spec.id == reported && v.now_s - m.last_seen_s <= v.timeout_s);
+            && ((followed == 0 && heard(reported))
+                // It hears the reported leader and that leader's commands, which leave it out (a
+                // resumed agent is not in the membership yet): it is commanding the array. A
+                // resumed ex-leader claimed over it 22 ms after SIGCONT (bench failover, STOP).
+                || (heard(reported) && rival.0 == reported && v.now_s - rival.1 <= v.timeout_s)
+                // Just joined, or just stood down: links to the reported leader may not be up.
+                // A restarted #1 and the leader #4 it could not hear yet claimed six epochs in
+                // turn within 16 ms over Zenoh (bench failover, KILL).
+                || v.now_s < self.trust_reports_until_s);
         let incumbent = incumbent || deferring;
         // An incumbent keeps leading whatever the live count (holding would be worse); fewer
         // than four live modules only keep a new leader from claiming.
         if let Some(mine) = self.claimed {
             if self.highest_epoch > mine {
+                // Heard of, maybe not heard from: it trusts the others' reports for a while
+                // rather than claim straight back over a leader its links do not reach yet.
+                self.yield_until_s = v.now_s + v.timeout_s;
+                self.trust_reports_until_s = v.now_s + TRUST_REPORTS_TIMEOUTS * v.timeout_s;
                 let why = format!("epoch {} > {mine} has been claimed", self.highest_epoch);
                 return self.stand_down(why);
             }
@@ -236,6 +268,10 @@ impl Election {
     /// fencing decides whether it may be applied. Call [`Election::accept`] once applied.
     pub fn on_command(&mut self, now_s: f64, me: ModuleId, timeout_s: f64, epoch: u64, leader: ModuleId) -> CommandVerdict {
         self.observe_epoch(epoch);
+        let admitted = self.fencing.admits(epoch, leader);
+        if admitted && leader != me {
+            self.last_rival_command = (leader, now_s);
+        }
         let mut stood_down = None;
         if let Some(mine) = self.claimed
             && leader != me
@@ -244,7 +280,7 @@ impl Election {
             self.yield_until_s = now_s + timeout_s;
             stood_down = self.stand_down(format!("module {leader} claims epoch {epoch}"));
         }
-        CommandVerdict { stood_down, admitted: self.fencing.admits(epoch, leader) }
+        CommandVerdict { stood_down, admitted }
     }
 
     /// Records an applied command's (epoch, leader).
@@ -258,6 +294,9 @@ impl Election {
     /// led and a newer epoch has been seen, it stands down before commanding.
     pub fn back_from_gap(&mut self, now_s: f64, timeout_s: f64, back: &str) -> Option<Transition> {
         self.yield_until_s = now_s + timeout_s;
+        // Its view is old: a resumed #4 that did not hear the new leader #1 yet claimed over it
+        // 10 ms after SIGCONT (bench failover, STOP, Zenoh).
+        self.trust_reports_until_s = now_s + TRUST_REPORTS_TIMEOUTS * timeout_s;
         self.command_after_s = now_s + timeout_s;
         match self.claimed {
             Some(mine) if self.highest_epoch > mine => {
@@ -470,6 +509,74 @@ mod tests {
         let v = view(&eligible, 1.0);
         assert!(matches!(e.decide(&v), Some(Transition::StoodDown { epoch, .. }) if epoch == epoch_of(1, 4)));
         assert_eq!(e.claimed(), None);
+    }
+
+    /// Whether `e` (module 4, the most central) claims at `now_s` over six fresh members, with
+    /// `reported` named by the others' presences and `heard` the modules it hears itself.
+    fn claims_at(e: &mut Election, now_s: f64, heard: &[u16], reported: u16) -> bool {
+        let eligible: Vec<Member> = heard.iter().map(|&id| member(id, now_s)).collect();
+        let v = View { live_count: 6, reported_leader: reported, ..view(&eligible, now_s) };
+        matches!(e.decide(&v), Some(Transition::Claimed { .. }))
+    }
+
+    #[test]
+    fn a_resumed_ex_leader_defers_to_the_leader_whose_commands_leave_it_out() {
+        // #4 led epoch (1, #4), was stopped; #1 took over with (2, #1) and commands without #4.
+        let mut e = leading(4, 1);
+        e.accept(epoch_of(1, 4), 4);
+        let _ = e.back_from_gap(5.0, T, "resumed");
+        e.observe_epoch(epoch_of(2, 1));
+        let verdict = e.on_command(5.0, 4, T, epoch_of(2, 1), 1);
+        assert!(verdict.stood_down.is_some() && verdict.admitted);
+        // Past its yield it still defers: it hears #1 and #1 is commanding (not #4).
+        for k in 1..=10 {
+            let t = 5.0 + 2.0 * T * k as f64;
+            let _ = e.on_command(t, 4, T, epoch_of(2, 1), 1);
+            assert!(!claims_at(&mut e, t, &[1, 2, 3, 4, 5, 6], 1), "round {k}");
+        }
+        // #1's commands stop and its presence goes stale: #4 claims (after the trust window).
+        let t = 5.0 + 2.0 * T * 10.0 + TRUST_REPORTS_TIMEOUTS * T;
+        assert!(claims_at(&mut e, t, &[2, 3, 4, 5, 6], 1));
+    }
+
+    #[test]
+    fn a_newcomer_trusts_the_reported_leader_before_it_hears_it_for_a_bounded_time() {
+        // Restarted #4 mid-flight; its link to leader #1 is not up: it hears 2, 3, 5, 6 only.
+        let mut e = Election::default();
+        e.joined_mid_flight(10.0, T);
+        assert!(!claims_at(&mut e, 10.0 + 2.0 * T, &[2, 3, 4, 5, 6], 1), "trusts the others' report");
+        assert!(!claims_at(&mut e, 10.0 + (TRUST_REPORTS_TIMEOUTS - 0.5) * T, &[2, 3, 4, 5, 6], 1));
+        // Never heard in the window: the report is not enough any more.
+        assert!(claims_at(&mut e, 10.0 + (TRUST_REPORTS_TIMEOUTS + 0.5) * T, &[2, 3, 4, 5, 6], 1));
+        // Nobody reports a leader: it claims after its one-timeout yield.
+        let mut e = Election::default();
+        e.joined_mid_flight(10.0, T);
+        assert!(!claims_at(&mut e, 10.0 + 0.5 * T, &[2, 3, 4, 5, 6], 0), "yields first");
+        assert!(claims_at(&mut e, 10.0 + 1.5 * T, &[2, 3, 4, 5, 6], 0));
+    }
+
+    #[test]
+    fn a_leader_that_stands_down_for_an_epoch_heard_of_does_not_claim_straight_back() {
+        // #4 leads; the presences say #1 claimed a newer epoch; #4 cannot hear #1 (link down).
+        let mut e = leading(4, 1);
+        e.observe_epoch(epoch_of(2, 1));
+        let eligible: Vec<Member> = [2, 3, 4, 5, 6].iter().map(|&id| member(id, 5.0)).collect();
+        let v = View { reported_leader: 1, ..view(&eligible, 5.0) };
+        assert!(matches!(e.decide(&v), Some(Transition::StoodDown { .. })));
+        for t in [5.0 + 0.5 * T, 5.0 + 2.0 * T, 5.0 + (TRUST_REPORTS_TIMEOUTS - 0.5) * T] {
+            assert!(!claims_at(&mut e, t, &[2, 3, 4, 5, 6], 1), "t = {t}");
+        }
+        assert!(claims_at(&mut e, 5.0 + (TRUST_REPORTS_TIMEOUTS + 0.5) * T, &[2, 3, 4, 5, 6], 1));
+    }
+
+    #[test]
+    fn back_from_a_gap_it_trusts_the_reported_leader_it_does_not_hear_yet() {
+        // #4 (a follower of #1) resumes after a stop; its view of #1 is stale.
+        let mut e = Election::default();
+        e.accept(epoch_of(2, 1), 1);
+        let _ = e.back_from_gap(20.0, T, "resumed after 300 ms without frames");
+        assert!(!claims_at(&mut e, 20.0 + 2.0 * T, &[2, 3, 4, 5, 6], 1));
+        assert!(claims_at(&mut e, 20.0 + (TRUST_REPORTS_TIMEOUTS + 0.5) * T, &[2, 3, 4, 5, 6], 1));
     }
 
     #[test]

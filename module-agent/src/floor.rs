@@ -44,7 +44,14 @@ pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shu
         }
         while let Some(c) = command_sub.try_recv()? {
             seq += 1;
-            let sp = MotorSetpoint { header: Header::new(hash, id, seq), tick: c.tick, command_tick: c.tick, id, ..Default::default() };
+            let sp = MotorSetpoint {
+                header: Header::new(hash, id, seq),
+                tick: c.tick,
+                command_tick: c.tick,
+                membership_version: c.membership_version,
+                id,
+                ..Default::default()
+            };
             motor.publish(&sp)?;
             wake_plant.notify()?;
         }

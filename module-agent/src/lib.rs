@@ -18,6 +18,7 @@ pub mod floor;
 pub mod hold;
 pub mod hold_log;
 pub mod io;
+pub mod leader_role;
 pub mod membership;
 pub mod run;
 pub mod settle;

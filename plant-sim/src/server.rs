@@ -84,6 +84,9 @@ pub struct ServerReport {
     pub overruns: u64,
     /// Setpoints applied.
     pub setpoints_applied: u64,
+    /// Setpoints refused because the frame they were computed from is older than the ESC
+    /// timeout.
+    pub stale_setpoints_refused: u64,
     /// Commands named by applied setpoints that had not arrived yet when the run stopped
     /// (setpoints that overtook their command: Zenoh does not order frames of two senders).
     pub commands_in_flight_at_stop: u64,
@@ -116,7 +119,7 @@ impl Logs {
         }
         writeln!(truth)?;
         let mut applied = open("applied.csv")?;
-        writeln!(applied, "t_s,tick,id,u,epoch,leader,setpoint_tick,command_tick,hold")?;
+        writeln!(applied, "t_s,tick,id,u,epoch,leader,setpoint_tick,command_tick,hold,membership_version")?;
         let mut commands = open("commands.csv")?;
         writeln!(commands, "tick,epoch,leader,membership_version,members")?;
         Ok(Self { truth, applied, commands })
@@ -197,6 +200,8 @@ struct Server<'a> {
     /// The last setpoint taken (module, hold code, tick): named when a lockstep tick is slow.
     last_taken: Option<(u16, u8, u64)>,
     dt: f64,
+    /// The ESC timeout in ticks: older setpoints are refused.
+    esc_timeout_ticks: u64,
     substeps: usize,
     frame: SensorFrame,
     wait: TickWait,
@@ -264,6 +269,7 @@ impl<'a> Server<'a> {
             last_taken: None,
             k: 0,
             dt,
+            esc_timeout_ticks: (sc.environment.esc_timeout_s / dt).round() as u64,
             substeps,
             frame: SensorFrame::default(),
             wait: TickWait::default(),
@@ -468,6 +474,15 @@ impl<'a> Server<'a> {
             if sp.hold == hold::ACK {
                 continue;
             }
+            if k.saturating_sub(sp.tick) > self.esc_timeout_ticks {
+                // Computed from a frame older than the ESC watchdog allows: an agent stopped
+                // between computing and sending it (SIGSTOP, a 300 ms hang) delivers it on
+                // resume. It must not drive the motor nor feed the watchdog: the leader that
+                // took over meanwhile commands the others (S4 broke 3 times in 20 STOPs of
+                // `mrfa bench failover --transport zenoh`, ages of 298-314 ticks).
+                self.report.stale_setpoints_refused += 1;
+                continue;
+            }
             if !self.plant.set_motor(sp.id, t_k, sp.u) {
                 self.report.rejects.count(Reject::UnknownModule);
                 continue;
@@ -476,8 +491,8 @@ impl<'a> Server<'a> {
             self.audit.applied((sp.epoch, sp.leader_id, sp.command_tick));
             writeln!(
                 self.logs.applied,
-                "{t_k:.6},{k},{},{:.12},{},{},{},{},{}",
-                sp.id, sp.u, sp.epoch, sp.leader_id, sp.tick, sp.command_tick, sp.hold
+                "{t_k:.6},{k},{},{:.12},{},{},{},{},{},{}",
+                sp.id, sp.u, sp.epoch, sp.leader_id, sp.tick, sp.command_tick, sp.hold, sp.membership_version
             )?;
             if sp.tick >= k {
                 self.wait.held.insert(sp.id);

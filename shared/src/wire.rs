@@ -9,7 +9,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Wire version of every frame in this module.
-pub const WIRE_VERSION: u16 = 3;
+pub const WIRE_VERSION: u16 = 4;
 
 /// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
 pub const MAX_MODULES: usize = 64;
@@ -464,6 +464,10 @@ pub mod agent_to_plant {
         pub tick: u64,
         /// Tick of the command it derives from (a hold derives from the last accepted command).
         pub command_tick: u64,
+        /// Membership version of that command: with (epoch, leader) it names the membership
+        /// the module acted under, even when that one command is missing from a log (a killed
+        /// leader's last commands can be lost with its sockets).
+        pub membership_version: u64,
         /// PWM.
         pub u: f64,
         /// Module id.
@@ -618,7 +622,7 @@ mod tests {
     fn payload_sizes_are_fixed() {
         assert_eq!(core::mem::size_of::<plant_to_agent::ModuleReading>(), 88);
         assert_eq!(core::mem::size_of::<plant_to_agent::SensorFrame>(), 16 + 24 + 64 * 88);
-        assert_eq!(core::mem::size_of::<agent_to_plant::MotorSetpoint>(), 56);
+        assert_eq!(core::mem::size_of::<agent_to_plant::MotorSetpoint>(), 64);
         // docs/wire.md states these sizes and offsets.
         assert_eq!(core::mem::size_of::<Header>(), 16);
         assert_eq!(core::mem::size_of::<agent_to_all::Presence>(), 64);

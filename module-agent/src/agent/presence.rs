@@ -1,0 +1,164 @@
+//! Membership and liveness of one agent: the presence it announces, the presences it admits
+//! (joins, refusals), and the transport's word on members whose presence is late.
+
+use super::{AgentCore, Outbox};
+use crate::{
+    docking::check_join,
+    membership::{Member, spec_of},
+};
+use array_coordinator::alloc::MotorHealth;
+use mrfa_shared::{
+    ModuleId,
+    wire::{
+        Frame, Reject,
+        agent_to_all::{Presence, event_kind, health, presence_flags},
+    },
+};
+
+impl AgentCore {
+    /// The presence this agent announces now.
+    pub fn presence(&mut self) -> Presence {
+        let (code, value) = match self.own_health {
+            MotorHealth::Healthy => (health::HEALTHY, 0.0),
+            MotorHealth::Dead => (health::DEAD, 0.0),
+            MotorHealth::Stuck(u) => (health::STUCK, u),
+            MotorHealth::Degraded(eta) => (health::DEGRADED, eta),
+        };
+        let me = self.cfg.me;
+        Presence {
+            header: self.header(),
+            id: me.id,
+            kappa: me.hand.kappa(),
+            motor_health: code,
+            cell_q: me.cell.q,
+            cell_r: me.cell.r,
+            leader_seen: self.leader(),
+            flags: if self.me_leaving { presence_flags::LEAVING } else { 0 },
+            health_value: value,
+            mass_kg: self.cfg.array.params.mass_kg,
+            epoch_seen: self.election.highest_epoch(),
+            t_s: self.now_s,
+        }
+    }
+
+    /// Handles a received presence (validated here; drops are counted). A module not docked
+    /// yet joins only if its id is new and its cell free and adjacent (ARCHITECTURE.md §4); a
+    /// presence contradicting a docked module's cell or handedness is refused.
+    pub fn on_presence(&mut self, p: &Presence, out: &mut Outbox) {
+        if let Err(r) = p.check(self.hash) {
+            self.rejects.count(r);
+            return;
+        }
+        if p.id == self.cfg.me.id {
+            return;
+        }
+        self.peers_clock_s = self.peers_clock_s.max(p.t_s);
+        if let Some(&gone) = self.departed.get(&p.id) {
+            // A late presence of a module that has left (clocks of agents differ by a few
+            // ticks in real time): ignored unless it is clearly newer than the departure.
+            if p.t_s <= gone + 2.0 * self.cfg.tuning.member_timeout_s {
+                return;
+            }
+            self.departed.remove(&p.id);
+        }
+        let spec = spec_of(p);
+        let refusal = match self.docked.get(&p.id) {
+            Some(known) if *known != spec => Some(format!(
+                "presence of module {} at cell ({}, {}) {} contradicts the docked module {} at ({}, {}) {}: duplicate id",
+                p.id, spec.cell.q, spec.cell.r, spec.hand, known.id, known.cell.q, known.cell.r, known.hand
+            )),
+            Some(_) => None,
+            None => match check_join(&self.docked, &spec) {
+                Ok(()) => {
+                    self.docked.insert(spec.id, spec);
+                    self.refused.remove(&spec.id);
+                    None
+                }
+                Err(e) => Some(format!("module {} refused: {e}", p.id)),
+            },
+        };
+        if let Some(why) = refusal {
+            self.rejects.count(Reject::UnknownModule);
+            if self.election.claimed().is_some() && self.refused.insert(p.id) {
+                let e = self.event(event_kind::REFUSED, p.id as f64, &why);
+                out.events.push(e);
+            }
+            return;
+        }
+        self.transport_dead.remove(&p.id);
+        self.election.observe_epoch(p.epoch_seen);
+        self.membership.observe(p, self.now_s);
+    }
+
+    /// Whether the shell should ask the transport which agents are alive now: a member's
+    /// presence is late (see [`AgentTuning::liveness_after_s`]).
+    pub fn wants_liveness(&self) -> bool {
+        let t = &self.cfg.tuning;
+        if self.now_s - self.liveness_checked_s < t.liveness_every_s {
+            return false;
+        }
+        self.late_members().next().is_some()
+    }
+
+    /// Members whose presence is late enough to ask the transport about: any member for the
+    /// leader (it reallocates), only the leader for a follower (it would elect) — so one
+    /// look-up per late member, not one per agent.
+    pub(super) fn late_members(&self) -> impl Iterator<Item = ModuleId> + '_ {
+        let me = self.cfg.me.id;
+        let leading = self.election.claimed().is_some();
+        let followed = self.election.fencing().leader;
+        let after = self.cfg.tuning.liveness_after_s;
+        self.live_members()
+            .into_iter()
+            .filter(move |m| m.spec.id != me && (leading || m.spec.id == followed) && self.now_s - m.last_seen_s >= after)
+            .map(|m| m.spec.id)
+    }
+
+    /// The transport's answer: `alive` agent ids (None: the transport cannot tell). A late
+    /// member that is not alive is dropped at once.
+    pub fn on_liveness(&mut self, alive: Option<&[ModuleId]>) {
+        self.liveness_checked_s = self.now_s;
+        let Some(alive) = alive else { return };
+        let late: Vec<ModuleId> = self.late_members().collect();
+        for id in late {
+            if !alive.contains(&id) {
+                self.transport_dead.insert(id);
+            }
+        }
+    }
+
+    /// Before the mission clock runs: elect once every module of the array file has been seen
+    /// (or, after `discovery_timed_out`, with whoever has been seen), and announce presence.
+    pub fn on_idle(&mut self, discovery_timed_out: bool, out: &mut Outbox) {
+        self.refresh_self();
+        if !self.discovery_done {
+            let all_seen = self.cfg.array.modules.iter().all(|m| m.id == self.cfg.me.id || self.membership.knows(m.id));
+            self.discovery_done = all_seen || discovery_timed_out;
+        }
+        self.elect(out);
+        out.presence = Some(self.presence());
+    }
+
+    pub(super) fn refresh_self(&mut self) {
+        let me = Member {
+            spec: self.cfg.me,
+            health: self.own_health,
+            last_seen_s: self.now_s,
+            epoch_seen: self.election.highest_epoch(),
+            leader_seen: self.leader(),
+            leaving: self.me_leaving,
+        };
+        self.membership.observe_self(me);
+    }
+
+    /// Docked members whose presence is fresh and whom the transport does not report dead.
+    pub(super) fn live_members(&self) -> Vec<Member> {
+        let mut live = self.membership.live(self.now_s, self.cfg.tuning.member_timeout_s);
+        live.retain(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id));
+        live
+    }
+
+    pub(super) fn is_leaving(&self, m: &Member) -> bool {
+        m.leaving || self.leaving.contains(&m.spec.id)
+    }
+}

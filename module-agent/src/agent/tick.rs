@@ -1,0 +1,302 @@
+//! One control tick of an agent: the election round, the coordinator role when it leads
+//! ([`crate::leader_role`]), the commands it follows (fencing, S3) and the hold / fail-safe
+//! policy when none arrives.
+
+use super::{AgentCore, Outbox};
+use crate::{
+    election::{Transition, View},
+    fault_detect::probe,
+    hold::HoldTuning,
+    leader_role::{RoleSetup, Roster},
+    membership::Member,
+};
+use array_coordinator::alloc::MotorHealth;
+use mrfa_shared::wire::{
+    Frame, Reject,
+    agent_to_all::{event_kind, health},
+    agent_to_plant::{MotorSetpoint, hold},
+    coordinator_to_agent::ArrayCommand,
+    plant_to_agent::{SensorFrame, frame_flags},
+};
+
+impl AgentCore {
+    /// One election round ([`crate::election`]) over this agent's membership view.
+    pub(super) fn elect(&mut self, out: &mut Outbox) {
+        if !self.discovery_done {
+            return;
+        }
+        let live = self.live_members();
+        let timeout = self.cfg.tuning.member_timeout_s;
+        let eligible: Vec<Member> = self
+            .membership
+            .live(self.now_s, 2.0 * timeout)
+            .into_iter()
+            .filter(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id) && !self.is_leaving(m))
+            .collect();
+        let followed = self.election.fencing().leader;
+        let view = View {
+            now_s: self.now_s,
+            me: self.cfg.me.id,
+            timeout_s: timeout,
+            live_count: live.len(),
+            eligible: &eligible,
+            followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
+            last_command_s: self.hold.last_command_s(),
+            reported_leader: live
+                .iter()
+                .filter(|m| m.spec.id != self.cfg.me.id && m.leader_seen != 0)
+                .max_by_key(|m| m.epoch_seen)
+                .map_or(0, |m| m.leader_seen),
+        };
+        let transition = self.election.decide(&view);
+        self.on_transition(transition, out);
+    }
+
+    /// Acts on a change of own leadership: the coordinator role starts afresh or ends.
+    pub(super) fn on_transition(&mut self, t: Option<Transition>, out: &mut Outbox) {
+        let me = self.cfg.me.id;
+        match t {
+            None => {}
+            Some(Transition::Claimed { term, epoch }) => {
+                self.leader_role.reset(true);
+                let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
+                out.events.push(e);
+            }
+            Some(Transition::StoodDown { epoch, why }) => {
+                self.leader_role.reset(false);
+                let text = format!("module {me} stands down from epoch {epoch}: {why}");
+                let e = self.event(event_kind::STOOD_DOWN, epoch as f64, &text);
+                out.events.push(e);
+            }
+        }
+    }
+
+    /// Advances the mission clock to a valid sensor frame's time before its tick is handled, so
+    /// that presences drained in the same wake-up are stamped with the current time (an agent
+    /// that was descheduled must not see everyone as stale).
+    pub fn advance_clock(&mut self, f: &SensorFrame) {
+        if f.check(self.hash).is_ok() && f.t_s > self.now_s {
+            self.now_s = f.t_s;
+        }
+    }
+
+    /// The shell saw this agent not run for `away_s` of wall time (its waits overran:
+    /// [`crate::settle`]) and now holds frame `f`. If frames were published meanwhile, it is
+    /// back from a gap whatever their mission-time distance (a backlog drained after a stop can
+    /// resume 4 ms after the last frame handled): it yields, listens before commanding, and
+    /// stands down if a newer epoch has been seen. A starved agent the plant waited for
+    /// (lockstep: nothing published meanwhile) is unaffected.
+    pub fn on_stall(&mut self, f: &SensorFrame, away_s: f64, out: &mut Outbox) {
+        if f.check(self.hash).is_err() || self.last_tick.is_none_or(|k| f.tick <= k + 1) {
+            return;
+        }
+        let back = format!("did not run for {:.0} ms", away_s * 1e3);
+        let t = self.election.back_from_gap(self.now_s, self.cfg.tuning.member_timeout_s, &back);
+        self.on_transition(t, out);
+    }
+
+    /// Handles the sensor frame of a control tick.
+    pub fn on_sensors(&mut self, f: &SensorFrame, out: &mut Outbox) {
+        if let Err(r) = f.check(self.hash) {
+            self.rejects.count(r);
+            return;
+        }
+        if self.last_tick.is_some_and(|k| f.tick <= k) {
+            return; // already handled
+        }
+        let first = self.last_tick.is_none();
+        let gap = f.t_s - self.last_frame_s;
+        self.now_s = f.t_s;
+        self.last_frame_s = f.t_s;
+        self.last_tick = Some(f.tick);
+        self.discovery_done = true;
+        // Over a network a stopped agent gets, when it resumes, everything that queued up on
+        // each link, each at its own pace: frames more than a member timeout behind its peers'
+        // presences are a backlog. It does not act on them (no election, no command: what it
+        // sees is old), and once caught up it is treated as back from a gap (below).
+        let timeout = self.cfg.tuning.member_timeout_s;
+        let behind = self.peers_clock_s - f.t_s > timeout;
+        let caught_up = self.lagging && !behind;
+        self.lagging = behind;
+        if first && f.t_s > self.cfg.tuning.member_timeout_s {
+            // Started mid-flight (attached, restarted): listen for one member timeout before
+            // it may claim, so that it finds the leader instead of competing with it.
+            self.election.joined_mid_flight(self.now_s, self.cfg.tuning.member_timeout_s);
+        } else if gap > timeout || caught_up {
+            // This agent was not running (hung, stopped, descheduled) for longer than the
+            // member timeout: the others may have moved on. It waits one timeout before it
+            // may claim again; if it led and anyone has seen a newer epoch (the presences
+            // drained before this frame say so), it stands down before commanding — never
+            // with its old epoch. If nobody took over, it goes on (fencing keeps that safe).
+            // The presences that would show a newer epoch need not arrive before the first
+            // frame (after a network partition heals they come by another route): it listens
+            // for one member timeout before it commands again, so that its old epoch is
+            // never applied after a takeover (a healed partition in tests/multihost.rs).
+            if gap > self.cfg.scenario.environment.esc_timeout_s {
+                // Its ESC has timed out: holding its old setpoints would be a surprise.
+                self.hold.forget();
+            }
+            let back = if caught_up {
+                "caught up with its peers".to_string()
+            } else {
+                format!("resumed after {:.0} ms without frames", gap * 1e3)
+            };
+            let t = self.election.back_from_gap(self.now_s, timeout, &back);
+            self.on_transition(t, out);
+        }
+        self.detect_fault(f, out);
+        self.refresh_self();
+        if !behind {
+            self.elect(out);
+            if self.election.may_command(self.now_s) {
+                self.lead(f, out);
+            }
+        }
+        if out.presence.is_none() && self.now_s - self.last_presence_s >= self.cfg.tuning.presence_period_s - 1e-9 {
+            self.last_presence_s = self.now_s;
+            out.presence = Some(self.presence());
+        }
+        self.maybe_hold(f.tick, out);
+        if f.flags & frame_flags::LOCKSTEP != 0 {
+            // Published after this frame's command (if leading) and hold: the plant steps once
+            // every live agent has acknowledged and every commanded member has answered.
+            let header = self.header();
+            let fencing = self.election.fencing();
+            out.setpoints.push(MotorSetpoint {
+                header,
+                epoch: fencing.epoch,
+                tick: f.tick,
+                command_tick: self.hold.last_command_tick().unwrap_or(0),
+                membership_version: self.accepted_membership_version,
+                u: 0.0,
+                id: self.cfg.me.id,
+                leader_id: fencing.leader,
+                hold: hold::ACK,
+                _pad: [0; 3],
+            });
+        }
+    }
+
+    /// ESC telemetry against what reached the ESC (see [`crate::fault_detect`]).
+    pub(super) fn detect_fault(&mut self, f: &SensorFrame, out: &mut Outbox) {
+        let Some(reading) = f.reading(self.cfg.me.id) else { return };
+        // What acted over the last tick is what the ESC reports it followed, not the agent's
+        // last setpoint: on a loaded machine that one can reach the plant a tick late, and the
+        // older setpoint held meanwhile read as a weak motor (false Degraded verdicts, issue 12).
+        let commanded = (reading.esc_failsafe == 0).then_some(reading.esc_input);
+        if let Some(h) = self.detector.update(f.tick, reading.esc_output, commanded) {
+            self.own_health = h;
+            let text = format!("module {}: motor {h:?} (from ESC telemetry)", self.cfg.me.id);
+            let code = match h {
+                MotorHealth::Healthy => health::HEALTHY,
+                MotorHealth::Dead => health::DEAD,
+                MotorHealth::Stuck(_) => health::STUCK,
+                MotorHealth::Degraded(_) => health::DEGRADED,
+            };
+            let e = self.event(event_kind::HEALTH, code as f64, &text);
+            out.events.push(e);
+            // Announce at once: the leader reallocates on the tick it hears of it.
+            self.last_presence_s = self.now_s;
+            out.presence = Some(self.presence());
+        }
+    }
+
+    /// The roster the coordinator role works on now.
+    pub(super) fn roster<'a>(&'a self, live: &'a [Member]) -> Roster<'a> {
+        Roster { now_s: self.now_s, docked: &self.docked, live, leaving: &self.leaving, last_u: &self.last_u }
+    }
+
+    /// The coordinator role's tick ([`crate::leader_role`]): its notes become events.
+    pub(super) fn lead(&mut self, f: &SensorFrame, out: &mut Outbox) {
+        let live = self.live_members();
+        let setup = RoleSetup { me: self.cfg.me.id, params: &self.cfg.array.params, scenario: &self.cfg.scenario, gains: &self.cfg.gains };
+        let roster = Roster { now_s: self.now_s, docked: &self.docked, live: &live, leaving: &self.leaving, last_u: &self.last_u };
+        let epoch = self.election.claimed().unwrap_or(0);
+        let mut notes = Vec::new();
+        let command =
+            self.leader_role.tick(&setup, &roster, &self.transport_dead, epoch, (f.tick, f.t_s, f.reading(self.cfg.me.id)), &mut notes);
+        for n in notes {
+            let mut e = self.event(n.kind, n.value, &n.text);
+            if n.about != 0 {
+                e.id = n.about;
+            }
+            out.events.push(e);
+        }
+        if let Some(mut cmd) = command {
+            cmd.header = self.header();
+            out.command = Some(cmd);
+        }
+    }
+
+    /// Handles a received command.
+    pub fn on_command(&mut self, c: &ArrayCommand, out: &mut Outbox) {
+        if let Err(r) = c.check(self.hash) {
+            self.rejects.count(r);
+            return;
+        }
+        if c.header.sender != c.leader_id || c.leader_id == 0 {
+            self.rejects.count(Reject::UnknownModule);
+            return;
+        }
+        let me = self.cfg.me.id;
+        let verdict = self.election.on_command(self.now_s, me, self.cfg.tuning.member_timeout_s, c.epoch, c.leader_id);
+        self.on_transition(verdict.stood_down, out);
+        if !verdict.admitted {
+            self.stale_commands += 1;
+            return;
+        }
+        for (&id, &u) in c.members().iter().zip(c.u.iter()) {
+            self.last_u.insert(id, (c.t_s, u));
+        }
+        let Some(u) = c.slot(me) else { return }; // S3: never act on a membership without me
+        self.election.accept(c.epoch, c.leader_id);
+        self.accepted_membership_version = c.membership_version;
+        self.hold.on_command(c.tick, c.t_s, u, self.cfg.tuning.hold_window_s);
+        if let Some((ms, text)) = self.hold_log.on_command(self.now_s) {
+            let e = self.event(event_kind::HOLDING, ms, &text);
+            out.events.push(e);
+        }
+        let u = probe(self.own_health, u, c.t_s);
+        let header = self.header();
+        out.setpoints.push(MotorSetpoint {
+            header,
+            epoch: c.epoch,
+            tick: c.tick,
+            command_tick: c.tick,
+            membership_version: c.membership_version,
+            u,
+            id: me,
+            leader_id: c.leader_id,
+            hold: 0,
+            _pad: [0; 3],
+        });
+    }
+
+    /// No valid command for the previous tick: hold the recent average, then ramp down
+    /// ([`crate::hold`]).
+    pub(super) fn maybe_hold(&mut self, tick: u64, out: &mut Outbox) {
+        let t = &self.cfg.tuning;
+        let tuning =
+            HoldTuning { grace_s: t.hold_grace_s, window_s: t.hold_window_s, timeout_s: t.hold_timeout_s, ramp_per_s: t.ramp_per_s };
+        let Some(step) = self.hold.step(self.now_s, &tuning) else { return };
+        let last = step.command_tick;
+        if let Some((ms, text)) = self.hold_log.on_hold(self.now_s, &step) {
+            let e = self.event(event_kind::HOLDING, ms, &text);
+            out.events.push(e);
+        }
+        let header = self.header();
+        let fencing = self.election.fencing();
+        out.setpoints.push(MotorSetpoint {
+            header,
+            epoch: fencing.epoch,
+            tick,
+            command_tick: last,
+            membership_version: self.accepted_membership_version,
+            u: step.u,
+            id: self.cfg.me.id,
+            leader_id: fencing.leader,
+            hold: if step.failsafe { hold::FAILSAFE } else { hold::HOLD },
+            _pad: [0; 3],
+        });
+    }
+}

@@ -1,0 +1,399 @@
+//! The coordinator role of the elected leader: which docked module enters the model how (its
+//! slot), rebuilding the model and reallocating when a slot changes, and the command of each
+//! tick. Pure: the agent's roster and mission time in, a command and notes out.
+
+use crate::{docking::predicted_output, membership::Member};
+use array_coordinator::{
+    alloc::MotorHealth,
+    control::{ftsmc::Controller, gains::GainSet},
+    coordinator::{Coordinator, Measurement},
+};
+use mrfa_shared::{
+    ModuleId, ModuleSpec,
+    model::{ArrayModel, ModelKind},
+    params::ModuleParams,
+    scenario::Scenario,
+    wire::{MAX_MODULES, agent_to_all::event_kind, coordinator_to_agent::ArrayCommand, plant_to_agent::ModuleReading},
+};
+use nalgebra::Vector3;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// How a docked module enters the leader's model (its key decides when to rebuild).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Slot {
+    /// Live, reporting this motor health.
+    Live(MotorHealth),
+    /// Graceful detach accepted: column dropped, mass kept.
+    Leaving,
+    /// Agent lost: mass kept, column replaced by the predicted output of its ESC.
+    Lost,
+}
+
+/// What the agent knows of the array at one moment, as the role needs it.
+#[derive(Debug, Clone, Copy)]
+pub struct Roster<'a> {
+    /// Mission time [s].
+    pub now_s: f64,
+    /// What this agent believes is docked.
+    pub docked: &'a BTreeMap<ModuleId, ModuleSpec>,
+    /// Docked members whose presence is fresh and whom the transport does not report dead.
+    pub live: &'a [Member],
+    /// Detaches accepted by the leader (column dropped).
+    pub leaving: &'a BTreeSet<ModuleId>,
+    /// Last commanded PWM per module and when it was commanded (t_s, u).
+    pub last_u: &'a BTreeMap<ModuleId, (f64, f64)>,
+}
+
+impl Roster<'_> {
+    fn is_leaving(&self, m: &Member) -> bool {
+        m.leaving || self.leaving.contains(&m.spec.id)
+    }
+
+    /// The model slot of each docked module, ascending id.
+    pub fn slots(&self) -> Vec<(ModuleSpec, Slot)> {
+        self.docked
+            .values()
+            .map(|spec| {
+                let slot = match self.live.iter().find(|m| m.spec.id == spec.id) {
+                    Some(m) if self.is_leaving(m) => Slot::Leaving,
+                    Some(m) => Slot::Live(m.health),
+                    None if self.leaving.contains(&spec.id) => Slot::Leaving,
+                    None => Slot::Lost,
+                };
+                (*spec, slot)
+            })
+            .collect()
+    }
+
+    /// Motor health of a slot as the allocator sees it now: a lost motor is stuck at the output
+    /// its ESC is predicted to hold ([`predicted_output`]), dead once that has timed out.
+    pub fn slot_health(&self, id: ModuleId, slot: Slot, esc_timeout_s: f64, motor_tau_s: f64) -> MotorHealth {
+        match slot {
+            Slot::Live(h) => h,
+            Slot::Leaving => MotorHealth::Dead,
+            Slot::Lost => self
+                .last_u
+                .get(&id)
+                .and_then(|&(t, u)| predicted_output(u, t, self.now_s, esc_timeout_s, motor_tau_s))
+                .map_or(MotorHealth::Dead, MotorHealth::Stuck),
+        }
+    }
+}
+
+/// Something the role did that the agent logs as an event (kind, value, text, module concerned).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Note {
+    /// [`event_kind`].
+    pub kind: u16,
+    /// The event's value.
+    pub value: f64,
+    /// Human-readable text.
+    pub text: String,
+    /// The module concerned (0: the leader itself).
+    pub about: ModuleId,
+}
+
+impl Note {
+    fn new(kind: u16, value: f64, text: impl Into<String>) -> Self {
+        Self { kind, value, text: text.into(), about: 0 }
+    }
+}
+
+/// The fixed inputs of the role: who leads, the array's parameters, the flight's scenario.
+#[derive(Debug, Clone, Copy)]
+pub struct RoleSetup<'a> {
+    /// This module (the origin of the model).
+    pub me: ModuleId,
+    /// Module parameters.
+    pub params: &'a ModuleParams,
+    /// Profile, control settings and environment.
+    pub scenario: &'a Scenario,
+    /// Controller gains.
+    pub gains: &'a GainSet,
+}
+
+struct Built {
+    coordinator: Coordinator,
+    ids: Vec<ModuleId>,
+    key: Vec<(ModuleId, Slot)>,
+    kind: ModelKind,
+}
+
+/// The coordinator role: empty until the first tick this agent commands.
+#[derive(Default)]
+pub struct LeaderRole {
+    built: Option<Built>,
+    /// Counts model builds: each rebuild is a new membership version on the wire.
+    membership_version: u64,
+    /// The live set of the previous tick (membership-change notes).
+    last_live: Option<Vec<ModuleId>>,
+}
+
+impl LeaderRole {
+    /// Leadership starts afresh (claimed) or ended (stood down): the next tick rebuilds.
+    pub fn reset(&mut self, forget_members: bool) {
+        self.built = None;
+        if forget_members {
+            self.last_live = None;
+        }
+    }
+
+    /// The current membership version.
+    pub fn membership_version(&self) -> u64 {
+        self.membership_version
+    }
+
+    fn membership_notes(&mut self, live_ids: &[ModuleId], transport_dead: &BTreeSet<ModuleId>, notes: &mut Vec<Note>) {
+        let Some(prev) = self.last_live.replace(live_ids.to_vec()) else { return };
+        for &id in prev.iter().filter(|id| !live_ids.contains(id)) {
+            let dead = transport_dead.contains(&id);
+            let how = if dead { "the transport reports its process dead" } else { "its presence is stale" };
+            notes.push(Note { about: id, ..Note::new(event_kind::MEMBER_LOST, dead as u8 as f64, format!("module {id} lost: {how}")) });
+        }
+        for &id in live_ids.iter().filter(|id| !prev.contains(id)) {
+            notes.push(Note { about: id, ..Note::new(event_kind::MEMBER_JOINED, 0.0, format!("module {id} is live")) });
+        }
+    }
+
+    /// Rebuilds the model when a slot or the model kind changed; otherwise only the health of a
+    /// lost motor's predicted output is updated. False: no model could ever be built.
+    fn refresh(&mut self, setup: &RoleSetup, roster: &Roster, notes: &mut Vec<Note>) -> bool {
+        let env = &setup.scenario.environment;
+        let slots = roster.slots();
+        let key: Vec<(ModuleId, Slot)> = slots.iter().map(|(s, slot)| (s.id, *slot)).collect();
+        let health: Vec<MotorHealth> =
+            slots.iter().map(|(s, slot)| roster.slot_health(s.id, *slot, env.esc_timeout_s, env.motor_tau_s)).collect();
+        // An emergency landing flies on the CoM-aware model (MATH.md §16): at a corner of the
+        // box (MRFA-1 without #2 and #6) the origin model's gravity compensation pins the total
+        // thrust to the weight, and the array could not descend.
+        let landing = self.built.as_ref().is_some_and(|b| b.coordinator.landing());
+        let kind = if landing { ModelKind::Com } else { setup.scenario.control.model };
+        let switching = self.built.as_ref().is_some_and(|b| b.kind != kind);
+        if self.built.as_ref().is_some_and(|b| b.key == key && b.kind == kind) {
+            let b = self.built.as_mut().expect("checked");
+            if b.coordinator.health() != health.as_slice() {
+                // Only a lost motor's predicted output moved: same model, new right-hand side.
+                let _ = b.coordinator.set_health(health);
+            }
+            return true;
+        }
+        let specs: Vec<ModuleSpec> = slots.iter().map(|(s, _)| *s).collect();
+        let model = ArrayModel::new(&specs, setup.params, setup.me, kind).map_err(|e| e.to_string());
+        let result = match (model, self.built.as_mut()) {
+            (Err(e), _) => Err(e),
+            (Ok(model), Some(b)) => b.coordinator.reconfigure(model, health.clone(), setup.me).map(|_| ()).map_err(|e| e.to_string()),
+            (Ok(model), None) => {
+                let controller = Controller::new(setup.gains.clone(), setup.scenario.control.controller);
+                let sc = setup.scenario;
+                Coordinator::new(model, health.clone(), controller, sc.profile.clone(), sc.control.clone(), setup.me)
+                    .map(|coordinator| self.built = Some(Built { coordinator, ids: Vec::new(), key: Vec::new(), kind }))
+                    .map_err(|e| e.to_string())
+            }
+        };
+        if let Err(why) = result {
+            notes.push(Note::new(event_kind::REALLOCATED, -1.0, format!("cannot build a model: {why}")));
+            return self.built.is_some();
+        }
+        self.membership_version += 1;
+        let long_term: Vec<MotorHealth> =
+            slots.iter().map(|(_, slot)| if let Slot::Live(h) = slot { *h } else { MotorHealth::Dead }).collect();
+        let b = self.built.as_mut().expect("built above");
+        let class = b.coordinator.classify_as(&long_term);
+        b.ids = slots.iter().map(|(s, _)| s.id).collect();
+        b.key = key;
+        b.kind = kind;
+        let version = self.membership_version as f64;
+        if switching {
+            notes.push(Note::new(event_kind::REALLOCATED, version, "landing on the CoM-aware model"));
+        }
+        let live_motors = health.iter().filter(|h| !matches!(h, MotorHealth::Dead | MotorHealth::Stuck(_))).count();
+        let text = format!("model of {} modules about module {}, {live_motors} driven motors", slots.len(), setup.me);
+        notes.push(Note::new(event_kind::REALLOCATED, version, text));
+        notes.push(Note::new(event_kind::CONTROL, class.acai(), format!("{} (ACAI {:.4})", class.describe(), class.acai())));
+        true
+    }
+
+    /// One tick of the role: refreshes the model, runs the controller on the leader's own
+    /// reading, and returns the command (no header yet) for the live members. `epoch` is the
+    /// claimed epoch; `reading` is this module's reading of the tick's frame.
+    pub fn tick(
+        &mut self,
+        setup: &RoleSetup,
+        roster: &Roster,
+        transport_dead: &BTreeSet<ModuleId>,
+        epoch: u64,
+        frame: (u64, f64, Option<&ModuleReading>),
+        notes: &mut Vec<Note>,
+    ) -> Option<ArrayCommand> {
+        let (tick, t_s, reading) = frame;
+        let live_ids: Vec<ModuleId> = roster.live.iter().map(|m| m.spec.id).collect();
+        self.membership_notes(&live_ids, transport_dead, notes);
+        if !self.refresh(setup, roster, notes) {
+            return None;
+        }
+        let reading = reading?;
+        let meas = Measurement {
+            z_m: reading.z_m,
+            vz_m_s: reading.vz_m_s,
+            euler_rad: Vector3::from(reading.euler_rad),
+            body_rate_rad_s: Vector3::from(reading.body_rate_rad_s),
+        };
+        let b = self.built.as_mut()?;
+        let out = b.coordinator.tick(t_s, &meas);
+        let mut cmd =
+            ArrayCommand { epoch, membership_version: self.membership_version, tick, t_s, leader_id: setup.me, ..Default::default() };
+        // The membership of a command: the live docked modules (lost ones are in the model
+        // for their mass, but are not told anything — S3).
+        let mut n = 0;
+        for (&id, &u) in b.ids.iter().zip(out.u.iter()) {
+            if n < MAX_MODULES && live_ids.contains(&id) {
+                cmd.ids[n] = id;
+                cmd.u[n] = u;
+                n += 1;
+            }
+        }
+        cmd.count = n as u32;
+        Some(cmd)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrfa_shared::array::ArrayConfig;
+
+    struct World {
+        array: ArrayConfig,
+        scenario: Scenario,
+        gains: GainSet,
+        docked: BTreeMap<ModuleId, ModuleSpec>,
+        leaving: BTreeSet<ModuleId>,
+        last_u: BTreeMap<ModuleId, (f64, f64)>,
+        dead: BTreeSet<ModuleId>,
+    }
+
+    fn world() -> World {
+        let array = ArrayConfig::from_str(include_str!("../../deploy/arrays/mrfa-1.toml"), "mrfa-1").unwrap();
+        let docked = array.modules.iter().map(|m| (m.id, *m)).collect();
+        World {
+            scenario: Scenario::from_str(include_str!("../../deploy/scenarios/flyable.toml"), "flyable").unwrap(),
+            gains: GainSet::from_str(include_str!("../../deploy/params/fly.toml"), "fly").unwrap(),
+            array,
+            docked,
+            leaving: BTreeSet::new(),
+            last_u: BTreeMap::new(),
+            dead: BTreeSet::new(),
+        }
+    }
+
+    fn live(w: &World, ids: &[ModuleId]) -> Vec<Member> {
+        ids.iter()
+            .map(|id| Member {
+                spec: w.docked[id],
+                health: MotorHealth::Healthy,
+                last_seen_s: 1.0,
+                epoch_seen: 0,
+                leader_seen: 4,
+                leaving: false,
+            })
+            .collect()
+    }
+
+    /// One tick at `t_s` with these live members; the command and the notes' kinds.
+    fn tick(role: &mut LeaderRole, w: &World, live_ids: &[ModuleId], t_s: f64) -> (Option<ArrayCommand>, Vec<Note>) {
+        let members = live(w, live_ids);
+        let setup = RoleSetup { me: 4, params: &w.array.params, scenario: &w.scenario, gains: &w.gains };
+        let roster = Roster { now_s: t_s, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
+        let reading = ModuleReading { id: 4, z_m: 1.0, ..Default::default() };
+        let mut notes = Vec::new();
+        let c = role.tick(&setup, &roster, &w.dead, 7, ((t_s * 1000.0) as u64, t_s, Some(&reading)), &mut notes);
+        (c, notes)
+    }
+
+    fn kinds(notes: &[Note]) -> Vec<u16> {
+        notes.iter().map(|n| n.kind).collect()
+    }
+
+    #[test]
+    fn the_first_tick_builds_the_model_and_commands_every_live_member() {
+        let (w, mut role) = (world(), LeaderRole::default());
+        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
+        let c = c.expect("a command");
+        assert_eq!(c.members(), &[1, 2, 3, 4, 5, 6]);
+        assert_eq!((c.epoch, c.leader_id, c.membership_version), (7, 4, 1));
+        assert!(c.u[..6].iter().all(|u| (0.0..=1.0).contains(u)), "{:?}", &c.u[..6]);
+        assert_eq!(kinds(&notes), [event_kind::REALLOCATED, event_kind::CONTROL]);
+        // Same roster: no rebuild, no note, same version.
+        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.001);
+        assert_eq!(c.unwrap().membership_version, 1);
+        assert!(notes.is_empty(), "{notes:?}");
+    }
+
+    #[test]
+    fn a_lost_member_is_reallocated_around_and_never_commanded() {
+        let (mut w, mut role) = (world(), LeaderRole::default());
+        tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
+        w.last_u.insert(2, (1.0, 0.3));
+        w.dead.insert(2);
+        let (c, notes) = tick(&mut role, &w, &[1, 3, 4, 5, 6], 1.001);
+        let c = c.unwrap();
+        assert_eq!(c.members(), &[1, 3, 4, 5, 6], "S3: a lost module is told nothing");
+        assert_eq!(c.membership_version, 2);
+        assert_eq!(kinds(&notes), [event_kind::MEMBER_LOST, event_kind::REALLOCATED, event_kind::CONTROL]);
+        assert_eq!((notes[0].about, notes[0].value), (2, 1.0), "lost, and the transport said so: {:?}", notes[0]);
+        // Its mass stays in the model; its motor is stuck at what its ESC still holds.
+        let roster = Roster { now_s: 1.001, docked: &w.docked, live: &live(&w, &[1, 3, 4, 5, 6]), leaving: &w.leaving, last_u: &w.last_u };
+        let slots = roster.slots();
+        assert_eq!(slots.len(), 6);
+        assert_eq!(slots[1].1, Slot::Lost);
+        let env = &w.scenario.environment;
+        assert!(matches!(roster.slot_health(2, Slot::Lost, env.esc_timeout_s, env.motor_tau_s), MotorHealth::Stuck(_)));
+        // Past the ESC timeout it is dead (its ESC has stopped the motor).
+        let later = Roster { now_s: 1.0 + env.esc_timeout_s + 0.5, ..roster };
+        assert_eq!(later.slot_health(2, Slot::Lost, env.esc_timeout_s, env.motor_tau_s), MotorHealth::Dead);
+        // It comes back: joined, rebuilt, commanded again.
+        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.002);
+        assert_eq!(c.unwrap().members(), &[1, 2, 3, 4, 5, 6]);
+        assert_eq!(kinds(&notes)[0], event_kind::MEMBER_JOINED);
+    }
+
+    #[test]
+    fn a_leaving_member_keeps_its_mass_loses_its_column_and_is_still_commanded() {
+        let (mut w, mut role) = (world(), LeaderRole::default());
+        tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
+        w.leaving.insert(6);
+        let members = live(&w, &[1, 2, 3, 4, 5, 6]);
+        let roster = Roster { now_s: 1.0, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
+        assert_eq!(roster.slots()[5].1, Slot::Leaving);
+        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.001);
+        let c = c.unwrap();
+        assert_eq!(c.membership_version, 2, "{notes:?}");
+        assert_eq!(c.members(), &[1, 2, 3, 4, 5, 6], "it is live: it is told to idle");
+        assert!(c.u[5].abs() < 1e-9, "its column is dropped: u = {}", c.u[5]);
+    }
+
+    #[test]
+    fn a_new_term_starts_without_the_last_terms_members() {
+        let (w, mut role) = (world(), LeaderRole::default());
+        tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
+        role.reset(true);
+        let (_, notes) = tick(&mut role, &w, &[1, 2, 4], 2.0);
+        assert_eq!(kinds(&notes), [event_kind::REALLOCATED, event_kind::CONTROL], "no member notes across terms: {notes:?}");
+        // Standing down keeps them: the next claim's first tick reports who changed meanwhile.
+        role.reset(false);
+        let (_, notes) = tick(&mut role, &w, &[1, 2, 3, 4], 3.0);
+        assert_eq!(kinds(&notes)[0], event_kind::MEMBER_JOINED);
+        assert_eq!(notes[0].about, 3);
+    }
+
+    #[test]
+    fn no_reading_of_its_own_no_command() {
+        let (w, mut role) = (world(), LeaderRole::default());
+        let members = live(&w, &[1, 2, 3, 4, 5, 6]);
+        let setup = RoleSetup { me: 4, params: &w.array.params, scenario: &w.scenario, gains: &w.gains };
+        let roster = Roster { now_s: 1.0, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
+        let mut notes = Vec::new();
+        assert!(role.tick(&setup, &roster, &w.dead, 7, (1000, 1.0, None), &mut notes).is_none());
+        assert_eq!(role.membership_version(), 1, "the model is built all the same");
+    }
+}
