@@ -23,8 +23,10 @@ pub struct Invariants {
     /// S1–S4 (serialized as keys "S1" … "S4").
     #[serde(flatten)]
     pub holds: crate::verify::Holds,
-    /// Commands published with an epoch lower than one before them (fenced).
+    /// Commands of an epoch lower than one already commanding at their tick (fenced).
     pub stale_epoch_commands: u64,
+    /// Commands setpoints name that commands.csv lacks (judged by their membership version).
+    pub unlogged_commands: u64,
     /// Violations found (the first 20; `mrfa verify RUN_DIR --json` lists them all).
     pub violations: Vec<String>,
 }
@@ -158,7 +160,7 @@ pub fn check_invariants(applied: &[crate::plant_logs::AppliedRow], commands: &[c
     let v = crate::verify::check(applied, commands);
     let violations =
         v.violations.iter().take(20).map(|x| format!("{} tick {} module {}: {}", x.invariant, x.tick, x.module_id, x.detail)).collect();
-    Invariants { holds: v.invariants, stale_epoch_commands: v.stale_epoch_commands, violations }
+    Invariants { holds: v.invariants, stale_epoch_commands: v.stale_epoch_commands, unlogged_commands: v.unlogged_commands, violations }
 }
 
 /// One truth row against the profile, at the point the tracking is measured.

@@ -11,8 +11,8 @@
 //!   epochs applied, except in the handover window of [`HANDOVER_TICKS`] ticks after the newer
 //!   epoch's first applied setpoint (in real time a follower's setpoint from the old leader's
 //!   last command can land in the tick the new leader's first one does);
-//! * `stale_epoch_commands`: commands published with an epoch lower than one published before
-//!   them — fenced, so no violation, but a sign that a deposed leader still commands.
+//! * `stale_epoch_commands`: commands of an epoch lower than one that was already commanding at
+//!   their tick — fenced, so no violation, but a sign that a deposed leader still commands.
 
 use crate::plant_logs::{AppliedRow, CommandRow, read_applied, read_commands};
 use anyhow::Result;
@@ -68,7 +68,7 @@ pub struct Verdict {
     pub invariants: Holds,
     /// Every violation, in log order per invariant.
     pub violations: Vec<Violation>,
-    /// Commands published with an epoch lower than one published before them.
+    /// Commands of an epoch lower than one already commanding at their tick (fenced).
     pub stale_epoch_commands: u64,
     /// Commands that applied setpoints name but commands.csv lacks, checked through another
     /// command of the same (epoch, leader, membership version): a killed leader's last commands
@@ -184,12 +184,22 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
             detail: format!("epoch {epoch} has leaders {ids:?}"),
         });
     }
-    let mut newest = 0;
-    let mut stale_epoch_commands = 0;
+    // A command is stale when a newer epoch was already commanding at its tick (mission time:
+    // the tick a command is computed for is when it was published). Arrival order at the plant
+    // would not do over Zenoh: a command computed before a takeover can arrive after the new
+    // leader's first ones (a leader stopped inside its publish call delivered one 300 ms late).
+    let mut first_tick: BTreeMap<u64, u64> = BTreeMap::new();
     for c in commands {
-        stale_epoch_commands += (c.epoch < newest) as u64;
-        newest = newest.max(c.epoch);
+        let t = first_tick.entry(c.epoch).or_insert(c.tick);
+        *t = (*t).min(c.tick);
     }
+    let mut newer_from: BTreeMap<u64, u64> = BTreeMap::new(); // epoch → first tick of any newer epoch
+    let mut earliest = u64::MAX;
+    for (&epoch, &tick) in first_tick.iter().rev() {
+        newer_from.insert(epoch, earliest);
+        earliest = earliest.min(tick);
+    }
+    let stale_epoch_commands = commands.iter().filter(|c| newer_from[&c.epoch] < c.tick).count() as u64;
     let holds = |inv: &str| violations.iter().all(|v| v.invariant != inv);
     let invariants = Holds { s1: holds("S1"), s2: holds("S2"), s3: holds("S3"), s4: holds("S4") };
     Verdict { ok: violations.is_empty(), invariants, violations, stale_epoch_commands, unlogged_commands: unlogged.len() as u64 }
@@ -345,9 +355,13 @@ mod tests {
     #[test]
     fn a_stale_epoch_command_is_counted_not_a_violation() {
         let (a, c) = clean();
-        let v = run(&a, &(c + &format!("9,{E1},4,1,2;3;5\n")));
+        let v = run(&a, &(c.clone() + &format!("9,{E1},4,1,2;3;5\n")));
         assert!(v.ok, "{:?}", v.violations);
         assert_eq!(v.stale_epoch_commands, 1);
+        // #4's command of tick 3, computed before #1 took over at tick 4, logged late (it
+        // arrived after #1's first ones): not stale. Nor is one of the takeover tick itself.
+        let v = run(&a, &(c + &format!("3,{E1},4,1,2;3;5\n4,{E1},4,1,2;3;5\n")));
+        assert_eq!(v.stale_epoch_commands, 0);
     }
 
     #[test]

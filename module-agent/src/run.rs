@@ -114,7 +114,21 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
         }
         if let Some(frame) = frame {
             mission_running = true;
+            let acting = Instant::now();
             core.on_sensors(&frame, &mut out);
+            if !lockstep && stalled(acting.elapsed()) {
+                // Stopped between computing and publishing: what it computed is old, and others
+                // may have taken over meanwhile (a resumed leader published its old epoch's
+                // command; bench failover, STOP). Dropped; the next frame's gap does the rest.
+                eprintln!(
+                    "module-agent {}: did not run for {:.0} ms while handling frame {}: its command and setpoint are dropped",
+                    core.id(),
+                    acting.elapsed().as_secs_f64() * 1e3,
+                    frame.tick
+                );
+                out.command = None;
+                out.setpoints.clear();
+            }
         } else if !mission_running && last_idle.elapsed() >= IDLE_PERIOD {
             last_idle = Instant::now();
             core.on_idle(started.elapsed() > DISCOVERY_TIMEOUT, &mut out);

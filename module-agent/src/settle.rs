@@ -19,8 +19,11 @@
 //! sleeps took (its own wake-up lateness), not by the time between wake-ups: the lockstep
 //! barrier and liveliness look-ups block on purpose. A starved agent in lockstep — the plant
 //! waits for it, nothing piles up — is held back only for [`SETTLE_MIN`] and its flight is
-//! unchanged. Not seen: a stop that lands while the agent computes rather than waits (it spends
-//! most of its time waiting, and the gap rule on the mission clock still applies).
+//! unchanged. A stop that lands while the agent computes rather than waits is seen when it
+//! publishes: in real time, a command and setpoint whose computation took longer than
+//! [`STALL_AFTER`] on the wall clock are dropped (`run.rs`), and the gap rule on the mission
+//! clock applies at the next frame. Only a stop inside the publish call itself gets through
+//! (the plant refuses setpoints older than the ESC timeout; fencing refuses old epochs).
 
 use std::time::Duration;
 
