@@ -105,6 +105,8 @@ pub struct FlySummary {
     pub ticks_unanswered: u64,
     /// Frames the plant dropped.
     pub frames_dropped: u64,
+    /// What each process dropped, by reason ([`crate::drops`]).
+    pub drops: Vec<mrfa_shared::transport::DropReport>,
     /// Stopped by a signal before the end.
     pub interrupted: bool,
 }
@@ -284,6 +286,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
             .iter()
             .map(|k| plant["rejects"][k].as_u64().unwrap_or(0))
             .sum(),
+        drops: crate::drops::gather(&run.out, &plant)?,
         interrupted: run.interrupted,
     };
     std::fs::write(run.out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;

@@ -10,6 +10,7 @@ pub mod bench_reconfig;
 pub mod certs;
 pub mod commands;
 pub mod crash;
+pub mod drops;
 pub mod echo;
 pub mod event_metrics;
 pub mod files;

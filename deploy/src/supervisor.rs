@@ -366,6 +366,8 @@ impl Supervisor {
         let agent = self.agent_command(&array_file, id, false);
         let n = self.children.iter().filter(|c| c.info.module_id == Some(id)).count();
         let log = self.out.join(format!("logs/agent-{id}{}.log", if n == 0 { String::new() } else { format!(".{n}") }));
+        let mut agent = agent;
+        agent.arg("--report").arg(log.with_extension("json"));
         let running = spawn(agent, "module-agent", Some(id), &log, self.ready_sender())?;
         self.children.push(running);
         self.wait_ready(1, READY_TIMEOUT)
@@ -374,8 +376,9 @@ impl Supervisor {
     /// Starts the agents of the modules docked at start.
     pub fn start_agents(&mut self, array_file: &Path) -> Result<()> {
         for m in self.docked.clone() {
-            let agent = self.agent_command(array_file, m.id, true);
+            let mut agent = self.agent_command(array_file, m.id, true);
             let log = self.out.join(format!("logs/agent-{}.log", m.id));
+            agent.arg("--report").arg(log.with_extension("json"));
             let running = spawn(agent, "module-agent", Some(m.id), &log, self.ready_sender())?;
             self.children.push(running);
         }

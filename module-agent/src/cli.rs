@@ -37,6 +37,10 @@ pub struct Args {
     /// keeps in step with its peers' presences so that lockstep stays exact (see `barrier`).
     #[arg(long)]
     pub lockstep: bool,
+    /// At exit, write what this process dropped (frames refused, stale commands, transport
+    /// drops) to this JSON file (the launcher gathers them into summary.json `drops`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// Member timeout on the mission clock [ms].
     #[arg(long, default_value_t = 12.0)]
     pub member_timeout_ms: f64,
@@ -88,6 +92,19 @@ pub fn run(args: Args) -> Result<()> {
     let core = crate::run::run(cfg, &transport, args.lockstep, &shutdown)?;
     if core.rejects.total() > 0 {
         eprintln!("module-agent {}: dropped frames {:?}", me.id, core.rejects);
+    }
+    if let Some(path) = &args.report {
+        let process = path.file_stem().map_or_else(|| format!("agent-{}", me.id), |s| s.to_string_lossy().into_owned());
+        let report = mrfa_shared::transport::DropReport {
+            process,
+            rejects: core.rejects,
+            stale_commands: core.stale_commands,
+            transport: mrfa_shared::transport::Transport::drops(&transport),
+        };
+        // A report that cannot be written (a host without the run folder) costs the count only.
+        if let Err(e) = std::fs::write(path, serde_json::to_string_pretty(&report).expect("plain data serializes")) {
+            eprintln!("module-agent {}: cannot write {}: {e}", me.id, path.display());
+        }
     }
     Ok(())
 }

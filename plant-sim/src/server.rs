@@ -95,6 +95,8 @@ pub struct ServerReport {
     pub commands_missing_at_stop: u64,
     /// Frames dropped.
     pub rejects: RejectCounts,
+    /// Frames its transport dropped before any check.
+    pub transport_drops: mrfa_shared::transport::Drops,
     /// First crash: "t = … s: why".
     pub crash: Option<String>,
 }
@@ -237,6 +239,7 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
         s.await_setpoints(deadline)?;
         s.step()?;
     }
+    s.report.transport_drops = transport.drops();
     s.finish()
 }
 

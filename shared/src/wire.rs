@@ -72,7 +72,7 @@ pub enum Reject {
 }
 
 /// Counters of dropped frames, by reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct RejectCounts {
     /// Another array's name hash.
     pub foreign_array: u64,

@@ -280,6 +280,19 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     }
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["crashed"], false);
+    // Every process says what it dropped: the plant counted the forged frames above.
+    let drops = summary["drops"].as_array().expect("drops per process");
+    let processes: Vec<&str> = drops.iter().map(|d| d["process"].as_str().unwrap()).collect();
+    assert_eq!(processes, ["plant-sim", "agent-1", "agent-2", "agent-3", "agent-4", "agent-5", "agent-6"], "{drops:?}");
+    assert_eq!(drops[0]["rejects"], plant["rejects"]);
+    assert!(
+        drops.iter().all(|d| d["transport"]["decode_failures"].as_u64().is_some() && d["stale_commands"].as_u64().is_some()),
+        "{drops:?}"
+    );
+    // Each agent refused the foreign and the non-finite commands (50 of each were published).
+    for d in &drops[1..] {
+        assert!(d["rejects"]["foreign_array"].as_u64().unwrap() >= 1 && d["rejects"]["non_finite"].as_u64().unwrap() >= 1, "{d}");
+    }
     for k in ["S1", "S2", "S3", "S4"] {
         assert_eq!(summary["invariants"][k], true, "{k}: {}", summary["invariants"]["violations"]);
     }

@@ -158,4 +158,10 @@ impl Transport for AnyTransport {
             AnyTransport::Zenoh(t) => t.causal(),
         }
     }
+    fn drops(&self) -> super::Drops {
+        match self {
+            AnyTransport::Iceoryx(t) => t.drops(),
+            AnyTransport::Zenoh(t) => t.drops(),
+        }
+    }
 }

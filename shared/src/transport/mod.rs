@@ -96,4 +96,35 @@ pub trait Transport {
     /// presence: lockstep agents then wait for their peers' presences
     /// (`module_agent::barrier`).
     fn causal(&self) -> bool;
+    /// Frames this process's transport received and dropped before any subscriber saw them.
+    fn drops(&self) -> Drops {
+        Drops::default()
+    }
+}
+
+/// What one process dropped, as it reports it at exit (`--report FILE`; summary.json `drops`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DropReport {
+    /// The process: `plant-sim`, `agent-4`, `agent-4.1` (its second run), ….
+    pub process: String,
+    /// Frames its own checks refused ([`crate::wire::Frame::check`]), by reason.
+    pub rejects: crate::wire::RejectCounts,
+    /// Commands fencing refused (an older epoch): fencing at work, not a fault.
+    pub stale_commands: u64,
+    /// Frames its transport dropped before any check.
+    pub transport: Drops,
+}
+
+/// Frames a transport dropped on receipt, by reason (summary.json `drops`). iceoryx2 checks
+/// types and sizes at the service, so nothing is decoded and nothing counted there; a full
+/// iceoryx2 buffer overwrites its oldest sample without telling.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Drops {
+    /// Bytes that are no frame of the channel's type (postcard decode failed).
+    pub decode_failures: u64,
+    /// A frame on a per-module key that names another module (access control binds keys to
+    /// module certificates).
+    pub key_mismatches: u64,
+    /// The oldest queued frame discarded for a newer one: the reader fell behind its queue.
+    pub queue_overflows: u64,
 }

@@ -19,7 +19,10 @@ use crate::{
 use std::{
     collections::{BTreeSet, HashMap, VecDeque},
     path::Path,
-    sync::{Arc, Condvar, Mutex},
+    sync::{
+        Arc, Condvar, Mutex,
+        atomic::{AtomicU64, Ordering},
+    },
     time::{Duration, Instant},
 };
 use zenoh::{
@@ -160,6 +163,14 @@ fn per_module(channel: Channel) -> bool {
     matches!(channel, Channel::Presence | Channel::Motor)
 }
 
+/// What the subscriber callbacks of one session dropped.
+#[derive(Default)]
+struct DropCounters {
+    decode_failures: AtomicU64,
+    key_mismatches: AtomicU64,
+    queue_overflows: AtomicU64,
+}
+
 /// Pending inbox bits of this process, and the condition variable its listeners wait on.
 #[derive(Default)]
 struct Wakes {
@@ -181,6 +192,7 @@ pub struct Zenoh {
     wakes: Arc<Wakes>,
     nodes: Arc<Mutex<BTreeSet<String>>>,
     module: Option<u16>,
+    drops: Arc<DropCounters>,
     _token: zenoh::liveliness::LivelinessToken,
     _alive: zenoh::pubsub::Subscriber<()>,
 }
@@ -228,6 +240,7 @@ impl Zenoh {
             wakes: Arc::default(),
             nodes,
             module: agent_id_of(node_name),
+            drops: Arc::default(),
             _token: token,
             _alive: alive,
         })
@@ -393,22 +406,27 @@ impl Transport for Zenoh {
         let key = if per_module(channel) { format!("{}/*", channel.name(&self.array)) } else { channel.name(&self.array) };
         let queue = Arc::new(Mutex::new(VecDeque::new()));
         let capacity = queue_of(channel);
-        let (q, wakes, bit) = (queue.clone(), self.wakes.clone(), inbox_of(channel).map(inbox_bit));
+        let (q, wakes, bit, drops) = (queue.clone(), self.wakes.clone(), inbox_of(channel).map(inbox_bit), self.drops.clone());
         let per_module = per_module(channel);
         let port = self
             .session
             .declare_subscriber(key.clone())
             .callback(move |s| {
-                let Ok(frame) = T::decode(&s.payload().to_bytes()) else { return };
+                let Ok(frame) = T::decode(&s.payload().to_bytes()) else {
+                    drops.decode_failures.fetch_add(1, Ordering::Relaxed);
+                    return;
+                };
                 // A per-module key must carry that module's frames: access control binds the
                 // key to the module's certificate, this binds the frame to the key.
                 if per_module && s.key_expr().as_str().rsplit('/').next().and_then(|k| k.parse::<u16>().ok()) != frame.source_module() {
+                    drops.key_mismatches.fetch_add(1, Ordering::Relaxed);
                     return;
                 }
                 {
                     let mut q = q.lock().expect("queue lock");
                     if q.len() >= capacity {
                         q.pop_front();
+                        drops.queue_overflows.fetch_add(1, Ordering::Relaxed);
                     }
                     q.push_back(frame);
                 }
@@ -434,6 +452,15 @@ impl Transport for Zenoh {
             return Err(open_err("listener", format!("inboxes {inboxes:?} must be given in the order Sensors, Agents, Plant, Monitor")));
         }
         Ok(Box::new(ZListener { bits, wakes: self.wakes.clone() }))
+    }
+
+    fn drops(&self) -> super::Drops {
+        let d = &self.drops;
+        super::Drops {
+            decode_failures: d.decode_failures.load(Ordering::Relaxed),
+            key_mismatches: d.key_mismatches.load(Ordering::Relaxed),
+            queue_overflows: d.queue_overflows.load(Ordering::Relaxed),
+        }
     }
 
     fn causal(&self) -> bool {
