@@ -40,6 +40,7 @@ pub fn leader_of(epoch: u64) -> u16 {
 /// Common frame header.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[type_name("mrfa::Header")]
 pub struct Header {
     /// [`WIRE_VERSION`] of the sender.
     pub wire_version: u16,
@@ -146,6 +147,7 @@ pub mod plant_to_agent {
     /// What one module's IMU, altimeter and ESC report.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+    #[type_name("mrfa::ModuleReading")]
     pub struct ModuleReading {
         /// Module id.
         pub id: u16,
@@ -172,6 +174,7 @@ pub mod plant_to_agent {
     /// One control tick of the world: every docked module's sensors.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("mrfa::SensorFrame")]
     pub struct SensorFrame {
         /// Header.
         pub header: Header,
@@ -245,6 +248,7 @@ pub mod agent_to_all {
     /// A module announcing itself (≥ 100 Hz).
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+    #[type_name("mrfa::Presence")]
     pub struct Presence {
         /// Header (sender = module id).
         pub header: Header,
@@ -323,6 +327,7 @@ pub mod agent_to_all {
     /// Something worth logging.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("mrfa::Event")]
     pub struct Event {
         /// Header (sender = module id).
         pub header: Header,
@@ -374,6 +379,7 @@ pub mod coordinator_to_agent {
     /// The motor commands of one tick for the whole array.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("mrfa::ArrayCommand")]
     pub struct ArrayCommand {
         /// Header (sender = leader id).
         pub header: Header,
@@ -455,6 +461,7 @@ pub mod agent_to_plant {
     /// One motor's setpoint.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+    #[type_name("mrfa::MotorSetpoint")]
     pub struct MotorSetpoint {
         /// Header (sender = module id).
         pub header: Header,
@@ -532,6 +539,7 @@ pub mod world {
     /// A request to the world.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+    #[type_name("mrfa::WorldRequest")]
     pub struct WorldRequest {
         /// Header.
         pub header: Header,
@@ -568,6 +576,7 @@ pub mod world {
     /// The plant's answer.
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("mrfa::WorldResponse")]
     pub struct WorldResponse {
         /// Header.
         pub header: Header,
@@ -616,6 +625,37 @@ mod tests {
         assert!(epoch_of(2, 9) > epoch_of(1, 1));
         assert!(epoch_of(1, 2) > epoch_of(1, 4));
         assert_eq!((term_of(epoch_of(7, 4)), leader_of(epoch_of(7, 4))), (7, 4));
+    }
+
+    #[test]
+    fn iceoryx2_type_names_are_the_documented_stable_ones() {
+        // docs/wire.md: a subscriber in another language opens each service with these.
+        // SAFETY: type_name only returns the derive's string.
+        let names = unsafe {
+            [
+                <plant_to_agent::SensorFrame as ZeroCopySend>::type_name(),
+                <agent_to_all::Presence as ZeroCopySend>::type_name(),
+                <agent_to_all::Event as ZeroCopySend>::type_name(),
+                <coordinator_to_agent::ArrayCommand as ZeroCopySend>::type_name(),
+                <agent_to_plant::MotorSetpoint as ZeroCopySend>::type_name(),
+                <world::WorldRequest as ZeroCopySend>::type_name(),
+                <world::WorldResponse as ZeroCopySend>::type_name(),
+            ]
+        };
+        let expected = [
+            "mrfa::SensorFrame",
+            "mrfa::Presence",
+            "mrfa::Event",
+            "mrfa::ArrayCommand",
+            "mrfa::MotorSetpoint",
+            "mrfa::WorldRequest",
+            "mrfa::WorldResponse",
+        ];
+        assert_eq!(names, expected);
+        let doc = include_str!("../../docs/wire.md");
+        for n in expected {
+            assert!(doc.contains(&format!("`{n}`")), "docs/wire.md does not name {n}");
+        }
     }
 
     #[test]
