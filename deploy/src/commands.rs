@@ -113,7 +113,7 @@ pub fn status(array: &str, json: bool, targs: &TransportArgs) -> Result<()> {
         .map(|p| MemberStatus {
             id: p.id,
             cell: [p.cell_q, p.cell_r],
-            hand: if p.kappa == 2 { "cw" } else { "ccw" },
+            hand: if mrfa_shared::Hand::from_kappa(p.kappa) == Some(mrfa_shared::Hand::Cw) { "cw" } else { "ccw" },
             motor_health: p.motor_health,
             leader_seen: p.leader_seen,
             epoch_seen: p.epoch_seen,

@@ -282,7 +282,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         deadline_misses: plant["deadline_misses"].as_u64().unwrap_or(0),
         ticks_answered: plant["ticks_answered"].as_u64().unwrap_or(0),
         ticks_unanswered: plant["ticks_unanswered"].as_u64().unwrap_or(0),
-        frames_dropped: ["foreign_array", "wire_version", "non_finite", "unknown_module"]
+        frames_dropped: ["foreign_array", "wire_version", "non_finite", "unknown_module", "out_of_range"]
             .iter()
             .map(|k| plant["rejects"][k].as_u64().unwrap_or(0))
             .sum(),

@@ -576,7 +576,11 @@ pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
             },
         },
         kind::ATTACH => Action::Attach {
-            spec: ModuleSpec { id, cell: Cell::new(req.cell_q, req.cell_r), hand: if req.kappa == 2 { Hand::Cw } else { Hand::Ccw } },
+            spec: ModuleSpec {
+                id,
+                cell: Cell::new(req.cell_q, req.cell_r),
+                hand: Hand::from_kappa(req.kappa).ok_or_else(|| format!("handedness code {} is neither 1 (ccw) nor 2 (cw)", req.kappa))?,
+            },
         },
         kind::DETACH => Action::Detach { id },
         kind::GUST => Action::Gust { force_n: req.value },

@@ -24,9 +24,9 @@ pub struct Member {
     pub leaving: bool,
 }
 
-/// The identity a presence announces.
+/// The identity a presence announces (a checked presence: its κ is 1 or 2).
 pub fn spec_of(p: &Presence) -> ModuleSpec {
-    let hand = if p.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+    let hand = Hand::from_kappa(p.kappa).unwrap_or(Hand::Ccw);
     ModuleSpec { id: p.id, cell: Cell::new(p.cell_q, p.cell_r), hand }
 }
 

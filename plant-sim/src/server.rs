@@ -655,7 +655,8 @@ fn handle_request(req: &WorldRequest, plant: &mut RigidPlant, clock: &mut Clock,
             (true, format!("gust of {} N along x for 0.1 s", req.value))
         }
         kind::ATTACH => {
-            let hand = if req.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+            // A checked request: an attach's κ is 1 or 2 (Frame::check).
+            let hand = Hand::from_kappa(req.kappa).unwrap_or(Hand::Ccw);
             let spec = ModuleSpec { id: req.id, cell: Cell::new(req.cell_q, req.cell_r), hand };
             match plant.attach(spec) {
                 Ok(()) => (true, format!("module {} docked at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r)),

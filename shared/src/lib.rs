@@ -54,6 +54,15 @@ pub enum Hand {
 }
 
 impl Hand {
+    /// The handedness a wire κ names (2 clockwise, 1 counter-clockwise), None for any other:
+    /// the one place a κ is decoded.
+    pub fn from_kappa(kappa: u8) -> Option<Hand> {
+        match kappa {
+            1 => Some(Hand::Ccw),
+            2 => Some(Hand::Cw),
+            _ => None,
+        }
+    }
     /// κ of the paper: 2 for clockwise, 1 otherwise.
     pub fn kappa(self) -> u8 {
         match self {

@@ -70,6 +70,8 @@ pub enum Reject {
     NonFinite,
     /// It names a module outside this receiver's membership, or a count beyond MAX_MODULES.
     UnknownModule,
+    /// A protocol code outside its range (hold, motor health, handedness, answer, fault).
+    OutOfRange,
 }
 
 /// Counters of dropped frames, by reason.
@@ -83,6 +85,9 @@ pub struct RejectCounts {
     pub non_finite: u64,
     /// Unknown module or bad count.
     pub unknown_module: u64,
+    /// A protocol code outside its range.
+    #[serde(default)]
+    pub out_of_range: u64,
 }
 
 impl RejectCounts {
@@ -93,11 +98,12 @@ impl RejectCounts {
             Reject::WireVersion => self.wire_version += 1,
             Reject::NonFinite => self.non_finite += 1,
             Reject::UnknownModule => self.unknown_module += 1,
+            Reject::OutOfRange => self.out_of_range += 1,
         }
     }
     /// Total.
     pub fn total(&self) -> u64 {
-        self.foreign_array + self.wire_version + self.non_finite + self.unknown_module
+        self.foreign_array + self.wire_version + self.non_finite + self.unknown_module + self.out_of_range
     }
 }
 
@@ -107,6 +113,10 @@ pub trait Frame: Copy + core::fmt::Debug + Send + 'static + ZeroCopySend {
     fn header(&self) -> &Header;
     /// True when every number is finite and counts are in range.
     fn content_valid(&self) -> bool;
+    /// True when every protocol code (hold, health, handedness, answer, fault) is one defined.
+    fn codes_valid(&self) -> bool {
+        true
+    }
     /// Header and content checks for a receiver of `array_hash`.
     fn check(&self, array_hash: u32) -> Result<(), Reject> {
         let h = self.header();
@@ -116,7 +126,10 @@ pub trait Frame: Copy + core::fmt::Debug + Send + 'static + ZeroCopySend {
         if h.array_hash != array_hash {
             return Err(Reject::ForeignArray);
         }
-        if !self.content_valid() { Err(Reject::NonFinite) } else { Ok(()) }
+        if !self.content_valid() {
+            return Err(Reject::NonFinite);
+        }
+        if !self.codes_valid() { Err(Reject::OutOfRange) } else { Ok(()) }
     }
 }
 
@@ -281,7 +294,10 @@ pub mod agent_to_all {
             &self.header
         }
         fn content_valid(&self) -> bool {
-            finite(&[self.health_value, self.mass_kg, self.t_s]) && (self.kappa == 1 || self.kappa == 2) && self.id != 0
+            finite(&[self.health_value, self.mass_kg, self.t_s]) && self.id != 0
+        }
+        fn codes_valid(&self) -> bool {
+            crate::Hand::from_kappa(self.kappa).is_some() && self.motor_health <= health::DEGRADED
         }
     }
 
@@ -495,6 +511,9 @@ pub mod agent_to_plant {
         fn content_valid(&self) -> bool {
             self.u.is_finite() && self.id != 0
         }
+        fn codes_valid(&self) -> bool {
+            self.hold <= hold::ACK
+        }
     }
 }
 
@@ -571,6 +590,10 @@ pub mod world {
         fn content_valid(&self) -> bool {
             self.value.is_finite()
         }
+        fn codes_valid(&self) -> bool {
+            // An attach names a handedness; a fault request names a fault (KILL: a signal 0-2).
+            self.fault <= 3 && (self.kind != kind::ATTACH || crate::Hand::from_kappa(self.kappa).is_some())
+        }
     }
 
     /// The plant's answer.
@@ -612,6 +635,9 @@ pub mod world {
         }
         fn content_valid(&self) -> bool {
             true
+        }
+        fn codes_valid(&self) -> bool {
+            self.ok <= 2 // 0 refused, 1 done, 2 handed over (ask the new leader)
         }
     }
 }

@@ -1,12 +1,13 @@
 //! Property tests of the postcard decoders (issue 11 item 5): whatever bytes arrive, decoding
 //! never panics; a frame that decodes re-encodes to bytes that decode to the same frame; every
 //! valid frame survives a round trip; a truncated or padded encoding is an error naming the
-//! frame type.
+//! frame type; a frame that passes the receiver's check never carries a protocol code out of
+//! range, and one whose only fault is such a code is refused as `OutOfRange` (counted).
 
 use mrfa_shared::{
     codec::{Codec, CodecError},
     wire::{
-        Header, MAX_MODULES,
+        Frame, Header, MAX_MODULES, Reject,
         agent_to_all::{Event, Presence},
         agent_to_plant::MotorSetpoint,
         coordinator_to_agent::ArrayCommand,
@@ -174,5 +175,29 @@ proptest! {
         exact(&e);
         exact(&q);
         exact(&r);
+    }
+
+    #[test]
+    fn a_checked_frame_never_carries_an_out_of_range_code(m in setpoint(), p in presence(), q in request(), r in response(), ok in any::<u8>()) {
+        // Decoded from the wire, then checked by a receiver of the sender's array.
+        fn checked<T: Codec + Frame>(f: &T) -> Result<(), Reject> {
+            let g = T::decode(&f.encode()).expect("a valid frame decodes");
+            g.check(g.header().array_hash)
+        }
+        let r = WorldResponse { ok, ..r };
+        let cases: [(bool, bool, Result<(), Reject>); 4] = [
+            (m.hold <= 3, m.content_valid(), checked(&m)),
+            (matches!(p.kappa, 1 | 2) && p.motor_health <= 3, p.content_valid(), checked(&p)),
+            (q.fault <= 3 && (q.kind != 5 || matches!(q.kappa, 1 | 2)), q.content_valid(), checked(&q)),
+            (r.ok <= 2, r.content_valid(), checked(&r)),
+        ];
+        for (i, (in_range, finite, got)) in cases.into_iter().enumerate() {
+            if got.is_ok() {
+                prop_assert!(in_range, "frame {} accepted with a code out of range", i);
+            }
+            if finite && !in_range {
+                prop_assert_eq!(got, Err(Reject::OutOfRange), "frame {}", i);
+            }
+        }
     }
 }

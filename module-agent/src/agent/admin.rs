@@ -57,7 +57,14 @@ impl AgentCore {
         let leading = self.election.claimed().is_some();
         match req.kind {
             admin::CHECK_ATTACH if leading => {
-                let hand = if req.kappa == 2 { Hand::Cw } else { Hand::Ccw };
+                let Some(hand) = Hand::from_kappa(req.kappa) else {
+                    return self.reply(
+                        req,
+                        0,
+                        &format!("attach refused: handedness code {} is neither 1 (ccw) nor 2 (cw)", req.kappa),
+                        out,
+                    );
+                };
                 let spec = ModuleSpec { id: req.id, cell: Cell::new(req.cell_q, req.cell_r), hand };
                 match check_join(&self.docked, &spec) {
                     Ok(()) => {
