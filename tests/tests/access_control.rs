@@ -153,3 +153,14 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
     assert!(!applied.lines().any(|l| l.contains(&forged)), "a forged setpoint or command reached a motor");
     assert_nothing_left(&name);
 }
+
+/// Waits until the run's truth.csv holds `bytes` (the plant is ticking), at most `limit`. The
+/// one readiness-by-file-size wait left (issue 14 item 7): `mrfa status` here would need a
+/// certificate the access control lets read commands, which the test's PKI does not issue.
+fn wait_for_truth(out: &RunDir, bytes: u64, limit: Duration, what: &str) {
+    let deadline = std::time::Instant::now() + limit;
+    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < bytes {
+        assert!(std::time::Instant::now() < deadline, "{what} did not start flying");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

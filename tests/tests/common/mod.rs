@@ -196,7 +196,7 @@ pub struct Up {
 }
 
 /// Starts `mrfa up mrfa-1` as `instance` over transport `t` (Zenoh: a loopback mesh on a free
-/// port range); returns once the plant is ticking (truth.csv grows).
+/// port range); returns once `mrfa status` answers that a leader is commanding.
 pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
     let mut up_args = vec!["--transport".to_string(), t.to_string()];
     let mut tool_args = up_args.clone();
@@ -216,16 +216,25 @@ pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Ready when the plant is ticking: the truth log grows.
-    wait_for_truth(out, 10_000, Duration::from_secs(30), &format!("mrfa up {instance}"));
+    wait_until_commanding(instance, &tool_args, Duration::from_secs(30));
     Up { child, tool_args, ports }
 }
 
-/// Waits until the run's truth.csv holds `bytes` (the plant is ticking), at most `limit`.
-pub fn wait_for_truth(out: &RunDir, bytes: u64, limit: Duration, what: &str) {
+/// Polls `mrfa status INSTANCE --json` until it answers that a leader is commanding (a command
+/// of a tick has been seen), at most `limit`; returns that answer.
+pub fn wait_until_commanding(instance: &str, tool_args: &[String], limit: Duration) -> serde_json::Value {
     let deadline = Instant::now() + limit;
-    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < bytes {
-        assert!(Instant::now() < deadline, "{what} did not start flying");
-        std::thread::sleep(Duration::from_millis(50));
+    loop {
+        let o = Command::new(bin("mrfa")).args(["status", instance, "--json"]).args(tool_args).output().unwrap();
+        if o.status.success()
+            && let Ok(st) = serde_json::from_slice::<serde_json::Value>(&o.stdout)
+            && st["leader"].as_u64().is_some_and(|l| l > 0)
+            && st["tick"].as_u64().is_some()
+        {
+            return st;
+        }
+        let last = format!("{} {}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(Instant::now() < deadline, "mrfa up {instance}: no leader commanding within {limit:?}; last status: {last}");
+        std::thread::sleep(Duration::from_millis(100));
     }
 }
