@@ -211,7 +211,7 @@ fn a_module_host_cut_off_mid_flight_is_reallocated_around_and_rejoins() {
 }
 
 #[test]
-#[ignore = "BUG (issue 11): failed 5 of 8 runs on 12-15 (crashes: ground impact or tilt at t = 5.6-5.7 s; 7 of 9 on 12-13). After the cut the survivors on other hosts hear each other hundreds of ms late (wall clock), the lockstep barrier gives up on them, and #5 sees fewer than four live modules: the claim comes 120-535 ms of mission time after the cut. A 250 ms router lease made it worse (3 of 4 crashed). Run with --ignored"]
+#[ignore = "BUG (issue 11): failed 5 of 8 runs on 12-15, and 5 of 8 again later that day after the election deferral (crashes: ground impact or tilt at t = 5.6-8.3 s, every module stale at the plant within 1 ms of the cut; 7 of 9 on 12-13). After the cut the survivors on other hosts hear each other hundreds of ms late (wall clock), the lockstep barrier gives up on them, and #5 sees fewer than four live modules: the claim comes 120-535 ms of mission time after the cut. A 250 ms router lease made it worse (3 of 4 crashed). Run with --ignored"]
 fn the_leaders_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_epoch() {
     let _g = serial();
     // Host 1 carries the leader #4 and #1 (without them: ACAI 0.04, full control).
