@@ -375,12 +375,7 @@ enum BenchCommand {
         #[arg(long, default_value_t = 20)]
         kills: usize,
         #[command(flatten)]
-        transport: TransportArgs,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        realtime: RealtimeArg,
+        run: BenchRun,
     },
     /// Tick latency of the real runtime against the bare-iceoryx2 floor of the same hops.
     Loop {
@@ -394,12 +389,7 @@ enum BenchCommand {
         #[arg(long, default_value_t = 10_000)]
         ticks: u64,
         #[command(flatten)]
-        transport: TransportArgs,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        realtime: RealtimeArg,
+        run: BenchRun,
     },
 }
 
@@ -461,6 +451,18 @@ fn emit<T: Serialize>(json: bool, value: &T, human: impl FnOnce(&T) -> String) -
 
 fn fmt_row(v: &[f64]) -> String {
     v.iter().map(|x| format!("{x:>9.4}")).collect::<Vec<_>>().join(" ")
+}
+
+/// What the real-time benchmarks share: the array's transport, JSON output, scheduling.
+#[derive(Debug, Clone, clap::Args)]
+struct BenchRun {
+    #[command(flatten)]
+    transport: TransportArgs,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    realtime: RealtimeArg,
 }
 
 /// `--realtime` of the commands that start the role processes.
@@ -536,13 +538,13 @@ fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Detach { array, id, transport }) => live(&array, Action::Detach { id }, &transport),
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
-        Some(Command::Bench { what: BenchCommand::Failover { signal, kills, transport, json, realtime } }) => {
+        Some(Command::Bench { what: BenchCommand::Failover { signal, kills, run } }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
-            let opts = mrfa::bench_failover::FailoverOptions { transport, signal, kills, realtime: realtime.mode };
-            mrfa::bench_failover::bench_failover(&opts, json).map(|_| ())
+            let opts = mrfa::bench_failover::FailoverOptions { transport: run.transport, signal, kills, realtime: run.realtime.mode };
+            mrfa::bench_failover::bench_failover(&opts, run.json).map(|_| ())
         }
-        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, transport, json, realtime } }) => {
-            mrfa::bench::bench_loop(modules, rate, ticks, json, &transport, realtime.mode)
+        Some(Command::Bench { what: BenchCommand::Loop { modules, rate, ticks, run } }) => {
+            mrfa::bench::bench_loop(modules, rate, ticks, run.json, &run.transport, run.realtime.mode)
         }
         Some(Command::Router { config, listen, connect, set }) => mrfa::router::run(config.as_deref(), &listen, &connect, &set),
         Some(Command::Certs { out, router, modules, client }) => {

@@ -339,7 +339,8 @@ impl Supervisor {
 
     /// `initial`: started with the array (dials only the processes started before it, so no
     /// two peers dial each other at once); later (restart, attach): dials everyone.
-    fn agent_command(&self, array_file: &Path, id: ModuleId, initial: bool) -> std::process::Command {
+    /// It writes its drop report next to `log` (`agent-N[.K].json`).
+    fn agent_command(&self, array_file: &Path, id: ModuleId, initial: bool, log: &Path) -> std::process::Command {
         let mut agent = role_command(&self.agent_launch, "module-agent");
         agent
             .arg("--array")
@@ -350,7 +351,9 @@ impl Supervisor {
             .arg("--gains")
             .arg(&self.gains_file)
             .args(["--instance", &self.instance])
-            .args(["--realtime", &self.realtime.to_string()]);
+            .args(["--realtime", &self.realtime.to_string()])
+            .arg("--report")
+            .arg(log.with_extension("json"));
         if self.lockstep {
             agent.arg("--lockstep");
         }
@@ -363,11 +366,9 @@ impl Supervisor {
 
     fn start_agent(&mut self, id: ModuleId) -> Result<()> {
         let array_file = self.array_file()?;
-        let agent = self.agent_command(&array_file, id, false);
         let n = self.children.iter().filter(|c| c.info.module_id == Some(id)).count();
         let log = self.out.join(format!("logs/agent-{id}{}.log", if n == 0 { String::new() } else { format!(".{n}") }));
-        let mut agent = agent;
-        agent.arg("--report").arg(log.with_extension("json"));
+        let agent = self.agent_command(&array_file, id, false, &log);
         let running = spawn(agent, "module-agent", Some(id), &log, self.ready_sender())?;
         self.children.push(running);
         self.wait_ready(1, READY_TIMEOUT)
@@ -376,9 +377,8 @@ impl Supervisor {
     /// Starts the agents of the modules docked at start.
     pub fn start_agents(&mut self, array_file: &Path) -> Result<()> {
         for m in self.docked.clone() {
-            let mut agent = self.agent_command(array_file, m.id, true);
             let log = self.out.join(format!("logs/agent-{}.log", m.id));
-            agent.arg("--report").arg(log.with_extension("json"));
+            let agent = self.agent_command(array_file, m.id, true, &log);
             let running = spawn(agent, "module-agent", Some(m.id), &log, self.ready_sender())?;
             self.children.push(running);
         }

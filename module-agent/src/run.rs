@@ -116,14 +116,15 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
             mission_running = true;
             let acting = Instant::now();
             core.on_sensors(&frame, &mut out);
-            if !lockstep && stalled(acting.elapsed()) {
+            let took = acting.elapsed();
+            if !lockstep && stalled(took) {
                 // Stopped between computing and publishing: what it computed is old, and others
                 // may have taken over meanwhile (a resumed leader published its old epoch's
                 // command; bench failover, STOP). Dropped; the next frame's gap does the rest.
                 eprintln!(
                     "module-agent {}: did not run for {:.0} ms while handling frame {}: its command and setpoint are dropped",
                     core.id(),
-                    acting.elapsed().as_secs_f64() * 1e3,
+                    took.as_secs_f64() * 1e3,
                     frame.tick
                 );
                 out.command = None;

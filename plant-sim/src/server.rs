@@ -576,14 +576,12 @@ impl<'a> Server<'a> {
         let t0 = Instant::now();
         self.log_commands()?;
         self.report.commands_in_flight_at_stop = self.audit.awaited() as u64;
-        loop {
-            self.log_commands()?;
-            if self.audit.awaited() == 0 || t0.elapsed() >= SETTLE {
-                self.report.commands_missing_at_stop = self.audit.awaited() as u64;
-                return Ok(());
-            }
+        while self.audit.awaited() > 0 && t0.elapsed() < SETTLE {
             std::thread::sleep(Duration::from_millis(1));
+            self.log_commands()?;
         }
+        self.report.commands_missing_at_stop = self.audit.awaited() as u64;
+        Ok(())
     }
 
     /// Writes plant.json and latency_us.txt.

@@ -239,6 +239,8 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
         MotorSetpoint { header: Header { wire_version: WIRE_VERSION + 1, ..good.header }, ..good },
         MotorSetpoint { u: f64::NAN, ..good },
         MotorSetpoint { id: 42, header: Header::new(hash, 42, 1), ..good },
+        // Valid, but computed from tick 0: older than the ESC timeout once the flight is on.
+        MotorSetpoint { epoch: 7777, tick: 0, ..good },
     ];
     let mut bad_cmd = ArrayCommand {
         header: Header::new(name_hash("another-array"), 4, 1),
@@ -277,7 +279,9 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
         assert_ne!(f[2], "42", "a setpoint for a module outside the array was applied");
         assert!(f[3].parse::<f64>().unwrap().is_finite(), "a non-finite setpoint was applied: {line}");
         assert_ne!(f[4], u64::MAX.to_string(), "a forged setpoint was applied: {line}");
+        assert_ne!(f[4], "7777", "a setpoint older than the ESC timeout was applied: {line}");
     }
+    assert!(plant["stale_setpoints_refused"].as_u64().unwrap() >= 1, "no stale setpoint refused: {plant}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["crashed"], false);
     // Every process says what it dropped: the plant counted the forged frames above.
