@@ -186,7 +186,7 @@ mod tests {
             ("fault", _) => Some(FaultSpec::Off),
             _ => None,
         };
-        ActionRecord { t_s, kind: kind.into(), id, ok: true, message: message.into(), scheduled: true, fault }
+        ActionRecord { t_s, kind: kind.into(), id, ok: true, message: message.into(), scheduled: true, fault, host: None }
     }
     fn causes(events: &[Event], actions: &[ActionRecord]) -> Vec<Cause> {
         elections(events, &[], 0.001, actions).iter().map(|e| e.cause).collect()

@@ -21,6 +21,9 @@ pub struct EventMetrics {
     pub kind: String,
     /// Module.
     pub id: ModuleId,
+    /// The host (cut and heal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
     /// Executed (false: refused).
     pub ok: bool,
     /// What happened.
@@ -68,7 +71,10 @@ pub fn metrics(
             let after = |e: &&Event| e.t_s >= t0 - 1e-9;
             // The command in force when the event happened, and its leader.
             let before = commands.iter().rev().find(|c| (c.tick as f64) * dt_s < t0 - 1e-9);
-            let leader_lost = a.ok && matches!(a.kind.as_str(), "kill" | "hang" | "detach") && before.is_some_and(|c| c.leader == a.id);
+            let cut_modules: &[ModuleId] = a.host.as_ref().map_or(&[], |(_, m)| m.as_slice());
+            let hit = |id: ModuleId| id == a.id || (a.kind == "cut" && cut_modules.contains(&id));
+            let leader_lost =
+                a.ok && matches!(a.kind.as_str(), "kill" | "hang" | "detach" | "cut") && before.is_some_and(|c| hit(c.leader));
             let detection_ms = if !a.ok {
                 None
             } else if leader_lost {
@@ -82,6 +88,17 @@ pub fn metrics(
                     "attach" | "restart" | "resume" => {
                         events.iter().filter(after).find(|e| e.kind == event_kind::MEMBER_JOINED && e.id == a.id).map(|e| ms(e.t_s))
                     }
+                    // A host: the first of its modules the leader loses (cut) or takes back (heal).
+                    "cut" => events
+                        .iter()
+                        .filter(after)
+                        .find(|e| e.kind == event_kind::MEMBER_LOST && cut_modules.contains(&e.id))
+                        .map(|e| ms(e.t_s)),
+                    "heal" => events
+                        .iter()
+                        .filter(after)
+                        .find(|e| e.kind == event_kind::MEMBER_JOINED && cut_modules.contains(&e.id))
+                        .map(|e| ms(e.t_s)),
                     _ => None,
                 }
             };
@@ -117,6 +134,7 @@ pub fn metrics(
                 t_s: t0,
                 kind: a.kind.clone(),
                 id: a.id,
+                host: a.host.as_ref().map(|(h, _)| h.clone()),
                 ok: a.ok,
                 message: a.message.clone(),
                 detection_ms,

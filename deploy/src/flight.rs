@@ -75,6 +75,8 @@ pub struct FlySummary {
     pub tracking: Tracking,
     /// Seed of the flight (sensor noise, gusts, soak incidents).
     pub seed: u64,
+    /// Every action executed (scheduled and live), with its mission time and outcome.
+    pub actions: Vec<crate::supervisor::ActionRecord>,
     /// Every election (t_s, leader, epoch, term, cause).
     pub elections: Vec<Election>,
     /// Elections no injected action explains ([`Cause::Spurious`]).
@@ -265,6 +267,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         wall_time_s: run.wall_time_s,
         tracking: Tracking { accumulated_error: ch(acc), max_abs_error: ch(max) },
         seed: run.seed,
+        actions: run.actions.clone(),
         spurious_elections: elections.iter().filter(|e| e.cause == Cause::Spurious).count() as u64,
         false_fault_verdicts: crate::attribution::false_fault_verdicts(&motor_verdicts),
         motor_verdicts,
@@ -353,10 +356,10 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
     for ev in &s.events {
         let opt = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.0} ms"));
         t += &format!(
-            "  t = {:.3} s {} #{}{}: detection {}, failover {}, reallocation {}; next 2 s: z {:.2} cm, attitude {:.2}°{}\n",
+            "  t = {:.3} s {} {}{}: detection {}, failover {}, reallocation {}; next 2 s: z {:.2} cm, attitude {:.2}°{}\n",
             ev.t_s,
             ev.kind,
-            ev.id,
+            ev.host.clone().unwrap_or_else(|| format!("#{}", ev.id)),
             if ev.ok { String::new() } else { format!(" REFUSED ({})", ev.message) },
             opt(ev.detection_ms),
             opt(ev.failover_ms),

@@ -11,6 +11,10 @@
 //! transport = ["--transport", "zenoh", "--zenoh-set", "transport/link/tls/connect_certificate=\"/tls/module-{id}.pem\""]
 //! ```
 //! `transport` replaces the flight's transport arguments for that process; `{id}` is the module.
+//! A host may name the commands that cut it off the network and bring it back (`cut`, `heal`:
+//! e.g. `["ssh", "h2", "sudo", "nft", …]`); scenario events `cut` / `heal` run them, naming the
+//! host as `h1` … `hK` (the `[[hosts]]` in order) or `leader`. `--hosts netns:K` writes such a
+//! file for the namespaces it creates ([`crate::netns`]).
 
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
@@ -29,6 +33,12 @@ pub struct Place {
     /// Transport arguments (replacing the flight's); `{id}` is replaced by the module id.
     #[serde(default)]
     pub transport: Vec<String>,
+    /// Command that cuts this host off the network (scenario event `cut`).
+    #[serde(default)]
+    pub cut: Vec<String>,
+    /// Command that brings it back (`heal`).
+    #[serde(default)]
+    pub heal: Vec<String>,
 }
 
 /// A hosts file.
@@ -63,6 +73,45 @@ impl Hosts {
     pub fn of_module(&self, id: u16) -> Option<&Place> {
         self.hosts.iter().find(|h| h.modules.contains(&id))
     }
+
+    /// `h{n}` of module `id` (1-based position in `[[hosts]]`).
+    pub fn index_of_module(&self, id: u16) -> Option<u8> {
+        self.hosts.iter().position(|h| h.modules.contains(&id)).and_then(|i| u8::try_from(i + 1).ok())
+    }
+
+    /// Why the cut and heal events of a schedule cannot run on these hosts (None: they can).
+    pub fn check_partitions(&self, schedule: &[mrfa_shared::events::TimedEvent]) -> Option<String> {
+        use mrfa_shared::events::{Action, HostRef};
+        for ev in schedule {
+            let (Action::Cut { host } | Action::Heal { host }) = ev.action else { continue };
+            let usable = |p: &Place| !p.cut.is_empty() && !p.heal.is_empty();
+            let ok = match host {
+                HostRef::Leader => !self.hosts.is_empty() && self.hosts.iter().all(usable),
+                HostRef::Index(n) => self.hosts.get(n as usize - 1).is_some_and(usable),
+            };
+            if !ok {
+                return Some(format!(
+                    "the scenario's {} of host {host} at t = {} s needs a multi-host flight whose hosts have cut and heal \
+                     commands: --hosts netns:K (root) or a hosts file with `cut` and `heal` for {} ({} host(s) here)",
+                    ev.action.kind(),
+                    ev.t_s,
+                    if host == HostRef::Leader { "every host".to_string() } else { host.to_string() },
+                    self.hosts.len()
+                ));
+            }
+        }
+        None
+    }
+}
+
+/// Runs a cut or heal command; the error names it and what it printed.
+pub fn run_command(what: &str, cmd: &[String]) -> Result<()> {
+    let (program, args) = cmd.split_first().with_context(|| format!("{what}: empty command"))?;
+    let o = Command::new(program).args(args).output().with_context(|| format!("{what}: cannot run {program}"))?;
+    if !o.status.success() {
+        bail!("{what}: `{}` failed ({}): {}", cmd.join(" "), o.status, String::from_utf8_lossy(&o.stderr).trim());
+    }
+    Ok(())
 }
 
 impl Place {

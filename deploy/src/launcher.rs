@@ -359,6 +359,9 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     let seed = opts.seed.unwrap_or(sc.seed);
     let ids: Vec<u16> = array.modules.iter().map(|m| m.id).collect();
     let schedule = sc.schedule(seed, &ids);
+    if let Some(why) = hosts.check_partitions(&schedule) {
+        bail!("{why}");
+    }
     let transport = targs.open(&instance, &node_name("launcher", 0))?;
     if matches!(mesh, FlightTransport::Same(_)) && !iox && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
         bail!("array instance {instance:?} is already running on this Zenoh network; pick another --name");

@@ -18,6 +18,7 @@ pub mod flight;
 pub mod hosts;
 pub mod launcher;
 pub mod live;
+pub mod netns;
 pub mod plant_logs;
 pub mod plots;
 pub mod report;

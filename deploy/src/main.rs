@@ -171,7 +171,8 @@ enum Command {
         /// Print summary.json on stdout.
         #[arg(long)]
         json: bool,
-        /// Hosts file: where the plant and each module's agent run (multi-host layouts).
+        /// Hosts file: where the plant and each module's agent run (multi-host layouts); or
+        /// `netns:K` (root): K computers simulated in network namespaces, removed afterwards.
         #[arg(long)]
         hosts: Option<PathBuf>,
         #[command(flatten)]
@@ -499,7 +500,14 @@ fn run(cli: Cli) -> Result<()> {
                 hosts,
                 realtime: realtime.mode,
             };
-            mrfa::commands::fly(&opts, json)
+            let lab = opts.hosts.as_deref().and_then(|p| p.to_str()).and_then(|s| s.strip_prefix("netns:")).map(str::to_string);
+            match lab {
+                Some(k) => {
+                    let k: usize = k.parse().map_err(|_| anyhow::anyhow!("--hosts netns:{k}: expected a number of hosts, e.g. netns:3"))?;
+                    mrfa::netns::fly(&opts, k, json)
+                }
+                None => mrfa::commands::fly(&opts, json),
+            }
         }
         Some(Command::Up { array, scenario, name, transport, out, realtime }) => {
             let opts = mrfa::launcher::FlyOptions {

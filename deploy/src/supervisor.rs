@@ -12,7 +12,7 @@ use mrfa_shared::{
     ModuleId, ModuleSpec,
     array::ArrayConfig,
     channels::{Channel, Inbox},
-    events::{Action, FaultSpec, Signal},
+    events::{Action, FaultSpec, HostRef, Signal},
     lattice::disconnected_cells,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
@@ -42,7 +42,8 @@ const SPIN_DOWN_S: f64 = 0.1;
 pub struct ActionRecord {
     /// Mission time it took effect [s].
     pub t_s: f64,
-    /// Kind (`kill`, `hang`, `resume`, `restart`, `fault`, `attach`, `detach`, `gust`).
+    /// Kind (`kill`, `hang`, `resume`, `restart`, `fault`, `attach`, `detach`, `gust`, `cut`,
+    /// `heal`).
     pub kind: String,
     /// Module.
     pub id: ModuleId,
@@ -55,6 +56,9 @@ pub struct ActionRecord {
     /// The fault injected (fault actions only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fault: Option<FaultSpec>,
+    /// The host cut or healed (`h1` …) and the modules it carries (cut and heal only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub host: Option<(String, Vec<ModuleId>)>,
 }
 
 /// The ports the supervisor uses.
@@ -132,6 +136,10 @@ pub struct Supervisor {
     /// Actions executed.
     pub log: Vec<ActionRecord>,
     array_files: usize,
+    /// The host the last `cut` of `leader` cut off (what a `heal` of `leader` brings back).
+    cut_leader_host: Option<u8>,
+    /// The host the last cut or heal acted on, and its modules (for its record).
+    last_partition: Option<(String, Vec<ModuleId>)>,
 }
 
 /// What the supervisor is started with.
@@ -186,6 +194,8 @@ impl Supervisor {
             paused: false,
             log: Vec::new(),
             array_files: 0,
+            cut_leader_host: None,
+            last_partition: None,
         }
     }
 
@@ -454,7 +464,38 @@ impl Supervisor {
                 Ok((0, format!("{msg}; {plant_msg}; agent started")))
             }
             Action::Detach { id } => self.detach(id),
+            Action::Cut { host } | Action::Heal { host } => self.partition(action, host),
         }
+    }
+
+    /// The module leading now, as the newest election says (0: none yet).
+    fn current_leader(&self) -> ModuleId {
+        self.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map_or(0, |e| e.id)
+    }
+
+    /// Cuts or heals a host with the hosts file's commands.
+    fn partition(&mut self, action: &Action, host: HostRef) -> Result<(ModuleId, String)> {
+        let cut = matches!(action, Action::Cut { .. });
+        let n = match (host, cut) {
+            (HostRef::Index(n), _) => n,
+            (HostRef::Leader, true) => {
+                let leader = self.current_leader();
+                let n = self.hosts.index_of_module(leader).ok_or_else(|| anyhow!("no host carries the leader (module {leader})"))?;
+                self.cut_leader_host = Some(n);
+                n
+            }
+            (HostRef::Leader, false) => self.cut_leader_host.take().ok_or_else(|| anyhow!("heal of leader: no leader's host was cut"))?,
+        };
+        let place = self.hosts.hosts.get(n as usize - 1).ok_or_else(|| anyhow!("no host h{n} ({} hosts)", self.hosts.hosts.len()))?;
+        let what = format!("{} h{n}", action.kind());
+        crate::hosts::run_command(&what, if cut { &place.cut } else { &place.heal })?;
+        self.last_partition = Some((format!("h{n}"), place.modules.clone()));
+        let leader = match (host, cut) {
+            (HostRef::Leader, true) => format!(" (the leader's host, module {})", self.current_leader()),
+            (HostRef::Leader, false) => " (the cut leader's host)".to_string(),
+            _ => String::new(),
+        };
+        Ok((0, format!("host h{n}{leader} with modules {:?} {}", place.modules, if cut { "cut off" } else { "back" })))
     }
 
     fn detach(&mut self, id: ModuleId) -> Result<(ModuleId, String)> {
@@ -527,7 +568,8 @@ impl Supervisor {
             Action::Fault { fault, .. } => Some(fault),
             _ => None,
         };
-        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled, fault };
+        let host = if ok { self.last_partition.take() } else { None };
+        let rec = ActionRecord { t_s, kind: action.kind().into(), id: action.id(), ok, message, scheduled, fault, host };
         self.log.push(rec.clone());
         let ev = Event::new(
             Header::new(self.hash, 0, 0),
@@ -584,6 +626,13 @@ pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
         },
         kind::DETACH => Action::Detach { id },
         kind::GUST => Action::Gust { force_n: req.value },
+        kind::CUT | kind::HEAL => {
+            let host = match id {
+                0 => HostRef::Leader,
+                n => HostRef::Index(u8::try_from(n).map_err(|_| format!("host index {n} is not h1 … h255"))?),
+            };
+            if req.kind == kind::CUT { Action::Cut { host } } else { Action::Heal { host } }
+        }
         k => return Err(format!("unknown supervisor request kind {k}")),
     })
 }
@@ -604,6 +653,13 @@ pub fn request_of(action: &Action, header: Header, request_id: u64) -> WorldRequ
         }
         Action::Detach { .. } => r.kind = kind::DETACH,
         Action::Gust { force_n } => (r.kind, r.value) = (kind::GUST, force_n),
+        Action::Cut { host } | Action::Heal { host } => {
+            r.kind = if matches!(action, Action::Cut { .. }) { kind::CUT } else { kind::HEAL };
+            r.id = match host {
+                HostRef::Leader => 0,
+                HostRef::Index(n) => n as u16,
+            };
+        }
     }
     r
 }

@@ -440,14 +440,16 @@ impl<'a> Server<'a> {
                         of.iter().copied().filter(|id| !set.contains(id) && !dead.contains(id)).collect()
                     };
                     let commanded: Vec<u16> = w.commanded.iter().copied().filter(|id| w.docked.contains(id)).collect();
+                    let (no_ack, no_setpoint) = (missing(&w.acked, &w.docked), missing(&w.held, &commanded));
                     eprintln!(
-                        "plant-sim: lockstep guard at tick {}: no ack from {:?}, no setpoint from {:?} (commanded {:?})",
-                        self.k,
-                        missing(&w.acked, &w.docked),
-                        missing(&w.held, &commanded),
-                        commanded
+                        "plant-sim: lockstep guard at tick {}: no ack from {no_ack:?}, no setpoint from {no_setpoint:?} (commanded {commanded:?})",
+                        self.k
                     );
-                    self.dead.extend(w.docked.iter().copied().filter(|id| !w.held.contains(id)));
+                    // Only the silent ones: marking every module without a held setpoint (all of
+                    // them, once the leader is gone and the rest only acknowledge) let the clock
+                    // run ahead of live agents, which then lagged and never elected (the
+                    // leader-host cut, tests/multihost.rs).
+                    self.dead.extend(no_ack.into_iter().chain(no_setpoint));
                 }
                 return Ok(());
             }

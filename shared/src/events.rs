@@ -87,6 +87,44 @@ impl FaultSpec {
     }
 }
 
+/// A computer of a multi-host flight, as scenario events name it: `h1` … `hK` (the hosts
+/// file's `[[hosts]]` in order), or `leader` (whichever carries the leader when it happens).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HostRef {
+    /// The host of the module leading at that moment.
+    Leader,
+    /// `h{n}`, n ≥ 1.
+    Index(u8),
+}
+
+impl HostRef {
+    /// Parses `leader` or `h1` … `h255`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        if s == "leader" {
+            return Ok(Self::Leader);
+        }
+        match s.strip_prefix('h').and_then(|n| n.parse::<u8>().ok()) {
+            Some(n) if n >= 1 => Ok(Self::Index(n)),
+            _ => Err(format!("host = {s:?}: expected \"leader\" or h1, h2, … (the hosts in order)")),
+        }
+    }
+}
+
+impl std::fmt::Display for HostRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Leader => f.write_str("leader"),
+            Self::Index(n) => write!(f, "h{n}"),
+        }
+    }
+}
+
+impl Serialize for HostRef {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// One reconfiguration or fault-injection action.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "lowercase", tag = "kind")]
@@ -125,6 +163,17 @@ pub enum Action {
         /// Force [N].
         force_n: f64,
     },
+    /// Cut a computer off the network (multi-host flights): its modules lose every link,
+    /// their motors included (the plant hears nothing from them: known ESC decay).
+    Cut {
+        /// Which computer.
+        host: HostRef,
+    },
+    /// Bring a cut computer back.
+    Heal {
+        /// Which computer.
+        host: HostRef,
+    },
 }
 
 impl Action {
@@ -139,14 +188,16 @@ impl Action {
             Self::Attach { .. } => "attach",
             Self::Detach { .. } => "detach",
             Self::Gust { .. } => "gust",
+            Self::Cut { .. } => "cut",
+            Self::Heal { .. } => "heal",
         }
     }
-    /// The module it concerns (0 for a gust).
+    /// The module it concerns (0 for a gust, a cut or a heal).
     pub fn id(&self) -> ModuleId {
         match *self {
             Self::Kill { id, .. } | Self::Restart { id } | Self::Fault { id, .. } | Self::Detach { id } => id,
             Self::Attach { spec } => spec.id,
-            Self::Gust { .. } => 0,
+            Self::Gust { .. } | Self::Cut { .. } | Self::Heal { .. } => 0,
         }
     }
 }
@@ -167,7 +218,7 @@ pub struct TimedEvent {
 pub struct RawEvent {
     /// Mission time [s].
     pub t_s: f64,
-    /// kill | restart | fault | attach | detach | gust.
+    /// kill | restart | fault | attach | detach | gust | cut | heal.
     pub kind: String,
     /// Module.
     #[serde(default)]
@@ -187,6 +238,9 @@ pub struct RawEvent {
     /// gust: force [N].
     #[serde(default)]
     pub force_n: Option<f64>,
+    /// cut, heal: `h1` … `hK` or `leader`.
+    #[serde(default)]
+    pub host: Option<String>,
 }
 
 impl RawEvent {
@@ -217,7 +271,12 @@ impl RawEvent {
                 }
                 Action::Gust { force_n: f }
             }
-            other => return Err(format!("kind = {other:?}: expected kill, restart, fault, attach, detach or gust")),
+            "cut" | "heal" => {
+                let h = self.host.as_deref().ok_or_else(|| format!("kind = {:?} needs `host` (\"leader\" or h1, h2, …)", self.kind))?;
+                let host = HostRef::parse(h)?;
+                if self.kind == "cut" { Action::Cut { host } } else { Action::Heal { host } }
+            }
+            other => return Err(format!("kind = {other:?}: expected kill, restart, fault, attach, detach, gust, cut or heal")),
         };
         Ok(TimedEvent { t_s: self.t_s, action })
     }
@@ -346,9 +405,28 @@ mod tests {
 
     #[test]
     fn raw_events_name_missing_fields() {
-        let e = RawEvent { t_s: 1.0, kind: "attach".into(), id: Some(7), signal: None, fault: None, cell: None, hand: None, force_n: None };
+        let e = RawEvent {
+            t_s: 1.0,
+            kind: "attach".into(),
+            id: Some(7),
+            signal: None,
+            fault: None,
+            cell: None,
+            hand: None,
+            force_n: None,
+            host: None,
+        };
         assert!(e.parse().unwrap_err().contains("cell"));
         let e = RawEvent { kind: "kill".into(), signal: Some("HUP".into()), cell: None, ..e };
         assert!(e.parse().unwrap_err().contains("HUP"));
+        let cut = RawEvent { kind: "cut".into(), signal: None, ..e.clone() };
+        assert!(cut.parse().unwrap_err().contains("needs `host`"));
+        let cut = RawEvent { host: Some("h0".into()), ..cut };
+        assert!(cut.parse().unwrap_err().contains("\"h0\""));
+        let cut = RawEvent { host: Some("leader".into()), ..cut };
+        assert_eq!(cut.parse().unwrap().action, Action::Cut { host: HostRef::Leader });
+        let heal = RawEvent { kind: "heal".into(), host: Some("h2".into()), ..cut };
+        assert_eq!(heal.parse().unwrap().action, Action::Heal { host: HostRef::Index(2) });
+        assert_eq!(HostRef::Index(2).to_string(), "h2");
     }
 }

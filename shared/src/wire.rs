@@ -543,6 +543,11 @@ pub mod world {
         pub const KILL: u8 = 9;
         /// Supervisor only: start a killed agent again.
         pub const RESTART: u8 = 10;
+        /// Supervisor only: cut a computer off the network (`id` = n for host hn, 0 for the
+        /// leader's host).
+        pub const CUT: u8 = 11;
+        /// Supervisor only: bring a cut computer back (`id` as for CUT).
+        pub const HEAL: u8 = 12;
     }
 
     /// Request kinds on the admin channel (launcher → agents; the leader answers).
