@@ -206,6 +206,7 @@ pub fn bench_loop(
         transport: transport.clone(),
         hosts: None,
         realtime,
+        record: false,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
     let cpu_run = children_cpu_s() - cpu0;

@@ -86,6 +86,7 @@ fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flight::FlySumm
         progress: false,
         transport: Default::default(),
         realtime: Default::default(),
+        record: false,
         hosts: None,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false))).with_context(|| format!("flying {name}"))?;

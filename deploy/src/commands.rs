@@ -49,6 +49,7 @@ pub fn default_flight() -> Result<()> {
         transport: Default::default(),
         hosts: None,
         realtime: Default::default(),
+        record: true,
     };
     fly(&opts, false)
 }

@@ -111,6 +111,8 @@ pub struct FlySummary {
     pub drops: Vec<mrfa_shared::transport::DropReport>,
     /// Stopped by a signal before the end.
     pub interrupted: bool,
+    /// flight.mcap: messages per channel, sensor frames the tap missed.
+    pub recording: crate::recording::record::RecordingSummary,
 }
 
 /// One row of truth.csv.
@@ -223,6 +225,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let motor_verdicts = crate::attribution::motor_verdicts(&run.events, &run.actions);
     let leader = elections.first().map(|e| e.leader).unwrap_or(array.origin);
     let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
+    let recording = crate::recording::record::finish_flight(&run.out, &truth, scenario, centre)?;
     let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
     let mut errors: Vec<event_metrics::ErrorRow> = Vec::new();
     let mut series: [Vec<(f64, f64)>; 4] = Default::default();
@@ -291,6 +294,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
             .sum(),
         drops: crate::drops::gather(&run.out, &plant)?,
         interrupted: run.interrupted,
+        recording,
     };
     std::fs::write(run.out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     let names = [("height z of the leader's module", "z [m]"), ("roll φ", "φ [deg]"), ("pitch θ", "θ [deg]"), ("yaw ψ", "ψ [deg]")];

@@ -59,6 +59,9 @@ pub struct FlyOptions {
     pub hosts: Option<PathBuf>,
     /// Real-time scheduling of plant-sim and the agents (`--realtime auto|on|off`).
     pub realtime: mrfa_shared::realtime::RealtimeMode,
+    /// Tap the public channels into flight.mcap (`mrfa record`); off for `mrfa up` (hours of
+    /// hovering) and the benchmarks (an observer costs CPU the measured processes would have).
+    pub record: bool,
 }
 
 /// A process's place in a flight's Zenoh mesh.
@@ -423,6 +426,22 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             }
             sup.ports.inbox.wait(Duration::from_millis(10))?;
         }
+        // The flight recorder: `mrfa record` on the public channels, as a ground station
+        // would tap them (flight.mcap is merged from it and truth.csv after the flight).
+        if opts.record {
+            let mut rec = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
+            rec.arg("record").arg(&instance).arg("--out").arg(out.join(crate::recording::record::WIRE_FILE));
+            rec.arg("--report").arg(out.join(crate::recording::record::WIRE_REPORT));
+            rec.args(match &mesh {
+                FlightTransport::Mesh { .. } => {
+                    let ep = mesh.tool_endpoint().unwrap_or_default();
+                    vec!["--transport".into(), "zenoh".into(), "--zenoh-connect".into(), ep.into()]
+                }
+                FlightTransport::Same(a) => a.to_args(),
+            });
+            sup.children.push(spawn(rec, "recorder", None, &out.join("logs/recorder.log"), sup.ready_sender())?);
+            sup.wait_ready(1, Duration::from_secs(20))?;
+        }
         // START is idempotent at the plant: sent again until answered (over Zenoh a request
         // sent before the plant's subscription has reached the launcher goes nowhere).
         let mut start_ids = vec![sup.send(kind::START, 0)?];
@@ -527,25 +546,30 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     })
 }
 
+/// The name events.jsonl and recordings give an event kind.
+pub fn event_kind_name(kind: u16) -> &'static str {
+    match kind {
+        event_kind::ELECTED => "elected",
+        event_kind::STOOD_DOWN => "stood_down",
+        event_kind::REALLOCATED => "reallocated",
+        event_kind::REJECTED => "rejected",
+        event_kind::READY => "ready",
+        event_kind::HOLDING => "holding",
+        event_kind::MEMBER_LOST => "member_lost",
+        event_kind::MEMBER_JOINED => "member_joined",
+        event_kind::HEALTH => "motor_health",
+        event_kind::CONTROL => "control",
+        event_kind::EVENT_DUE => "event_due",
+        event_kind::ACTION => "action",
+        event_kind::REFUSED => "refused",
+        _ => "other",
+    }
+}
+
 fn write_events(path: &Path, events: &[Event]) -> Result<()> {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     for e in events {
-        let kind = match e.kind {
-            event_kind::ELECTED => "elected",
-            event_kind::STOOD_DOWN => "stood_down",
-            event_kind::REALLOCATED => "reallocated",
-            event_kind::REJECTED => "rejected",
-            event_kind::READY => "ready",
-            event_kind::HOLDING => "holding",
-            event_kind::MEMBER_LOST => "member_lost",
-            event_kind::MEMBER_JOINED => "member_joined",
-            event_kind::HEALTH => "motor_health",
-            event_kind::CONTROL => "control",
-            event_kind::EVENT_DUE => "event_due",
-            event_kind::ACTION => "action",
-            event_kind::REFUSED => "refused",
-            _ => "other",
-        };
+        let kind = event_kind_name(e.kind);
         let line = serde_json::json!({ "t_s": e.t_s, "kind": kind, "id": e.id, "leader": e.leader, "epoch": e.epoch, "value": e.value, "text": e.text() });
         writeln!(f, "{line}")?;
     }

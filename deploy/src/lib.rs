@@ -21,6 +21,7 @@ pub mod live;
 pub mod netns;
 pub mod plant_logs;
 pub mod plots;
+pub mod recording;
 pub mod report;
 pub mod router;
 pub mod sim;

@@ -272,6 +272,22 @@ enum Command {
         #[command(flatten)]
         transport: TransportArgs,
     },
+    /// Record a running array's public channels to an MCAP file (Foxglove, Lichtblick, PlotJuggler).
+    Record {
+        /// Array instance name.
+        array: String,
+        /// MCAP file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after this many seconds (default: until the array stops or Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Write the summary as JSON to this file instead of stdout.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        #[command(flatten)]
+        transport: TransportArgs,
+    },
     /// Live membership, leader, epoch and motor commands of a running array.
     Status {
         /// Array instance name.
@@ -499,6 +515,7 @@ fn run(cli: Cli) -> Result<()> {
                 transport,
                 hosts,
                 realtime: realtime.mode,
+                record: true,
             };
             let lab = opts.hosts.as_deref().and_then(|p| p.to_str()).and_then(|s| s.strip_prefix("netns:")).map(str::to_string);
             match lab {
@@ -522,12 +539,16 @@ fn run(cli: Cli) -> Result<()> {
                 transport,
                 hosts: None,
                 realtime: realtime.mode,
+                record: false,
             };
             mrfa::commands::fly(&opts, false)
         }
         Some(Command::Status { array, json, transport }) => mrfa::commands::status(&array, json, &transport),
         Some(Command::Echo { array, channel, count, duration, transport }) => {
             mrfa::echo::echo(&array, &channel, count, duration, &transport)
+        }
+        Some(Command::Record { array, out, duration, report, transport }) => {
+            mrfa::recording::record::record(&array, &out, duration, &transport, report.as_deref()).map(|_| ())
         }
         Some(Command::Kill { array, id, signal, transport }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;

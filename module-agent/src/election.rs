@@ -18,6 +18,7 @@
 use mrfa_shared::{
     ModuleId,
     lattice::most_central,
+    scenario::ElectionRule,
     wire::{epoch_of, term_of},
 };
 
@@ -32,6 +33,21 @@ pub fn choose_leader(live: &[Member]) -> Option<ModuleId> {
 
 /// Fewest live modules that control thrust, roll, pitch and yaw: below it nobody new claims.
 pub const MIN_LIVE_TO_CLAIM: usize = 4;
+
+/// Under [`ElectionRule::Quorum`], a leader that has seen less than a quorum for this many
+/// member timeouts stands down (24 ms: a minority behind a cut stops leading ≈ 36 ms after
+/// it, while the majority has claimed ≈ 12–20 ms after it; a scheduling stall does not count,
+/// the presences drained after it are fresh).
+pub const QUORUM_LOSS_TIMEOUTS: f64 = 2.0;
+
+/// Whether `live` of `docked` modules may lead under `rule`: a strict majority, or exactly
+/// half when the leader in office is among them (`with_leader`).
+pub fn has_quorum(rule: ElectionRule, live: usize, docked: usize, with_leader: bool) -> bool {
+    match rule {
+        ElectionRule::Live4 => true,
+        ElectionRule::Quorum => 2 * live > docked || (2 * live == docked && with_leader),
+    }
+}
 
 /// For how many member timeouts a newcomer, or a leader that stood down for an epoch it only
 /// heard of, believes the leader the others report without hearing it (8 × 12 ms: Zenoh links
@@ -94,6 +110,10 @@ pub struct View<'a> {
     pub timeout_s: f64,
     /// How many docked members are live (fresh, not reported dead), this agent included.
     pub live_count: usize,
+    /// How many modules are docked (live or not), this agent included.
+    pub docked_count: usize,
+    /// Which rule decides who may lead.
+    pub rule: ElectionRule,
     /// Docked members seen within two member timeouts, not reported dead, not leaving.
     pub eligible: &'a [Member],
     /// The leader this agent follows is live and not leaving.
@@ -135,6 +155,8 @@ pub struct Election {
     candidate: ModuleId,
     /// The O(n²) centrality is recomputed only when the candidates change.
     cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
+    /// Since when (mission clock) this leader has seen less than a quorum.
+    minority_since_s: Option<f64>,
 }
 
 impl Default for Election {
@@ -149,6 +171,7 @@ impl Default for Election {
             last_rival_command: (0, f64::NEG_INFINITY),
             candidate: 0,
             cache: None,
+            minority_since_s: None,
         }
     }
 }
@@ -208,14 +231,18 @@ impl Election {
         let candidates: Vec<Member> =
             v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.timeout_s || m.spec.id != followed).copied().collect();
         let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
-        let best = match &self.cache {
+        let central = match &self.cache {
             Some((cached, best)) if *cached == ids => *best,
             _ => {
-                let best = if v.live_count >= MIN_LIVE_TO_CLAIM { choose_leader(&candidates) } else { None };
+                let best = choose_leader(&candidates);
                 self.cache = Some((ids, best));
                 best
             }
         };
+        // A claim needs four live modules and, under the quorum rule, a strict majority of the
+        // docked ones (exactly half is not enough: the other half may hold the leader in office).
+        let may_claim = v.live_count >= MIN_LIVE_TO_CLAIM && has_quorum(v.rule, v.live_count, v.docked_count, false);
+        let best = if may_claim { central } else { None };
         self.candidate = best.unwrap_or(0);
         let incumbent = followed != 0 && followed != v.me && v.now_s - v.last_command_s <= v.timeout_s && v.followed_is_live;
         // A newcomer (a restarted or attached agent that has accepted no command yet) defers to
@@ -237,8 +264,10 @@ impl Election {
                 // turn within 16 ms over Zenoh (bench failover, KILL).
                 || v.now_s < self.trust_reports_until_s);
         let incumbent = incumbent || deferring;
-        // An incumbent keeps leading whatever the live count (holding would be worse); fewer
-        // than four live modules only keep a new leader from claiming.
+        // Fewer than four live modules only keep a new leader from claiming: an incumbent with
+        // a quorum keeps leading whatever the live count (holding would be worse). Without a
+        // quorum (a partition cut it off with a minority) it stands down and its side holds:
+        // the majority elects, and one body keeps one controller.
         if let Some(mine) = self.claimed {
             if self.highest_epoch > mine {
                 // Heard of, maybe not heard from: it trusts the others' reports for a while
@@ -247,6 +276,17 @@ impl Election {
                 self.trust_reports_until_s = v.now_s + TRUST_REPORTS_TIMEOUTS * v.timeout_s;
                 let why = format!("epoch {} > {mine} has been claimed", self.highest_epoch);
                 return self.stand_down(why);
+            }
+            if has_quorum(v.rule, v.live_count, v.docked_count, true) {
+                self.minority_since_s = None;
+            } else {
+                let since = *self.minority_since_s.get_or_insert(v.now_s);
+                if v.now_s - since >= QUORUM_LOSS_TIMEOUTS * v.timeout_s {
+                    self.minority_since_s = None;
+                    self.yield_until_s = v.now_s + v.timeout_s;
+                    let why = format!("it sees {} of {} docked modules: a minority does not lead", v.live_count, v.docked_count);
+                    return self.stand_down(why);
+                }
             }
         } else if best == Some(v.me) && !incumbent && v.now_s >= self.yield_until_s {
             let term = term_of(self.highest_epoch) + 1;
@@ -333,7 +373,18 @@ mod tests {
 
     /// A view at `now_s` of six live members, `eligible` of them candidates, no leader followed.
     fn view(eligible: &[Member], now_s: f64) -> View<'_> {
-        View { now_s, me: 4, timeout_s: T, live_count: 6, eligible, followed_is_live: false, last_command_s: 0.0, reported_leader: 0 }
+        View {
+            now_s,
+            me: 4,
+            timeout_s: T,
+            live_count: 6,
+            docked_count: 6,
+            rule: ElectionRule::Quorum,
+            eligible,
+            followed_is_live: false,
+            last_command_s: 0.0,
+            reported_leader: 0,
+        }
     }
 
     struct Round {
@@ -472,6 +523,8 @@ mod tests {
                 me: r.me,
                 timeout_s: T,
                 live_count,
+                docked_count: 6,
+                rule: ElectionRule::Quorum,
                 eligible: &eligible,
                 followed_is_live: r.followed_is_live,
                 last_command_s: now - r.since_command_s,
@@ -499,6 +552,60 @@ mod tests {
         assert!(matches!(t, Some(Transition::Claimed { .. })), "{t:?}");
         assert_eq!(e.claimed(), Some(epoch_of(term, me)));
         e
+    }
+
+    /// A view of `eligible` fresh members out of `docked`, under `rule`.
+    fn counted<'a>(eligible: &'a [Member], docked: usize, rule: ElectionRule, now_s: f64) -> View<'a> {
+        View { live_count: eligible.len(), docked_count: docked, rule, ..view(eligible, now_s) }
+    }
+
+    #[test]
+    fn quorum_rounds() {
+        // (name, rule, live of docked, the leader in office among them, may lead)
+        let cases = [
+            ("strict majority", ElectionRule::Quorum, 4, 6, false, true),
+            ("exactly half, no leader in office", ElectionRule::Quorum, 4, 8, false, false),
+            ("exactly half with the leader in office", ElectionRule::Quorum, 3, 6, true, true),
+            ("a minority of ≥ 4 (hex-19 cut 13 | 6)", ElectionRule::Quorum, 6, 19, false, false),
+            ("today's rule lets that minority lead", ElectionRule::Live4, 6, 19, false, true),
+        ];
+        for (name, rule, live, docked, with_leader, ok) in cases {
+            assert_eq!(has_quorum(rule, live, docked, with_leader), ok, "{name}");
+        }
+        // The most central of a side of six out of nineteen claims only under today's rule.
+        let six: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
+        for (rule, claims) in [(ElectionRule::Quorum, false), (ElectionRule::Live4, true)] {
+            let mut e = Election::default();
+            let t = e.decide(&counted(&six, 19, rule, 1.0));
+            assert_eq!(matches!(t, Some(Transition::Claimed { .. })), claims, "{rule:?}: {t:?}");
+        }
+    }
+
+    #[test]
+    fn a_leader_cut_off_with_a_minority_stands_down_and_does_not_claim_back() {
+        let two: Vec<Member> = [1, 4].iter().map(|&id| member(id, 5.0)).collect();
+        let all: Vec<Member> = (1..=6).map(|id| member(id, 5.0)).collect();
+        // Today's rule: it leads on whatever it sees.
+        let mut e = leading(4, 1);
+        for k in 0..10 {
+            assert_eq!(e.decide(&counted(&two, 6, ElectionRule::Live4, 5.0 + T * k as f64)), None);
+        }
+        // Quorum: it keeps leading for QUORUM_LOSS_TIMEOUTS member timeouts, then stands down…
+        let mut e = leading(4, 1);
+        assert_eq!(e.decide(&counted(&two, 6, ElectionRule::Quorum, 5.0)), None);
+        assert_eq!(e.decide(&counted(&two, 6, ElectionRule::Quorum, 5.0 + (QUORUM_LOSS_TIMEOUTS - 0.5) * T)), None);
+        let t = e.decide(&counted(&two, 6, ElectionRule::Quorum, 5.0 + QUORUM_LOSS_TIMEOUTS * T));
+        assert!(matches!(&t, Some(Transition::StoodDown { why, .. }) if why.contains("2 of 6")), "{t:?}");
+        // …and does not claim again while its side is a minority.
+        for k in 1..10 {
+            assert_eq!(e.decide(&counted(&two, 6, ElectionRule::Quorum, 5.1 + T * k as f64)), None);
+        }
+        // A blip shorter than that (the others late for one timeout) changes nothing.
+        let mut e = leading(4, 1);
+        assert_eq!(e.decide(&counted(&two, 6, ElectionRule::Quorum, 5.0)), None);
+        assert_eq!(e.decide(&counted(&all, 6, ElectionRule::Quorum, 5.0 + T)), None);
+        assert_eq!(e.decide(&counted(&two, 6, ElectionRule::Quorum, 5.0 + 1.5 * T)), None);
+        assert_eq!(e.claimed(), Some(epoch_of(1, 4)));
     }
 
     #[test]

@@ -29,6 +29,27 @@ pub enum ControllerKind {
     Ref29,
 }
 
+/// Which modules may lead (ARCHITECTURE.md §3, "Leadership under partition").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ElectionRule {
+    /// A side leads only while it sees a strict majority of the docked modules, or exactly half
+    /// including the leader in office; a leader that sees less stands down and its side holds.
+    #[default]
+    Quorum,
+    /// Any side with at least four live modules may claim; an incumbent leads whatever it
+    /// sees (the rule before issue 11: two sides of ≥ 4 both lead).
+    Live4,
+}
+
+/// `[election]`: the agents' election options.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ElectionOptions {
+    /// The rule (default `quorum`).
+    pub rule: ElectionRule,
+}
+
 /// Coordinator options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -193,6 +214,8 @@ struct RawScenario {
     #[serde(default)]
     control: ControlOptions,
     #[serde(default)]
+    election: ElectionOptions,
+    #[serde(default)]
     profile: ProfileFile,
     #[serde(default)]
     initial: Initial,
@@ -223,6 +246,8 @@ pub struct Scenario {
     pub seed: u64,
     /// Coordinator options.
     pub control: ControlOptions,
+    /// Election options.
+    pub election: ElectionOptions,
     /// Reference profile (radians).
     pub profile: Profile,
     /// The profile as written.
@@ -339,6 +364,7 @@ impl Scenario {
             duration_s: raw.duration_s,
             seed: raw.seed,
             control: raw.control,
+            election: raw.election,
             profile,
             profile_file: raw.profile,
             initial: raw.initial,

@@ -32,7 +32,7 @@ fn fly_across(scenario: &str, hosts: usize) -> Option<(Value, String, RunDir, St
         .spawn()
         .unwrap();
     let pid = child.id();
-    let o = wait_with_watchdog(child, &name, Duration::from_secs(300));
+    let o = wait_with_watchdog(child, &name, Duration::from_secs(900));
     let left: Vec<String> = String::from_utf8_lossy(&Command::new("ip").args(["netns", "list"]).output().unwrap().stdout)
         .lines()
         .filter(|l| l.starts_with(&format!("mrfa-lab{pid}-")))
@@ -45,7 +45,6 @@ fn fly_across(scenario: &str, hosts: usize) -> Option<(Value, String, RunDir, St
         assert_eq!(s["invariants"][k], true, "{k}: {}", s["invariants"]["violations"]);
     }
     assert_eq!(s["crashed"], false, "{}", s["crash_reason"]);
-    assert_eq!(s["elections"][0]["leader"], 4, "{}", s["elections"]);
     println!(
         "{scenario} across {hosts} hosts: tick latency p50 {} µs, p99 {} µs; elections {}; max error z {} m, φ {} rad, θ {} rad",
         s["tick_latency_us"]["p50"],
@@ -77,6 +76,7 @@ fn a_flapping_follower_host_is_reallocated_around_and_rejoins_each_time() {
     let Some((s, applied, _out, name)) = fly_across("partition-flap", 3) else { return };
     let epochs: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["epoch"].as_u64().unwrap()).collect();
     assert_eq!(epochs.len(), 1, "the leader kept leading through five cuts: {}", s["elections"]);
+    assert_eq!(s["elections"][0]["leader"], 4);
     let cuts = s["actions"].as_array().unwrap().iter().filter(|a| a["kind"] == "cut" && a["ok"] == true).count();
     assert_eq!(cuts, 5, "five cuts executed: {}", s["actions"]);
     let back = applied_after(&applied, &[3, 6], 12_800);
@@ -93,6 +93,7 @@ fn the_leaders_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_ep
     // h1 carries the leader #4 and #1 (without them: ACAI 0.04, full control); cut 5-8 s.
     let Some((s, applied, _out, name)) = fly_across("partition-leader", 3) else { return };
     let elections = s["elections"].as_array().unwrap();
+    assert_eq!(elections[0]["leader"], 4);
     let after = elections.iter().find(|e| ![1, 4].contains(&e["leader"].as_u64().unwrap())).expect("the rest elected a leader of its own");
     assert_eq!(after["cause"], "partition", "{elections:?}");
     let t = after["t_s"].as_f64().unwrap();
@@ -111,6 +112,27 @@ fn the_leaders_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_ep
     // they applied); a fresh setpoint of the old epoch would be the old leader commanding.
     let stale: Vec<_> = rejoined.iter().filter(|&&(_, e, fresh)| e < new_epoch && fresh).collect();
     assert!(stale.is_empty(), "old-epoch commands applied after the heal: {stale:?}");
+    assert_nothing_left(&name);
+}
+
+#[test]
+fn a_minority_of_four_or_more_cut_off_does_not_lead_and_rejoins_the_majoritys_epoch() {
+    let _g = serial();
+    // hex-19: h3 carries 3, 6, 9, 12, 15, 18 (not the leader #10); cut 5-8 s: 13 | 6. Under the
+    // quorum rule the six may not claim (6 of 19 docked); under "live4" they did, and their
+    // higher epoch took the whole array over at the heal (ARCHITECTURE.md §3).
+    let Some((s, applied, _out, name)) = fly_across("partition-split", 3) else { return };
+    let elections = s["elections"].as_array().unwrap();
+    assert_eq!(elections.len(), 1, "only the first leader ever led: {elections:?}");
+    assert_eq!(elections[0]["leader"], 10, "{elections:?}");
+    let epoch = elections[0]["epoch"].as_u64().unwrap();
+    let cut = [3, 6, 9, 12, 15, 18];
+    let back = applied_after(&applied, &cut, 8_000);
+    for id in cut {
+        assert!(back.iter().any(|&(i, e, fresh)| i == id && e == epoch && fresh), "module {id} rejoined the leader's epoch");
+    }
+    let all = applied_after(&applied, &(1..=19).collect::<Vec<u64>>(), 0);
+    assert!(all.iter().all(|&(_, e, _)| e == epoch), "a setpoint of another epoch was applied");
     assert_nothing_left(&name);
 }
 

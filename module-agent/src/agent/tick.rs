@@ -39,6 +39,8 @@ impl AgentCore {
             me: self.cfg.me.id,
             timeout_s: timeout,
             live_count: live.len(),
+            docked_count: self.docked.len(),
+            rule: self.cfg.scenario.election.rule,
             eligible: &eligible,
             followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
             last_command_s: self.hold.last_command_s(),

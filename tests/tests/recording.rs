@@ -1,0 +1,100 @@
+//! Flight recordings: `mrfa record` taps a running array (`mrfa up`) over each transport
+//! through its public channels only, and every `mrfa fly` run folder holds flight.mcap with
+//! Foxglove's well-known schemas and the plant's truth, on mission time.
+
+use serde_json::Value;
+use std::{collections::BTreeMap, process::Command, time::Duration};
+
+#[macro_use]
+mod common;
+use common::*;
+
+/// Every message: topic, log time [ns], JSON.
+type Messages = Vec<(String, u64, Value)>;
+
+/// Messages per topic, and every message as JSON.
+fn load(path: &std::path::Path) -> (BTreeMap<String, usize>, Messages) {
+    let msgs = mrfa::recording::read(path).unwrap_or_else(|e| panic!("{e:#}"));
+    let mut counts = BTreeMap::new();
+    let parsed = msgs
+        .into_iter()
+        .map(|(topic, t, data)| {
+            *counts.entry(topic.clone()).or_insert(0) += 1;
+            let v: Value = serde_json::from_slice(&data).unwrap_or_else(|e| panic!("{topic} at {t} ns is not JSON: {e}"));
+            (topic, t, v)
+        })
+        .collect();
+    (counts, parsed)
+}
+
+on_each_transport! {
+    fn record_taps_a_running_array_through_its_public_channels(t) {
+        let _g = serial();
+        let name = unique("rec");
+        let out = RunDir::new(&name);
+        let Up { child, tool_args, ports: _ports } = start_up(t, &name, &out);
+        let file = out.0.join("tap.mcap");
+        let o = Command::new(bin("mrfa"))
+            .args(["record", &name, "--duration", "2", "--out"])
+            .arg(&file)
+            .args(&tool_args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "mrfa record: {}", String::from_utf8_lossy(&o.stderr));
+        let summary: Value = serde_json::from_slice(&o.stdout[o.stdout.iter().position(|&b| b == b'{').unwrap()..]).unwrap();
+        send(child.id(), nix::sys::signal::Signal::SIGINT);
+        let o = wait_with_watchdog(child, &name, Duration::from_secs(60));
+        assert!(o.status.success(), "mrfa up after SIGINT: {}", String::from_utf8_lossy(&o.stderr));
+        let (counts, msgs) = load(&file);
+        for topic in ["/sensors", "/commands", "/setpoints", "/presence", "/motors", "/scene", "/estimate"] {
+            assert!(counts.get(topic).is_some_and(|&n| n > 0), "{t}: no {topic} in {counts:?}");
+        }
+        assert_eq!(summary["messages"]["/sensors"].as_u64(), counts.get("/sensors").map(|&n| n as u64), "the summary counts what is in the file");
+        // Two seconds at 1 kHz: most frames, each on its own mission time, ticks increasing.
+        let sensors: Vec<(u64, &Value)> = msgs.iter().filter(|(tp, _, _)| tp == "/sensors").map(|(_, t, v)| (*t, v)).collect();
+        assert!(sensors.len() > 1000, "{t}: {} sensor frames in 2 s", sensors.len());
+        for (ns, v) in &sensors {
+            assert_eq!(*ns, (v["t_s"].as_f64().unwrap() * 1e9).round() as u64, "log time = mission time");
+        }
+        assert!(sensors.windows(2).filter(|w| w[1].1["tick"].as_u64() <= w[0].1["tick"].as_u64()).count() == 0, "{t}: ticks increase");
+        let scene = msgs.iter().rev().find(|(tp, _, _)| tp == "/scene").unwrap();
+        let ids: Vec<&str> = scene.2["entities"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
+        assert_eq!(ids, ["module-1", "module-2", "module-3", "module-4", "module-5", "module-6"], "{t}: every module drawn");
+        let leader = scene.2["entities"].as_array().unwrap().iter().find(|e| !e["spheres"].as_array().unwrap().is_empty()).unwrap();
+        assert_eq!(leader["id"], "module-4", "{t}: the leader is marked");
+        assert_eq!(leader["triangles"][0]["points"].as_array().unwrap().len(), 72, "a hexagonal prism");
+        drop(out);
+        assert_nothing_left(&name);
+    }
+}
+
+#[test]
+fn every_flight_leaves_flight_mcap_with_foxglove_channels_and_the_truth() {
+    let _g = serial();
+    let name = unique("flightrec");
+    let out = RunDir::new(&name);
+    let s = fly(&["kill-follower", "--lockstep"], &name, &out);
+    let file = out.0.join("flight.mcap");
+    let (counts, msgs) = load(&file);
+    assert_eq!(s["recording"]["wire_channels"], true);
+    // The truth is complete: one /tracking per tick, /tf at 100 Hz.
+    let ticks = s["ticks"].as_u64().unwrap() as usize;
+    assert_eq!(counts["/tracking"], ticks);
+    assert_eq!(counts["/tf"], ticks.div_ceil(10));
+    for topic in ["/log", "/scene", "/sensors", "/setpoints", "/commands"] {
+        assert!(counts.get(topic).is_some_and(|&n| n > 0), "no {topic}: {counts:?}");
+    }
+    assert!(msgs.windows(2).all(|w| w[0].1 <= w[1].1), "in log-time order");
+    // The kill is in the log, as Foxglove's Log.
+    assert!(msgs.iter().any(|(tp, _, v)| tp == "/log" && v["message"].as_str().unwrap().contains("kill")), "the kill is logged");
+    let bytes = std::fs::read(&file).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("an indexed file");
+    let schema = |topic: &str| summary.channels.values().find(|c| c.topic == topic).and_then(|c| c.schema.as_ref()).map(|s| s.name.clone());
+    assert_eq!(schema("/tf").as_deref(), Some("foxglove.FrameTransform"));
+    assert_eq!(schema("/scene").as_deref(), Some("foxglove.SceneUpdate"));
+    assert_eq!(schema("/log").as_deref(), Some("foxglove.Log"));
+    // The tap's own file is merged in and gone.
+    assert!(!out.0.join("logs/wire.mcap").exists());
+    println!("flight.mcap: {} bytes, {counts:?}, sensor frames missed {}", bytes.len(), s["recording"]["sensor_frames_missed"]);
+    assert_nothing_left(&name);
+}
