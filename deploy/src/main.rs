@@ -171,6 +171,10 @@ enum Command {
         /// Print summary.json on stdout.
         #[arg(long)]
         json: bool,
+        /// Do not tap the wire into flight.mcap (it then holds the plant's truth channels only):
+        /// the tap is one more process on the machine.
+        #[arg(long)]
+        no_record: bool,
         /// Hosts file: where the plant and each module's agent run (multi-host layouts); or
         /// `netns:K` (root): K computers simulated in network namespaces, removed afterwards.
         #[arg(long)]
@@ -501,7 +505,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, hosts, realtime }) => {
+        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, no_record, hosts, realtime }) => {
             let progress = !json && std::io::stderr().is_terminal();
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
@@ -515,7 +519,7 @@ fn run(cli: Cli) -> Result<()> {
                 transport,
                 hosts,
                 realtime: realtime.mode,
-                record: true,
+                record: !no_record,
             };
             let lab = opts.hosts.as_deref().and_then(|p| p.to_str()).and_then(|s| s.strip_prefix("netns:")).map(str::to_string);
             match lab {

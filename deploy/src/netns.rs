@@ -295,6 +295,9 @@ pub fn fly(opts: &FlyOptions, hosts: usize, json: bool) -> Result<()> {
     if json {
         fly.arg("--json");
     }
+    if !opts.record {
+        fly.arg("--no-record");
+    }
     fly.args(client_args(&client_cfg, &pki, "launcher"));
     let mut child = fly.spawn().context("cannot start the flight inside the lab")?;
     let mut forwarded: Option<Instant> = None;

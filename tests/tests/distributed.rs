@@ -25,11 +25,14 @@ on_each_transport! {
         let out = RunDir::new(&name);
         let s = fly_on(t, &["flyable", "--lockstep"], &name, &out);
         assert_flew(&s, 4, "mrfa-1");
-        assert_eq!(s["processes"].as_array().unwrap().len(), 7);
+        let procs = s["processes"].as_array().unwrap();
+        let flight = procs.iter().filter(|p| p["role"] == "plant-sim" || p["role"] == "module-agent").count();
+        assert_eq!(flight, 7, "plant-sim and six agents: {procs:?}");
+        assert_eq!(procs.iter().filter(|p| p["role"] == "recorder").count(), 1, "and the flight recorder: {procs:?}");
         assert_eq!(s["transport"], t);
         assert_eq!(s["ticks"], 20_500);
         assert_eq!(s["elections"].as_array().unwrap().len(), 1, "no re-election in a no-fault lockstep run");
-        for file in ["truth.csv", "applied.csv", "commands.csv", "events.jsonl", "summary.json", "tracking.png"] {
+        for file in ["truth.csv", "applied.csv", "commands.csv", "events.jsonl", "summary.json", "tracking.png", "flight.mcap"] {
             assert!(out.0.join(file).exists(), "{file} missing");
         }
         assert_nothing_left(&name);
@@ -319,6 +322,10 @@ fn realtime_on_is_granted_to_every_process_or_refused_with_the_reason() {
     if o.status.success() {
         let s: Value = serde_json::from_slice(&o.stdout).unwrap();
         for p in s["processes"].as_array().unwrap() {
+            if p["role"] == "recorder" {
+                assert!(p["realtime"].as_str().unwrap().starts_with("normal scheduling (an observer"), "{p}");
+                continue;
+            }
             let want = if p["role"] == "plant-sim" { "SCHED_FIFO 50, memory locked" } else { "SCHED_FIFO 40, memory locked" };
             assert_eq!(p["realtime"], want, "{p}");
         }

@@ -40,6 +40,8 @@ pub fn record(array: &str, out: &Path, duration_s: Option<f64>, targs: &Transpor
     let (t, _) = crate::live::open_running(array, "record", targs)?;
     let mut tap = Tap::open(&t, array, ModuleParams::default().side_m)?;
     let mut rec = Recorder::create(out)?;
+    // An observer: never raised (the launcher records every process's grant).
+    println!("realtime: normal scheduling (an observer, never raised)");
     println!("ready");
     std::io::stdout().flush()?;
     let until = duration_s.map(|d| Instant::now() + Duration::from_secs_f64(d.max(0.0)));

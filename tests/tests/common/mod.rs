@@ -97,14 +97,15 @@ impl Drop for RunDir {
     }
 }
 
-/// Processes whose command line names this instance.
+/// Processes whose command line names this instance (roles: `--instance NAME`; the flight
+/// recorder: `record NAME`).
 pub fn processes_of(instance: &str) -> Vec<u32> {
-    let needle = format!("--instance\0{instance}\0");
+    let needles = [format!("--instance\0{instance}\0"), format!("\0record\0{instance}\0")];
     let mut pids = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
         if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
-            && String::from_utf8_lossy(&cmd).contains(&needle)
+            && needles.iter().any(|n| String::from_utf8_lossy(&cmd).contains(n.as_str()))
         {
             pids.push(pid);
         }
