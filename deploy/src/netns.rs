@@ -30,6 +30,9 @@ const PREFIX: &str = "mrfa-lab";
 /// Where each host's router listens for the processes of its host.
 const LOCAL: &str = "quic/127.0.0.1:7447";
 
+/// How long a router may take to print `ready`.
+const ROUTER_READY: Duration = Duration::from_secs(20);
+
 /// Most module hosts a lab makes (one router each).
 pub const MAX_HOSTS: usize = 16;
 
@@ -165,12 +168,17 @@ impl Lab {
             let log = logs.join(format!("{}.log", router_name(i)));
             let err = std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
             let mut child = c.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(err).spawn().context("cannot start a router")?;
-            let mut out = std::io::BufReader::new(child.stdout.take().expect("piped"));
+            let out = child.stdout.take().expect("piped");
             self.routers.push(child);
-            let mut line = String::new();
-            std::io::BufRead::read_line(&mut out, &mut line)?;
-            if line.trim() != "ready" {
-                bail!("{} did not start (see {})", router_name(i), log.display());
+            // Its first line, within ROUTER_READY (a router that hangs must not hang the flight).
+            let (tx, rx) = std::sync::mpsc::channel();
+            std::thread::spawn(move || {
+                let mut line = String::new();
+                let _ = std::io::BufRead::read_line(&mut std::io::BufReader::new(out), &mut line);
+                let _ = tx.send(line);
+            });
+            if rx.recv_timeout(ROUTER_READY).map(|l| l.trim() == "ready") != Ok(true) {
+                bail!("{} did not start within {ROUTER_READY:?} (see {})", router_name(i), log.display());
             }
         }
         Ok(())
