@@ -26,4 +26,5 @@ pub mod report;
 pub mod router;
 pub mod sim;
 pub mod supervisor;
+pub mod swarm;
 pub mod verify;

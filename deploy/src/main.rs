@@ -104,9 +104,9 @@ enum Command {
         /// Array file or shipped name (default: the scenario's).
         #[arg(long)]
         array: Option<String>,
-        /// Scenario file or shipped name.
-        #[arg(long, default_value = "flyable")]
-        scenario: String,
+        /// Scenario file or shipped name (default: flyable; swarm with --swarm).
+        #[arg(long)]
+        scenario: Option<String>,
         /// Control law (default: the scenario's).
         #[arg(long, value_enum)]
         controller: Option<ControllerArg>,
@@ -125,6 +125,17 @@ enum Command {
         /// Print JSON (and no progress bar).
         #[arg(long)]
         json: bool,
+        /// Deterministic swarm: every agent core, the network and the plant in one thread on
+        /// the mission clock, under the seed's schedule of kills, restarts, hangs, partitions,
+        /// drops and delays; judged on S1/S3/S4, crashes and the final leader.
+        #[arg(long)]
+        swarm: bool,
+        /// With --swarm: fly this many seeds from --seed (on every core) and list the failures.
+        #[arg(long, default_value_t = 1, requires = "swarm")]
+        count: u64,
+        /// With --swarm and one seed: print every event of the agents and the harness.
+        #[arg(long, requires = "swarm")]
+        trace: bool,
     },
     /// Open-loop run of the rigid plant with motor commands from a CSV (t,u_1..u_n, ascending id).
     Plant {
@@ -684,8 +695,28 @@ fn run(cli: Cli) -> Result<()> {
                 s
             })
         }
-        Some(Command::Sim { array, scenario, controller, seed, plant, model, out, json }) => {
-            let sc = files::load_scenario(&scenario)?;
+        Some(Command::Sim { array, scenario, swarm: true, seed, count, trace, json, .. }) => {
+            let setup = mrfa::swarm::SwarmSetup::load(array.as_deref().unwrap_or("mrfa-1"), scenario.as_deref())?;
+            let first = seed.unwrap_or(0);
+            let failed = if count <= 1 {
+                let (o, lines) = mrfa::swarm::run_seed(&setup, first, trace);
+                let failed = !o.failures().is_empty();
+                emit(json, &o, |o| mrfa::swarm::sweep::describe(o, &lines))?;
+                failed
+            } else {
+                let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+                let all = mrfa::swarm::sweep::sweep(&setup, first..first + count, threads);
+                let failed = all.iter().any(|o| !o.failures().is_empty());
+                emit(json, &all, |all| mrfa::swarm::sweep::describe_sweep(all))?;
+                failed
+            };
+            if failed {
+                bail!("the swarm broke a property (above); the replay command reproduces it");
+            }
+            Ok(())
+        }
+        Some(Command::Sim { array, scenario, controller, seed, plant, model, out, json, .. }) => {
+            let sc = files::load_scenario(scenario.as_deref().unwrap_or("flyable"))?;
             let a = files::load_array(array.as_deref().unwrap_or(&sc.array))?;
             let gains = files::load_gains(&sc.control.gains)?;
             let mut setup = sim::SimSetup::new(a, sc, gains);

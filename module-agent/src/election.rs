@@ -10,7 +10,11 @@
 //!   dead) stays a candidate, so a scheduling hiccup of the most central module does not hand
 //!   the array to the next one; the leader being replaced is judged by the plain timeout.
 //! * **Stand down**: on seeing a higher epoch, or a command of the same epoch from a lower id.
-//! * **Fencing**: a command older than the accepted (epoch, leader) is never applied.
+//! * **Lease** (quorum rule): a leader commands only while a quorum has sent it a presence
+//!   within a member timeout, and a new leader waits out its predecessor's lease unless the
+//!   transport reports that one dead ([`Takeover`], [`Election::may_command`]).
+//! * **Fencing**: a command older than the accepted (epoch, leader), or than any epoch seen, is
+//!   never applied.
 //! * **Back from a gap**: an agent that did not run for longer than a member timeout yields a
 //!   timeout before claiming, listens a timeout before commanding, and stands down if a newer
 //!   epoch was claimed meanwhile — it never commands with an old epoch after a takeover.
@@ -114,6 +118,9 @@ pub struct View<'a> {
     pub docked_count: usize,
     /// Which rule decides who may lead.
     pub rule: ElectionRule,
+    /// The transport reports the leader this agent followed dead (a killed process commands
+    /// nothing: a successor need not wait out its lease).
+    pub predecessor_dead: bool,
     /// Docked members seen within two member timeouts, not reported dead, not leaving.
     pub eligible: &'a [Member],
     /// The leader this agent follows is live and not leaving.
@@ -157,6 +164,32 @@ pub struct Election {
     cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
     /// Since when (mission clock) this leader has seen less than a quorum.
     minority_since_s: Option<f64>,
+    /// A new leader waiting out its predecessor's lease before it commands.
+    takeover: Option<Takeover>,
+    /// The lease a supporting presence gives (the member timeout of the last round) [s].
+    lease_s: f64,
+}
+
+/// Slack for the agents' mission clocks, which follow the plant's frames a tick or so apart.
+pub const LEASE_MARGIN_S: f64 = 0.002;
+
+/// A new leader's wait for the lease of the leader it replaces to run out (ARCHITECTURE.md §3).
+///
+/// A leader commands only while a quorum of docked modules has *sent* it a presence within a
+/// member timeout, none of them showing a newer epoch (which makes it stand down). Once a
+/// module has heard of the new epoch every presence it sends says so (the highest epoch seen
+/// never decreases). So when a quorum has announced the new epoch, the one that announced it
+/// last at `s`, no quorum can support the old leader after `s` + a member timeout: any two
+/// quorums share a module. The new leader commands from then on — whatever the network's
+/// delays, since the stamps are on the one mission clock. Not needed when the predecessor is
+/// reported dead, or there was none.
+#[derive(Debug, Clone)]
+struct Takeover {
+    /// The epoch claimed.
+    epoch: u64,
+    /// Per module: the stamp of its first presence that announced the epoch (this agent: the
+    /// claim).
+    announced_s: std::collections::BTreeMap<ModuleId, f64>,
 }
 
 impl Default for Election {
@@ -172,6 +205,8 @@ impl Default for Election {
             candidate: 0,
             cache: None,
             minority_since_s: None,
+            takeover: None,
+            lease_s: 0.0,
         }
     }
 }
@@ -203,9 +238,43 @@ impl Election {
     pub fn epoch(&self) -> u64 {
         self.claimed.unwrap_or(self.fencing.epoch)
     }
-    /// Whether a leader may command at `now_s` (not listening after a gap).
-    pub fn may_command(&self, now_s: f64) -> bool {
-        self.claimed.is_some() && now_s >= self.command_after_s
+    /// Whether a leader may command at `now_s`: not listening after a gap, and (quorum rule)
+    /// holding a lease: `supporters` of the `docked` modules (itself included) sent a
+    /// presence within a member timeout, and its predecessor's lease has run out
+    /// ([`Takeover`]). A leader cut off with a minority stops commanding at once (its side
+    /// holds) and stands down [`QUORUM_LOSS_TIMEOUTS`] later; had it kept commanding its side
+    /// until then, two controllers would have driven one body for ≈ 24 ms, and a new leader
+    /// commanding as soon as it claimed did so while a leader behind slow links still
+    /// commanded its own motor (S4; `mrfa sim --swarm --seed 1`, `--seed 483`).
+    pub fn may_command(&mut self, now_s: f64, supporters: usize, docked: usize, rule: ElectionRule) -> bool {
+        if self.claimed.is_none() || now_s < self.command_after_s {
+            return false;
+        }
+        if rule == ElectionRule::Live4 {
+            return true;
+        }
+        if !has_quorum(rule, supporters, docked, true) {
+            return false;
+        }
+        if let Some(t) = &self.takeover {
+            let mut stamps: Vec<f64> = t.announced_s.values().copied().collect();
+            stamps.sort_by(f64::total_cmp);
+            let quorum = docked / 2 + 1;
+            match stamps.get(quorum - 1) {
+                Some(&last) if now_s >= last + self.lease_s + LEASE_MARGIN_S => self.takeover = None,
+                _ => return false,
+            }
+        }
+        true
+    }
+
+    /// A presence of `id` stamped `t_s` showing `epoch_seen`: it counts toward a takeover.
+    pub fn note_presence(&mut self, id: ModuleId, epoch_seen: u64, t_s: f64) {
+        if let Some(t) = &mut self.takeover
+            && epoch_seen >= t.epoch
+        {
+            t.announced_s.entry(id).or_insert(t_s);
+        }
     }
 
     /// An epoch seen in a presence or command.
@@ -227,6 +296,7 @@ impl Election {
 
     /// One election round; returns the change of own leadership, if any.
     pub fn decide(&mut self, v: &View) -> Option<Transition> {
+        self.lease_s = v.timeout_s;
         let followed = self.fencing.leader;
         let candidates: Vec<Member> =
             v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.timeout_s || m.spec.id != followed).copied().collect();
@@ -291,6 +361,10 @@ impl Election {
         } else if best == Some(v.me) && !incumbent && v.now_s >= self.yield_until_s {
             let term = term_of(self.highest_epoch) + 1;
             let epoch = epoch_of(term, v.me);
+            // A predecessor that may still command (not reported dead) must lose its lease first.
+            let predecessor = self.highest_epoch > 0 && !(v.predecessor_dead && self.highest_epoch == self.fencing.epoch);
+            self.takeover = (v.rule == ElectionRule::Quorum && predecessor)
+                .then(|| Takeover { epoch, announced_s: [(v.me, v.now_s)].into_iter().collect() });
             self.claimed = Some(epoch);
             self.highest_epoch = epoch;
             return Some(Transition::Claimed { term, epoch });
@@ -300,6 +374,7 @@ impl Election {
 
     /// Gives up its own leadership (if it leads).
     pub fn stand_down(&mut self, why: String) -> Option<Transition> {
+        self.takeover = None;
         self.claimed.take().map(|epoch| Transition::StoodDown { epoch, why })
     }
 
@@ -308,7 +383,11 @@ impl Election {
     /// fencing decides whether it may be applied. Call [`Election::accept`] once applied.
     pub fn on_command(&mut self, now_s: f64, me: ModuleId, timeout_s: f64, epoch: u64, leader: ModuleId) -> CommandVerdict {
         self.observe_epoch(epoch);
-        let admitted = self.fencing.admits(epoch, leader);
+        // Once a newer epoch is known, the older one's commands are stale even if it was the one
+        // accepted: its leader stands down on hearing of it too. A follower that resumed from a
+        // hang applied its dead leader's queued commands after the new leader's presences had
+        // told it of the takeover (S4, `mrfa sim --swarm --seed 879`).
+        let admitted = self.fencing.admits(epoch, leader) && epoch >= self.highest_epoch;
         if admitted && leader != me {
             self.last_rival_command = (leader, now_s);
         }
@@ -363,6 +442,7 @@ mod tests {
             spec: ModuleSpec { id, cell: Cell::new(q, r), hand: Hand::Cw },
             health: MotorHealth::Healthy,
             last_seen_s,
+            sent_s: last_seen_s,
             epoch_seen: 0,
             leader_seen: 0,
             leaving: false,
@@ -380,6 +460,7 @@ mod tests {
             live_count: 6,
             docked_count: 6,
             rule: ElectionRule::Quorum,
+            predecessor_dead: false,
             eligible,
             followed_is_live: false,
             last_command_s: 0.0,
@@ -525,6 +606,7 @@ mod tests {
                 live_count,
                 docked_count: 6,
                 rule: ElectionRule::Quorum,
+                predecessor_dead: false,
                 eligible: &eligible,
                 followed_is_live: r.followed_is_live,
                 last_command_s: now - r.since_command_s,
@@ -543,7 +625,9 @@ mod tests {
 
     fn leading(me: u16, term: u64) -> Election {
         let mut e = Election::default();
-        e.observe_epoch(epoch_of(term - 1, 9));
+        if term > 1 {
+            e.observe_epoch(epoch_of(term - 1, 9));
+        }
         let eligible: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
         let v = View { me, ..view(&eligible, 1.0) };
         // Make `me` the only eligible one so it claims whatever its cell.
@@ -728,7 +812,7 @@ mod tests {
         // Nobody took over: it keeps its epoch but listens one timeout first.
         let mut e = leading(4, 1);
         assert_eq!(e.back_from_gap(5.0, T, "resumed"), None);
-        assert!(!e.may_command(5.0) && e.may_command(5.0 + T));
+        assert!(!e.may_command(5.0, 6, 6, ElectionRule::Quorum) && e.may_command(5.0 + T, 6, 6, ElectionRule::Quorum));
         // A newer epoch was claimed meanwhile: it stands down at once.
         let mut e = leading(4, 1);
         e.observe_epoch(epoch_of(2, 1));
@@ -739,5 +823,63 @@ mod tests {
         let v = view(&eligible, 5.0 + T / 2.0);
         assert_eq!(e.decide(&v), None);
         assert!(matches!(e.decide(&View { now_s: 5.0 + 2.0 * T, ..v }), Some(Transition::Claimed { term: 3, .. })));
+    }
+
+    #[test]
+    fn a_new_leader_commands_once_its_predecessors_lease_has_run_out() {
+        let q = ElectionRule::Quorum;
+        // #1 claims term 2 at t = 1 over a predecessor not reported dead.
+        let mut e = leading(1, 2);
+        let epoch = e.claimed().expect("claimed");
+        assert!(!e.may_command(1.0 + 5.0 * T, 6, 6, q), "only itself has announced the epoch");
+        e.note_presence(2, epoch, 1.002);
+        e.note_presence(3, epoch - 1, 1.003); // still on the old epoch: does not count
+        e.note_presence(5, epoch, 1.004);
+        assert!(!e.may_command(1.0 + 5.0 * T, 6, 6, q), "3 of 6 is no quorum");
+        e.note_presence(6, epoch, 1.006);
+        e.note_presence(6, epoch, 1.008); // only the first announcement counts
+        assert!(!e.may_command(1.006 + T, 6, 6, q), "the fourth announcement is not a lease old");
+        assert!(e.may_command(1.006 + T + LEASE_MARGIN_S, 6, 6, q));
+        // From then on it commands while a quorum supports it (exactly half with itself).
+        assert!(e.may_command(1.1, 3, 6, q));
+        assert!(!e.may_command(1.1, 2, 6, q), "a minority stops commanding at once");
+        assert!(e.may_command(1.1, 2, 6, ElectionRule::Live4), "live4 keeps no lease");
+    }
+
+    #[test]
+    fn no_wait_when_the_predecessor_is_reported_dead_or_there_was_none() {
+        let all: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
+        let only_1: Vec<Member> = all.iter().filter(|m| m.spec.id == 1).copied().collect();
+        // Following #4, which the transport reports dead.
+        let mut e = Election::default();
+        e.observe_epoch(epoch_of(1, 4));
+        e.accept(epoch_of(1, 4), 4);
+        let v = View { me: 1, eligible: &only_1, predecessor_dead: true, ..view(&all, 1.0) };
+        assert!(matches!(e.decide(&v), Some(Transition::Claimed { term: 2, .. })));
+        assert!(e.may_command(1.0, 5, 6, ElectionRule::Quorum));
+        // The very first claim: nobody could be commanding.
+        let mut e = Election::default();
+        assert!(matches!(e.decide(&View { me: 1, eligible: &only_1, ..view(&all, 1.0) }), Some(Transition::Claimed { term: 1, .. })));
+        assert!(e.may_command(1.0, 6, 6, ElectionRule::Quorum));
+        // The predecessor is dead but a newer epoch than the one followed was claimed since:
+        // that claimant may be commanding.
+        let mut e = Election::default();
+        e.accept(epoch_of(1, 4), 4);
+        e.observe_epoch(epoch_of(2, 2));
+        assert!(matches!(
+            e.decide(&View { me: 1, eligible: &only_1, predecessor_dead: true, ..view(&all, 1.0) }),
+            Some(Transition::Claimed { term: 3, .. })
+        ));
+        assert!(!e.may_command(1.0 + 5.0 * T, 6, 6, ElectionRule::Quorum));
+    }
+
+    #[test]
+    fn a_known_newer_epoch_fences_the_accepted_one() {
+        let mut e = Election::default();
+        e.accept(epoch_of(1, 4), 4);
+        assert!(e.on_command(1.0, 6, T, epoch_of(1, 4), 4).admitted);
+        e.observe_epoch(epoch_of(2, 1)); // a presence told of #1's claim
+        assert!(!e.on_command(1.0, 6, T, epoch_of(1, 4), 4).admitted, "the old leader's commands are stale now");
+        assert!(e.on_command(1.0, 6, T, epoch_of(2, 1), 1).admitted);
     }
 }

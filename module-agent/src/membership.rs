@@ -16,6 +16,9 @@ pub struct Member {
     pub health: MotorHealth,
     /// Mission time its presence was last received [s].
     pub last_seen_s: f64,
+    /// Mission time that presence was sent (its stamp) [s]: what a leader's lease counts,
+    /// since a presence delayed in the network is received fresh but was sent long ago.
+    pub sent_s: f64,
     /// Highest epoch it has seen.
     pub epoch_seen: u64,
     /// Leader it follows.
@@ -53,7 +56,15 @@ impl Membership {
         let leaving = p.flags & presence_flags::LEAVING != 0;
         self.members.insert(
             p.id,
-            Member { spec, health: health_of(p), last_seen_s: now_s, epoch_seen: p.epoch_seen, leader_seen: p.leader_seen, leaving },
+            Member {
+                spec,
+                health: health_of(p),
+                last_seen_s: now_s,
+                sent_s: p.t_s,
+                epoch_seen: p.epoch_seen,
+                leader_seen: p.leader_seen,
+                leaving,
+            },
         );
     }
 

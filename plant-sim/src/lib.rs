@@ -25,6 +25,7 @@ pub mod command_audit;
 pub mod floor;
 pub mod paper;
 pub mod rigid;
+pub mod sensing;
 pub mod server;
 pub mod tick_latency;
 

@@ -21,12 +21,12 @@ use mrfa_shared::{
     scenario::Scenario,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
-        Frame, Header, MAX_MODULES, Reject, RejectCounts,
+        Frame, Header, Reject, RejectCounts,
         agent_to_all::{Event, event_kind},
         agent_to_plant::{MotorSetpoint, hold},
         coordinator_to_agent::ArrayCommand,
         name_hash,
-        plant_to_agent::{ModuleReading, SensorFrame, frame_flags},
+        plant_to_agent::SensorFrame,
         world::{WorldRequest, WorldResponse, kind},
     },
 };
@@ -346,27 +346,9 @@ impl<'a> Server<'a> {
     /// Publishes the sensor frame of tick k, wakes the agents, and starts timing the tick;
     /// returns the tick's deadline.
     fn publish_frame(&mut self) -> Result<Instant> {
-        let count = self.plant.module_count().min(MAX_MODULES);
-        for i in 0..count {
-            let s = self.plant.sense_module(i);
-            self.frame.modules[i] = ModuleReading {
-                id: s.id,
-                esc_failsafe: s.esc_failsafe as u8,
-                _pad: [0; 5],
-                z_m: s.z_m,
-                vz_m_s: s.vz_m_s,
-                euler_rad: s.euler_rad,
-                body_rate_rad_s: s.body_rate_rad_s,
-                esc_output: s.esc_output,
-                esc_input: s.esc_input,
-            };
-        }
         self.seq += 1;
-        self.frame.header = Header::new(self.hash, 0, self.seq);
-        self.frame.tick = self.k;
-        self.frame.t_s = self.t_k();
-        self.frame.count = count as u32;
-        self.frame.flags = if self.cfg.lockstep { frame_flags::LOCKSTEP } else { 0 };
+        let (header, t_k) = (Header::new(self.hash, 0, self.seq), self.t_k());
+        crate::sensing::fill_frame(&mut self.plant, &mut self.frame, header, self.k, t_k, self.cfg.lockstep);
         self.ports.sensors.publish(&self.frame)?;
         self.ports.wake_agents.notify()?;
         let published = Instant::now();
@@ -479,12 +461,8 @@ impl<'a> Server<'a> {
             if sp.hold == hold::ACK {
                 continue;
             }
-            if k.saturating_sub(sp.tick) > self.esc_timeout_ticks {
-                // Computed from a frame older than the ESC watchdog allows: an agent stopped
-                // between computing and sending it (SIGSTOP, a 300 ms hang) delivers it on
-                // resume. It must not drive the motor nor feed the watchdog: the leader that
-                // took over meanwhile commands the others (S4 broke 3 times in 20 STOPs of
-                // `mrfa bench failover --transport zenoh`, ages of 298-314 ticks).
+            if crate::sensing::too_old(k, sp.tick, self.esc_timeout_ticks) {
+                // Computed before the ESC watchdog would have let it act ([`crate::sensing::too_old`]).
                 self.report.stale_setpoints_refused += 1;
                 continue;
             }

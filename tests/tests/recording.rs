@@ -50,9 +50,14 @@ on_each_transport! {
             assert!(counts.get(topic).is_some_and(|&n| n > 0), "{t}: no {topic} in {counts:?}");
         }
         assert_eq!(summary["messages"]["/sensors"].as_u64(), counts.get("/sensors").map(|&n| n as u64), "the summary counts what is in the file");
-        // Two seconds at 1 kHz: most frames, each on its own mission time, ticks increasing.
+        // Two seconds at 1 kHz: most of the frames the plant published between the first and the
+        // last recorded (a loaded machine's real-time plant publishes fewer: it never bursts to
+        // catch up), each on its own mission time, ticks increasing.
         let sensors: Vec<(u64, &Value)> = msgs.iter().filter(|(tp, _, _)| tp == "/sensors").map(|(_, t, v)| (*t, v)).collect();
-        assert!(sensors.len() > 1000, "{t}: {} sensor frames in 2 s", sensors.len());
+        let tick = |v: &Value| v["tick"].as_u64().unwrap();
+        let span = tick(sensors.last().unwrap().1) - tick(sensors[0].1) + 1;
+        assert!(span >= 1000, "{t}: the recording spans {span} ticks of mission time in 2 s");
+        assert!(sensors.len() as f64 >= 0.8 * span as f64, "{t}: {} of the {span} frames published meanwhile", sensors.len());
         for (ns, v) in &sensors {
             assert_eq!(*ns, (v["t_s"].as_f64().unwrap() * 1e9).round() as u64, "log time = mission time");
         }

@@ -142,7 +142,8 @@ pub struct AgentCore {
     accepted_membership_version: u64,
     /// Frames dropped, by reason.
     pub rejects: RejectCounts,
-    /// Commands dropped as stale (older epoch) — fencing at work.
+    /// Commands dropped as stale (an older epoch than one seen, or computed more than a member
+    /// timeout ago) — fencing at work.
     pub stale_commands: u64,
 }
 

@@ -87,6 +87,7 @@ impl AgentCore {
         }
         self.transport_dead.remove(&p.id);
         self.election.observe_epoch(p.epoch_seen);
+        self.election.note_presence(p.id, p.epoch_seen, p.t_s);
         self.membership.observe(p, self.now_s);
     }
 
@@ -144,6 +145,7 @@ impl AgentCore {
             spec: self.cfg.me,
             health: self.own_health,
             last_seen_s: self.now_s,
+            sent_s: self.now_s,
             epoch_seen: self.election.highest_epoch(),
             leader_seen: self.leader(),
             leaving: self.me_leaving,

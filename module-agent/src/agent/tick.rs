@@ -21,6 +21,21 @@ use mrfa_shared::wire::{
 
 impl AgentCore {
     /// One election round ([`crate::election`]) over this agent's membership view.
+    /// Docked modules whose newest presence was *sent* within a member timeout, this agent
+    /// included, and that the transport does not report dead: a leader's lease
+    /// ([`crate::election::Election::may_command`]).
+    fn lease_supporters(&self) -> usize {
+        let since_s = self.now_s - self.cfg.tuning.member_timeout_s;
+        let me = self.cfg.me.id;
+        1 + self
+            .membership
+            .all()
+            .filter(|m| {
+                m.spec.id != me && m.sent_s >= since_s && self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id)
+            })
+            .count()
+    }
+
     pub(super) fn elect(&mut self, out: &mut Outbox) {
         if !self.discovery_done {
             return;
@@ -40,6 +55,7 @@ impl AgentCore {
             timeout_s: timeout,
             live_count: live.len(),
             docked_count: self.docked.len(),
+            predecessor_dead: self.transport_dead.contains(&followed),
             rule: self.cfg.scenario.election.rule,
             eligible: &eligible,
             followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
@@ -133,7 +149,9 @@ impl AgentCore {
             // The presences that would show a newer epoch need not arrive before the first
             // frame (after a network partition heals they come by another route): it listens
             // for one member timeout before it commands again, so that its old epoch is
-            // never applied after a takeover (a healed partition in tests/multihost.rs).
+            // never applied after a takeover (a healed partition in tests/multihost.rs); and it
+            // commands only under a lease, a quorum of presences sent within a member timeout
+            // (none naming a newer epoch, or it stands down: `Election::may_command`).
             if gap > self.cfg.scenario.environment.esc_timeout_s {
                 // Its ESC has timed out: holding its old setpoints would be a surprise.
                 self.hold.forget();
@@ -150,7 +168,8 @@ impl AgentCore {
         self.refresh_self();
         if !behind {
             self.elect(out);
-            if self.election.may_command(self.now_s) {
+            let (supporters, docked) = (self.lease_supporters(), self.docked.len());
+            if self.election.may_command(self.now_s, supporters, docked, self.cfg.scenario.election.rule) {
                 self.lead(f, out);
             }
         }
@@ -243,7 +262,9 @@ impl AgentCore {
         let me = self.cfg.me.id;
         let verdict = self.election.on_command(self.now_s, me, self.cfg.tuning.member_timeout_s, c.epoch, c.leader_id);
         self.on_transition(verdict.stood_down, out);
-        if !verdict.admitted {
+        // A command computed more than a member timeout ago (queued while this agent was
+        // stopped) is no control output for now, whatever its epoch.
+        if !verdict.admitted || c.t_s < self.now_s - self.cfg.tuning.member_timeout_s {
             self.stale_commands += 1;
             return;
         }
