@@ -121,6 +121,11 @@ pub struct View<'a> {
     /// The transport reports the leader this agent followed dead (a killed process commands
     /// nothing: a successor need not wait out its lease).
     pub predecessor_dead: bool,
+    /// Newest stamp heard from that leader (presence or command) [s].
+    pub predecessor_last_s: f64,
+    /// The transport is causal (shared memory): no takeover wait
+    /// ([`crate::agent::AgentTuning::causal_transport`]).
+    pub causal: bool,
     /// Docked members seen within two member timeouts, not reported dead, not leaving.
     pub eligible: &'a [Member],
     /// The leader this agent follows is live and not leaving.
@@ -173,23 +178,32 @@ pub struct Election {
 /// Slack for the agents' mission clocks, which follow the plant's frames a tick or so apart.
 pub const LEASE_MARGIN_S: f64 = 0.002;
 
-/// A new leader's wait for the lease of the leader it replaces to run out (ARCHITECTURE.md §3).
+/// A new leader's wait before it commands, on a transport that can delay frames
+/// (ARCHITECTURE.md §3; none on shared memory, where a replaced leader reads the new epoch
+/// before it can command again and nothing is in flight).
 ///
-/// A leader commands only while a quorum of docked modules has *sent* it a presence within a
-/// member timeout, none of them showing a newer epoch (which makes it stand down). Once a
-/// module has heard of the new epoch every presence it sends says so (the highest epoch seen
-/// never decreases). So when a quorum has announced the new epoch, the one that announced it
-/// last at `s`, no quorum can support the old leader after `s` + a member timeout: any two
-/// quorums share a module. The new leader commands from then on — whatever the network's
-/// delays, since the stamps are on the one mission clock. Not needed when the predecessor is
-/// reported dead, or there was none.
+/// * The predecessor may be alive (not reported dead): its **lease** must run out. A leader
+///   commands only while a quorum of docked modules has sent it a presence within a member
+///   timeout, none of them showing a newer epoch (which makes it stand down). Once a module has
+///   heard of the new epoch every presence it sends says so (the highest epoch seen never
+///   decreases). So when a quorum has announced the new epoch, the one that announced it last
+///   at `s`, no quorum can support the old leader after `s` + a member timeout: any two quorums
+///   share a module. Whatever the network's delays: the stamps are on the one mission clock.
+/// * The predecessor is reported dead: its last commands may still be in flight, and a module
+///   applies a command up to a member timeout old. The new leader commands from the newest stamp
+///   it heard from the predecessor + a member timeout (a follower behind 13 ms links applied
+///   the dead leader's last commands 4 ticks after the takeover: `mrfa sim --swarm --seed 2592`).
 #[derive(Debug, Clone)]
 struct Takeover {
     /// The epoch claimed.
     epoch: u64,
+    /// Wait for a quorum's announcements of the epoch (the predecessor may be alive).
+    needs_quorum: bool,
     /// Per module: the stamp of its first presence that announced the epoch (this agent: the
     /// claim).
     announced_s: std::collections::BTreeMap<ModuleId, f64>,
+    /// Not before this mission time [s].
+    not_before_s: f64,
 }
 
 impl Default for Election {
@@ -257,13 +271,17 @@ impl Election {
             return false;
         }
         if let Some(t) = &self.takeover {
-            let mut stamps: Vec<f64> = t.announced_s.values().copied().collect();
-            stamps.sort_by(f64::total_cmp);
-            let quorum = docked / 2 + 1;
-            match stamps.get(quorum - 1) {
-                Some(&last) if now_s >= last + self.lease_s + LEASE_MARGIN_S => self.takeover = None,
-                _ => return false,
+            let mut ready_s = t.not_before_s;
+            if t.needs_quorum {
+                let mut stamps: Vec<f64> = t.announced_s.values().copied().collect();
+                stamps.sort_by(f64::total_cmp);
+                let Some(&last) = stamps.get(docked / 2) else { return false };
+                ready_s = ready_s.max(last + self.lease_s + LEASE_MARGIN_S);
             }
+            if now_s < ready_s {
+                return false;
+            }
+            self.takeover = None;
         }
         true
     }
@@ -361,10 +379,14 @@ impl Election {
         } else if best == Some(v.me) && !incumbent && v.now_s >= self.yield_until_s {
             let term = term_of(self.highest_epoch) + 1;
             let epoch = epoch_of(term, v.me);
-            // A predecessor that may still command (not reported dead) must lose its lease first.
-            let predecessor = self.highest_epoch > 0 && !(v.predecessor_dead && self.highest_epoch == self.fencing.epoch);
-            self.takeover = (v.rule == ElectionRule::Quorum && predecessor)
-                .then(|| Takeover { epoch, announced_s: [(v.me, v.now_s)].into_iter().collect() });
+            // Over a network a predecessor's lease or its last commands must run out first.
+            let dead = v.predecessor_dead && self.highest_epoch == self.fencing.epoch;
+            self.takeover = (v.rule == ElectionRule::Quorum && self.highest_epoch > 0 && !v.causal).then(|| Takeover {
+                epoch,
+                needs_quorum: !dead,
+                announced_s: [(v.me, v.now_s)].into_iter().collect(),
+                not_before_s: if dead { v.predecessor_last_s + v.timeout_s + LEASE_MARGIN_S } else { f64::NEG_INFINITY },
+            });
             self.claimed = Some(epoch);
             self.highest_epoch = epoch;
             return Some(Transition::Claimed { term, epoch });
@@ -442,7 +464,6 @@ mod tests {
             spec: ModuleSpec { id, cell: Cell::new(q, r), hand: Hand::Cw },
             health: MotorHealth::Healthy,
             last_seen_s,
-            sent_s: last_seen_s,
             epoch_seen: 0,
             leader_seen: 0,
             leaving: false,
@@ -461,6 +482,8 @@ mod tests {
             docked_count: 6,
             rule: ElectionRule::Quorum,
             predecessor_dead: false,
+            predecessor_last_s: 0.0,
+            causal: false,
             eligible,
             followed_is_live: false,
             last_command_s: 0.0,
@@ -607,6 +630,8 @@ mod tests {
                 docked_count: 6,
                 rule: ElectionRule::Quorum,
                 predecessor_dead: false,
+                predecessor_last_s: 0.0,
+                causal: false,
                 eligible: &eligible,
                 followed_is_live: r.followed_is_live,
                 last_command_s: now - r.since_command_s,
@@ -847,19 +872,30 @@ mod tests {
     }
 
     #[test]
-    fn no_wait_when_the_predecessor_is_reported_dead_or_there_was_none() {
+    fn a_dead_predecessor_is_waited_out_briefly_none_or_shared_memory_not_at_all() {
         let all: Vec<Member> = (1..=6).map(|id| member(id, 1.0)).collect();
         let only_1: Vec<Member> = all.iter().filter(|m| m.spec.id == 1).copied().collect();
         // Following #4, which the transport reports dead.
         let mut e = Election::default();
         e.observe_epoch(epoch_of(1, 4));
         e.accept(epoch_of(1, 4), 4);
-        let v = View { me: 1, eligible: &only_1, predecessor_dead: true, ..view(&all, 1.0) };
+        // Over a network its last commands may be in flight: it waits out their age.
+        let v = View { me: 1, eligible: &only_1, predecessor_dead: true, predecessor_last_s: 0.995, ..view(&all, 1.0) };
         assert!(matches!(e.decide(&v), Some(Transition::Claimed { term: 2, .. })));
-        assert!(e.may_command(1.0, 5, 6, ElectionRule::Quorum));
+        assert!(!e.may_command(0.995 + T, 5, 6, ElectionRule::Quorum));
+        assert!(e.may_command(0.995 + T + LEASE_MARGIN_S, 5, 6, ElectionRule::Quorum), "no quorum of announcements needed");
         // The very first claim: nobody could be commanding.
         let mut e = Election::default();
         assert!(matches!(e.decide(&View { me: 1, eligible: &only_1, ..view(&all, 1.0) }), Some(Transition::Claimed { term: 1, .. })));
+        assert!(e.may_command(1.0, 6, 6, ElectionRule::Quorum));
+        // On shared memory: a hung predecessor reads the new epoch before it can command.
+        let mut e = Election::default();
+        e.observe_epoch(epoch_of(1, 4));
+        e.accept(epoch_of(1, 4), 4);
+        assert!(matches!(
+            e.decide(&View { me: 1, eligible: &only_1, causal: true, ..view(&all, 1.0) }),
+            Some(Transition::Claimed { term: 2, .. })
+        ));
         assert!(e.may_command(1.0, 6, 6, ElectionRule::Quorum));
         // The predecessor is dead but a newer epoch than the one followed was claimed since:
         // that claimant may be commanding.

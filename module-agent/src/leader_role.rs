@@ -292,7 +292,6 @@ mod tests {
                 spec: w.docked[id],
                 health: MotorHealth::Healthy,
                 last_seen_s: 1.0,
-                sent_s: 1.0,
                 epoch_seen: 0,
                 leader_seen: 4,
                 leaving: false,

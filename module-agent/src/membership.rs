@@ -14,11 +14,11 @@ pub struct Member {
     pub spec: ModuleSpec,
     /// Motor health it reports.
     pub health: MotorHealth,
-    /// Mission time its presence was last received [s].
+    /// Mission time its newest presence was sent (its stamp, no later than the receiver's
+    /// clock) [s]. The stamp, not the arrival: a presence delayed in the network arrives but was
+    /// sent long ago, and a leader behind 14 ms links looked live forever while its commands
+    /// came too late to use (the swarm harness, `mrfa sim --swarm --seed 6590`).
     pub last_seen_s: f64,
-    /// Mission time that presence was sent (its stamp) [s]: what a leader's lease counts,
-    /// since a presence delayed in the network is received fresh but was sent long ago.
-    pub sent_s: f64,
     /// Highest epoch it has seen.
     pub epoch_seen: u64,
     /// Leader it follows.
@@ -50,8 +50,12 @@ pub struct Membership {
 }
 
 impl Membership {
-    /// Records a presence received at mission time `now_s`.
+    /// Records a presence received at mission time `now_s` (an older one than the newest
+    /// recorded, overtaken on another route, changes nothing).
     pub fn observe(&mut self, p: &Presence, now_s: f64) {
+        if self.members.get(&p.id).is_some_and(|m| m.last_seen_s > p.t_s) {
+            return;
+        }
         let spec = spec_of(p);
         let leaving = p.flags & presence_flags::LEAVING != 0;
         self.members.insert(
@@ -59,8 +63,7 @@ impl Membership {
             Member {
                 spec,
                 health: health_of(p),
-                last_seen_s: now_s,
-                sent_s: p.t_s,
+                last_seen_s: p.t_s.min(now_s),
                 epoch_seen: p.epoch_seen,
                 leader_seen: p.leader_seen,
                 leaving,

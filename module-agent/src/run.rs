@@ -58,6 +58,8 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
     let mut motor = SimMotor::open(transport)?;
     let mut sensors = SimSensors::open(transport)?;
+    let mut cfg = cfg;
+    cfg.tuning.causal_transport = transport.causal();
     let mut core = AgentCore::new(cfg);
     println!("ready");
     std::io::stdout().flush().ok();

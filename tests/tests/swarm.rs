@@ -14,6 +14,9 @@ const REGRESSIONS: &[(&str, u64, &str)] = &[
     ("mrfa-1", 409, "S3: setpoints named an older membership version than their command (gone with the lease)"),
     ("mrfa-1", 332, "S4: every follower applied the old epoch 4 ticks after the takeover"),
     ("mrfa-1", 635, "S4: 12 ticks of the old epoch after a takeover"),
+    ("mrfa-1", 2592, "S4: a follower behind slow links applied the killed leader's last commands after the takeover"),
+    ("mrfa-1", 6590, "crash: a leader behind 14 ms links looked live by arrival; nobody took over"),
+    ("mrfa-1", 9377, "crash: the same, tilting past 60°"),
 ];
 
 /// Seeds per array per run: `MRFA_SWARM_SEEDS` overrides (and `MRFA_SWARM_FIRST` moves the

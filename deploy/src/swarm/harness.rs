@@ -164,6 +164,8 @@ impl<'a> Harness<'a> {
             Links::Causal => (true, (0, 0)),
             Links::Network { min_us, max_us } => (false, (min_us, max_us)),
         };
+        let mut cfg = cfg;
+        cfg.tuning.causal_transport = causal;
         let sc = scenario;
         let mut plant = RigidPlant::new(&array.modules, &array.params, sc.environment.clone(), seed, sc.initial.z_m, sc.initial.on_ground);
         plant.set_euler(nalgebra::Vector3::new(

@@ -53,6 +53,12 @@ pub struct AgentTuning {
     pub hold_timeout_s: f64,
     /// Fail-safe ramp-down rate [PWM/s].
     pub ramp_per_s: f64,
+    /// The transport is causal (shared memory on one host: a frame is visible to every reader
+    /// once published). A leader replaced while it hung then reads the new epoch before it can
+    /// command again, so its successor need not wait out its lease (≈ 16 ms of failover, the
+    /// swarm harness's shared-memory seeds keep S4 without it). Off (wait) unless the shell
+    /// knows its transport is causal.
+    pub causal_transport: bool,
 }
 
 impl Default for AgentTuning {
@@ -66,6 +72,7 @@ impl Default for AgentTuning {
             hold_window_s: 0.02,
             hold_timeout_s: 0.3,
             ramp_per_s: 1.0,
+            causal_transport: false,
         }
     }
 }

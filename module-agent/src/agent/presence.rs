@@ -145,7 +145,6 @@ impl AgentCore {
             spec: self.cfg.me,
             health: self.own_health,
             last_seen_s: self.now_s,
-            sent_s: self.now_s,
             epoch_seen: self.election.highest_epoch(),
             leader_seen: self.leader(),
             leaving: self.me_leaving,

@@ -21,21 +21,6 @@ use mrfa_shared::wire::{
 
 impl AgentCore {
     /// One election round ([`crate::election`]) over this agent's membership view.
-    /// Docked modules whose newest presence was *sent* within a member timeout, this agent
-    /// included, and that the transport does not report dead: a leader's lease
-    /// ([`crate::election::Election::may_command`]).
-    fn lease_supporters(&self) -> usize {
-        let since_s = self.now_s - self.cfg.tuning.member_timeout_s;
-        let me = self.cfg.me.id;
-        1 + self
-            .membership
-            .all()
-            .filter(|m| {
-                m.spec.id != me && m.sent_s >= since_s && self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id)
-            })
-            .count()
-    }
-
     pub(super) fn elect(&mut self, out: &mut Outbox) {
         if !self.discovery_done {
             return;
@@ -56,6 +41,8 @@ impl AgentCore {
             live_count: live.len(),
             docked_count: self.docked.len(),
             predecessor_dead: self.transport_dead.contains(&followed),
+            predecessor_last_s: self.membership.get(followed).map_or(f64::NEG_INFINITY, |m| m.last_seen_s).max(self.hold.last_command_s()),
+            causal: self.cfg.tuning.causal_transport,
             rule: self.cfg.scenario.election.rule,
             eligible: &eligible,
             followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
@@ -168,7 +155,8 @@ impl AgentCore {
         self.refresh_self();
         if !behind {
             self.elect(out);
-            let (supporters, docked) = (self.lease_supporters(), self.docked.len());
+            // The lease: live members are those whose presence was *sent* within a timeout.
+            let (supporters, docked) = (self.live_members().len(), self.docked.len());
             if self.election.may_command(self.now_s, supporters, docked, self.cfg.scenario.election.rule) {
                 self.lead(f, out);
             }
@@ -263,8 +251,10 @@ impl AgentCore {
         let verdict = self.election.on_command(self.now_s, me, self.cfg.tuning.member_timeout_s, c.epoch, c.leader_id);
         self.on_transition(verdict.stood_down, out);
         // A command computed more than a member timeout ago (queued while this agent was
-        // stopped) is no control output for now, whatever its epoch.
-        if !verdict.admitted || c.t_s < self.now_s - self.cfg.tuning.member_timeout_s {
+        // stopped, or behind a slow link) is no control output for now, whatever its epoch —
+        // its leader would not count as live either. This bounds how long a dead leader's
+        // in-flight commands can drive a motor ([`crate::election::Takeover`]).
+        if !verdict.admitted || c.t_s < self.now_s - self.cfg.tuning.member_timeout_s - 1e-9 {
             self.stale_commands += 1;
             return;
         }
