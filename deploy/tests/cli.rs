@@ -157,6 +157,26 @@ fn sim_writes_a_run_folder_and_prints_the_summary() {
 }
 
 #[test]
+fn sim_swarm_flies_a_seed_and_a_broken_property_fails_with_its_replay() {
+    let v = json(&["sim", "--swarm", "--seed", "483", "--json"]);
+    assert_eq!(v["verdict"]["ok"], true, "{v}");
+    assert_eq!(v["replay"], "mrfa sim --swarm --array mrfa-1 --seed 483");
+    assert!(!v["schedule"]["steps"].as_array().unwrap().is_empty());
+    assert!(v["elections"].as_u64().unwrap() >= 2, "the schedule forces a takeover: {v}");
+    // Two sides of four may both lead under live4: the harness says so and exits non-zero.
+    let s = Scratch::new("swarm");
+    let scenario = s.path("swarm-live4.toml");
+    std::fs::write(&scenario, format!("{}\n[election]\nrule = \"live4\"\n", include_str!("../scenarios/swarm.toml"))).unwrap();
+    let (ok, out, err) = mrfa(&["sim", "--swarm", "--array", "hex-19", "--scenario", &scenario, "--seed", "1"]);
+    assert!(!ok, "{out}");
+    assert!(out.contains("FAILED") && out.contains("S4 at tick"), "{out}");
+    assert!(err.contains("replay command"), "{err}");
+    let (ok, out, _) = mrfa(&["sim", "--swarm", "--array", "hex-19", "--scenario", &scenario, "--seed", "0", "--count", "6"]);
+    assert!(!ok);
+    assert!(out.contains(&format!("replay: mrfa sim --swarm --array hex-19 --scenario {scenario} --seed 1")), "{out}");
+}
+
+#[test]
 fn report_writes_the_paper_figures() {
     let s = Scratch::new("report");
     let out = s.path("paper");

@@ -81,11 +81,17 @@ fn a_seed_replays_the_same_flight() {
 /// says so with the seed that shows it.
 #[test]
 fn the_swarm_catches_two_controllers_under_the_live4_rule() {
-    let mut setup = SwarmSetup::load("hex-19", None).unwrap();
-    setup.scenario.election.rule = ElectionRule::Live4;
+    let dir = std::env::temp_dir().join(format!("mrfa-swarm-live4-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("swarm-live4.toml");
+    let shipped = include_str!("../../deploy/scenarios/swarm.toml");
+    std::fs::write(&file, format!("{shipped}\n[election]\nrule = \"live4\"\n")).unwrap();
+    let setup = SwarmSetup::load("hex-19", Some(file.to_str().unwrap())).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(setup.scenario.election.rule, ElectionRule::Live4);
     let caught = (0..200).map(|seed| run_seed(&setup, seed, false).0).find(|o| !o.verdict.invariants.s4);
     let o = caught.expect("no S4 violation in 200 seeds under live4");
     assert!(o.failures().iter().any(|f| f.starts_with("S4")), "{:?}", o.failures());
     assert!(o.schedule.steps.iter().any(|s| matches!(s.fault, mrfa::swarm::schedule::Fault::Partition { .. })), "{:?}", o.schedule);
-    assert!(o.replay.contains(&format!("--seed {}", o.schedule.seed)));
+    assert!(o.replay.contains(&format!("--scenario {} --seed {}", file.display(), o.schedule.seed)), "{}", o.replay);
 }

@@ -30,19 +30,28 @@ pub struct SwarmSetup {
     pub scenario: Scenario,
     /// Gains of the coordinator role.
     pub gains: GainSet,
+    /// The scenario as given (a path or shipped name), when not the shipped `swarm`.
+    pub scenario_arg: Option<String>,
 }
 
 impl SwarmSetup {
     /// The shipped `swarm` scenario on `array` (a path or shipped name).
     pub fn load(array: &str, scenario: Option<&str>) -> Result<Self> {
+        let scenario_arg = scenario;
         let scenario = files::load_scenario(scenario.unwrap_or("swarm"))?;
         let gains = files::load_gains(&scenario.control.gains)?;
-        Ok(Self { array: files::load_array(array)?, scenario, gains })
+        Ok(Self {
+            array: files::load_array(array)?,
+            scenario,
+            gains,
+            scenario_arg: scenario_arg.filter(|s| *s != "swarm").map(str::to_string),
+        })
     }
 
     /// The command that replays `seed` on this setup.
     pub fn replay_command(&self, seed: u64) -> String {
-        format!("mrfa sim --swarm --array {} --seed {seed}", self.array.name)
+        let scenario = self.scenario_arg.as_ref().map_or(String::new(), |s| format!(" --scenario {s}"));
+        format!("mrfa sim --swarm --array {}{scenario} --seed {seed}", self.array.name)
     }
 }
 
