@@ -152,20 +152,18 @@ impl<'a> Harness<'a> {
         let seed = schedule.seed;
         let instance = format!("swarm-{seed}");
         let me = array.modules[0];
+        let (causal, latency) = match schedule.links {
+            Links::Causal => (true, (0, 0)),
+            Links::Network { min_us, max_us } => (false, (min_us, max_us)),
+        };
         let cfg = AgentConfig {
             array: array.clone(),
             instance: instance.clone(),
             me,
             scenario: scenario.clone(),
             gains: gains.clone(),
-            tuning: AgentTuning::default(),
+            tuning: AgentTuning { causal_transport: causal, ..AgentTuning::default() },
         };
-        let (causal, latency) = match schedule.links {
-            Links::Causal => (true, (0, 0)),
-            Links::Network { min_us, max_us } => (false, (min_us, max_us)),
-        };
-        let mut cfg = cfg;
-        cfg.tuning.causal_transport = causal;
         let sc = scenario;
         let mut plant = RigidPlant::new(&array.modules, &array.params, sc.environment.clone(), seed, sc.initial.z_m, sc.initial.on_ground);
         plant.set_euler(nalgebra::Vector3::new(
@@ -477,7 +475,8 @@ impl<'a> Harness<'a> {
 
     /// The plant: steps the tick that ends now (after the first) and publishes the next frame.
     fn tick(&mut self) -> bool {
-        if self.k > 0 || self.rec.ticks > 0 {
+        if self.plant_seq > 0 {
+            // A frame is out: the tick it opened ends now.
             let physics_dt = self.dt_us as f64 / 1e6 / self.substeps as f64;
             for _ in 0..self.substeps {
                 self.plant.step(physics_dt);
@@ -497,8 +496,6 @@ impl<'a> Harness<'a> {
             if self.k >= self.total_ticks {
                 return false;
             }
-        } else {
-            self.rec.ticks = 1; // tick 0 published
         }
         self.plant_seq += 1;
         let t_k = self.k as f64 * self.dt_us as f64 / 1e6;
@@ -587,26 +584,20 @@ impl<'a> Harness<'a> {
             }
             Fault::Drop { target, p, ms } => {
                 if let Some(id) = self.resolve(*target) {
-                    for &b in all.iter().filter(|&&b| b != id) {
-                        self.network.drop(id, b, *p);
-                        self.network.drop(b, id, *p);
-                    }
+                    self.network.drop_around(id, &all, *p);
                     self.push(self.now_us + ms * 1_000, Ev::Restore(i));
                     hit.push(id);
                 }
             }
             Fault::Delay { target, max_us, ms } => {
                 if let Some(id) = self.resolve(*target) {
-                    for &b in all.iter().filter(|&&b| b != id) {
-                        self.network.delay(id, b, *max_us);
-                        self.network.delay(b, id, *max_us);
-                    }
+                    self.network.delay_around(id, &all, *max_us);
                     self.push(self.now_us + ms * 1_000, Ev::Restore(i));
                     hit.push(id);
                 }
             }
         }
-        let text = format!("harness: {step} -> {hit:?}");
+        let text = format!("{step} -> {hit:?}");
         self.note(0, text);
         self.resolved.insert(i, hit);
     }
@@ -616,24 +607,10 @@ impl<'a> Harness<'a> {
         let hit = self.resolved.get(&i).cloned().unwrap_or_default();
         match &self.schedule.steps[i].fault {
             Fault::Partition { .. } => self.network.heal_partition(&hit, &all),
-            Fault::Drop { .. } => {
-                for &id in &hit {
-                    for &b in all.iter().filter(|&&b| b != id) {
-                        self.network.drop(id, b, 0.0);
-                        self.network.drop(b, id, 0.0);
-                    }
-                }
-            }
-            Fault::Delay { .. } => {
-                for &id in &hit {
-                    for &b in all.iter().filter(|&&b| b != id) {
-                        self.network.delay(id, b, 0);
-                        self.network.delay(b, id, 0);
-                    }
-                }
-            }
+            Fault::Drop { .. } => hit.iter().for_each(|&id| self.network.drop_around(id, &all, 0.0)),
+            Fault::Delay { .. } => hit.iter().for_each(|&id| self.network.delay_around(id, &all, 0)),
             Fault::Kill { .. } | Fault::Hang { .. } => {}
         }
-        self.note(0, format!("harness: step {i} over, {hit:?} restored"));
+        self.note(0, format!("step {i} over, {hit:?} restored"));
     }
 }

@@ -91,6 +91,22 @@ impl Network {
         }
     }
 
+    /// Loses frames to and from `id` (every other module of `all`) with probability `p`.
+    pub fn drop_around(&mut self, id: ModuleId, all: &[ModuleId], p: f64) {
+        for &b in all.iter().filter(|&&b| b != id) {
+            self.drop(id, b, p);
+            self.drop(b, id, p);
+        }
+    }
+
+    /// Delays frames to and from `id` (every other module of `all`) by up to `max_us` more.
+    pub fn delay_around(&mut self, id: ModuleId, all: &[ModuleId], max_us: u64) {
+        for &b in all.iter().filter(|&&b| b != id) {
+            self.delay(id, b, max_us);
+            self.delay(b, id, max_us);
+        }
+    }
+
     /// Heals every cut, drop and delay.
     pub fn recover(&mut self) {
         self.cut.clear();
@@ -176,6 +192,11 @@ mod tests {
         assert!((2_700..3_300).contains(&lost), "{lost} of 10 000 lost at p = 0.3");
         assert!((0..100).all(|_| n.route(2, 1, 0).is_some()), "the other direction is intact");
         n.drop(1, 2, 0.0);
+        assert!(!n.is_faulted());
+        n.drop_around(3, &ALL, 1.0);
+        assert!(ALL.iter().filter(|&&b| b != 3).all(|&b| n.route(3, b, 0).is_none() && n.route(b, 3, 0).is_none()));
+        assert_eq!(n.route(1, 2, 0), Some(0), "other links intact");
+        n.drop_around(3, &ALL, 0.0);
         assert!(!n.is_faulted());
     }
 
