@@ -112,6 +112,9 @@ pub struct View<'a> {
     pub me: ModuleId,
     /// Member timeout [s].
     pub timeout_s: f64,
+    /// How long the leader this agent follows is believed while silent (≥ `timeout_s`:
+    /// [`crate::suspicion`]) [s].
+    pub suspect_s: f64,
     /// How many docked members are live (fresh, not reported dead), this agent included.
     pub live_count: usize,
     /// How many modules are docked (live or not), this agent included.
@@ -317,7 +320,7 @@ impl Election {
         self.lease_s = v.timeout_s;
         let followed = self.fencing.leader;
         let candidates: Vec<Member> =
-            v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.timeout_s || m.spec.id != followed).copied().collect();
+            v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.suspect_s || m.spec.id != followed).copied().collect();
         let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
         let central = match &self.cache {
             Some((cached, best)) if *cached == ids => *best,
@@ -332,7 +335,7 @@ impl Election {
         let may_claim = v.live_count >= MIN_LIVE_TO_CLAIM && has_quorum(v.rule, v.live_count, v.docked_count, false);
         let best = if may_claim { central } else { None };
         self.candidate = best.unwrap_or(0);
-        let incumbent = followed != 0 && followed != v.me && v.now_s - v.last_command_s <= v.timeout_s && v.followed_is_live;
+        let incumbent = followed != 0 && followed != v.me && v.now_s - v.last_command_s <= v.suspect_s && v.followed_is_live;
         // A newcomer (a restarted or attached agent that has accepted no command yet) defers to
         // the live leader the others follow: it has not heard that leader's commands, but they
         // have. Without this a restarted #4, the most central, claimed 70 ms after coming back
@@ -478,6 +481,7 @@ mod tests {
             now_s,
             me: 4,
             timeout_s: T,
+            suspect_s: T,
             live_count: 6,
             docked_count: 6,
             rule: ElectionRule::Quorum,
@@ -500,6 +504,8 @@ mod tests {
         following: u16,
         /// Mission time since that leader's last command.
         since_command_s: f64,
+        /// The suspicion timeout (T on a quiet machine).
+        suspect_s: f64,
         /// Whether the followed leader counts as live.
         followed_is_live: bool,
         /// The leader the others' presences name (0: none).
@@ -519,6 +525,7 @@ mod tests {
                 seen: all,
                 following: 0,
                 since_command_s: 0.0,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 0,
                 claims: true,
@@ -530,6 +537,7 @@ mod tests {
                 seen: all,
                 following: 0,
                 since_command_s: 0.0,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 0,
                 claims: false,
@@ -541,6 +549,7 @@ mod tests {
                 seen: &[(1, 0.0), (3, 0.0), (4, 0.0)],
                 following: 0,
                 since_command_s: 0.0,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 0,
                 claims: false,
@@ -552,6 +561,7 @@ mod tests {
                 seen: all,
                 following: 1,
                 since_command_s: 0.001,
+                suspect_s: T,
                 followed_is_live: true,
                 reported: 0,
                 claims: false,
@@ -563,6 +573,7 @@ mod tests {
                 seen: all,
                 following: 1,
                 since_command_s: 2.0 * T,
+                suspect_s: T,
                 followed_is_live: true,
                 reported: 0,
                 claims: true,
@@ -574,6 +585,7 @@ mod tests {
                 seen: &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 1.5 * T), (5, 0.0), (6, 0.0)],
                 following: 0,
                 since_command_s: 0.0,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 0,
                 claims: false,
@@ -585,6 +597,7 @@ mod tests {
                 seen: all,
                 following: 0,
                 since_command_s: 0.0,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 1,
                 claims: false,
@@ -596,6 +609,7 @@ mod tests {
                 seen: &[(2, 0.0), (3, 0.0), (4, 0.0), (5, 0.0), (6, 0.0)],
                 following: 0,
                 since_command_s: 0.0,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 1,
                 claims: true,
@@ -607,10 +621,47 @@ mod tests {
                 seen: &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 1.5 * T), (5, 0.0), (6, 0.0)],
                 following: 4,
                 since_command_s: 1.5 * T,
+                suspect_s: T,
                 followed_is_live: false,
                 reported: 0,
                 claims: true,
                 candidate: 1,
+            },
+            Round {
+                name: "a loaded machine: the leader, silent 1.5 timeouts, is still believed",
+                me: 1,
+                seen: &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 1.5 * T), (5, 0.0), (6, 0.0)],
+                following: 4,
+                since_command_s: 1.5 * T,
+                suspect_s: 2.5 * T,
+                followed_is_live: true,
+                reported: 0,
+                claims: false,
+                candidate: 4,
+            },
+            Round {
+                name: "…and replaced once silent past the suspicion timeout",
+                me: 1,
+                seen: &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 2.6 * T), (5, 0.0), (6, 0.0)],
+                following: 4,
+                since_command_s: 2.6 * T,
+                suspect_s: 2.5 * T,
+                followed_is_live: false,
+                reported: 0,
+                claims: true,
+                candidate: 1,
+            },
+            Round {
+                name: "sticky under load: #4 back while #1, silent 2 timeouts, is believed",
+                me: 4,
+                seen: &[(1, 2.0 * T), (2, 0.0), (3, 0.0), (4, 0.0), (5, 0.0), (6, 0.0)],
+                following: 1,
+                since_command_s: 2.0 * T,
+                suspect_s: 2.5 * T,
+                followed_is_live: true,
+                reported: 0,
+                claims: false,
+                candidate: 4,
             },
         ];
         for r in rounds {
@@ -620,12 +671,14 @@ mod tests {
                 e.observe_epoch(epoch_of(1, r.following));
                 e.accept(epoch_of(1, r.following), r.following);
             }
-            let eligible: Vec<Member> = r.seen.iter().filter(|(_, ago)| *ago <= 2.0 * T).map(|&(id, ago)| member(id, now - ago)).collect();
+            let window = (2.0 * T).max(r.suspect_s);
+            let eligible: Vec<Member> = r.seen.iter().filter(|(_, ago)| *ago <= window).map(|&(id, ago)| member(id, now - ago)).collect();
             let live_count = r.seen.iter().filter(|(_, ago)| *ago <= T).count();
             let v = View {
                 now_s: now,
                 me: r.me,
                 timeout_s: T,
+                suspect_s: r.suspect_s,
                 live_count,
                 docked_count: 6,
                 rule: ElectionRule::Quorum,

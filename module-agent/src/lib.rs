@@ -22,3 +22,4 @@ pub mod leader_role;
 pub mod membership;
 pub mod run;
 pub mod settle;
+pub mod suspicion;

@@ -51,10 +51,14 @@ pub struct Membership {
 
 impl Membership {
     /// Records a presence received at mission time `now_s` (an older one than the newest
-    /// recorded, overtaken on another route, changes nothing).
-    pub fn observe(&mut self, p: &Presence, now_s: f64) {
-        if self.members.get(&p.id).is_some_and(|m| m.last_seen_s > p.t_s) {
-            return;
+    /// recorded, overtaken on another route, changes nothing). Returns the gap between its
+    /// previous stamp and this newer one: how long the member did not send (did not run, or
+    /// its presences were lost). Not the time since the previous arrival: a backlog drained
+    /// after this agent's own absence comes at one instant with regular stamps.
+    pub fn observe(&mut self, p: &Presence, now_s: f64) -> Option<f64> {
+        let previous_s = self.members.get(&p.id).map(|m| m.last_seen_s);
+        if previous_s.is_some_and(|s| s > p.t_s) {
+            return None;
         }
         let spec = spec_of(p);
         let leaving = p.flags & presence_flags::LEAVING != 0;
@@ -69,6 +73,7 @@ impl Membership {
                 leaving,
             },
         );
+        previous_s.filter(|&s| p.t_s > s).map(|s| p.t_s - s)
     }
 
     /// Records this agent itself (always live to itself).

@@ -11,7 +11,9 @@ mod admin;
 mod presence;
 mod tick;
 
-use crate::{election::Election, fault_detect::FaultDetector, hold::Hold, leader_role::LeaderRole, membership::Membership};
+use crate::{
+    election::Election, fault_detect::FaultDetector, hold::Hold, leader_role::LeaderRole, membership::Membership, suspicion::Suspicion,
+};
 use array_coordinator::{alloc::MotorHealth, control::gains::GainSet};
 use mrfa_shared::{
     ModuleId, ModuleSpec,
@@ -36,6 +38,9 @@ pub struct AgentTuning {
     /// after it starts: inside the 15 ms target and far below the 50 ms ESC timeout, which is
     /// what bounds the damage (MATH.md §15: ≤ 0.6 cm / 0.8° for detection within 20 ms).
     pub member_timeout_s: f64,
+    /// The suspicion timeout ([`crate::suspicion`]) is at most this many member timeouts
+    /// (1: no stretching, the leader is judged by the member timeout alone).
+    pub suspicion_cap_timeouts: f64,
     /// Presence period on the mission clock (2 ms = 500 Hz; the brief asks for ≥ 100 Hz).
     pub presence_period_s: f64,
     /// A member whose presence is this late is looked up in the transport's liveliness (a
@@ -65,6 +70,7 @@ impl Default for AgentTuning {
     fn default() -> Self {
         Self {
             member_timeout_s: 0.012,
+            suspicion_cap_timeouts: crate::suspicion::SUSPICION_CAP_TIMEOUTS,
             presence_period_s: 0.002,
             liveness_after_s: 0.003,
             liveness_every_s: 0.002,
@@ -114,6 +120,8 @@ pub struct AgentCore {
     cfg: AgentConfig,
     hash: u32,
     membership: Membership,
+    /// Silences live peers came back from: how long a silent member is still believed.
+    suspicion: Suspicion,
     election: Election,
     leader_role: LeaderRole,
     now_s: f64,
@@ -176,6 +184,7 @@ impl AgentCore {
             cfg,
             hash,
             membership: Membership::default(),
+            suspicion: Suspicion::default(),
             election: Election::default(),
             leader_role: LeaderRole::default(),
             now_s: 0.0,

@@ -88,7 +88,20 @@ impl AgentCore {
         self.transport_dead.remove(&p.id);
         self.election.observe_epoch(p.epoch_seen);
         self.election.note_presence(p.id, p.epoch_seen, p.t_s);
-        self.membership.observe(p, self.now_s);
+        if let Some(gap_s) = self.membership.observe(p, self.now_s) {
+            self.suspicion.observe(self.now_s, p.id, gap_s, self.suspicion_cap_s());
+        }
+    }
+
+    /// The most a suspicion timeout may stretch to [s].
+    fn suspicion_cap_s(&self) -> f64 {
+        let t = &self.cfg.tuning;
+        t.suspicion_cap_timeouts.max(1.0) * t.member_timeout_s
+    }
+
+    /// How long a silent member is still believed alive now ([`crate::suspicion`]) [s].
+    pub fn suspect_s(&self) -> f64 {
+        self.suspicion.timeout_s(self.now_s, self.cfg.tuning.member_timeout_s, self.suspicion_cap_s())
     }
 
     /// Whether the shell should ask the transport which agents are alive now: a member's
@@ -155,6 +168,15 @@ impl AgentCore {
     /// Docked members whose presence is fresh and whom the transport does not report dead.
     pub(super) fn live_members(&self) -> Vec<Member> {
         let mut live = self.membership.live(self.now_s, self.cfg.tuning.member_timeout_s);
+        live.retain(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id));
+        live
+    }
+
+    /// Docked members believed alive: heard within the suspicion timeout, not reported dead
+    /// (whom the leader allocates to; a module the machine did not schedule for 15 ms is not
+    /// dropped and re-admitted, a hung one is dropped once the suspicion runs out).
+    pub(super) fn believed_members(&self) -> Vec<Member> {
+        let mut live = self.membership.live(self.now_s, self.suspect_s());
         live.retain(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id));
         live
     }

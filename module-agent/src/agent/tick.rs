@@ -27,9 +27,10 @@ impl AgentCore {
         }
         let live = self.live_members();
         let timeout = self.cfg.tuning.member_timeout_s;
+        let suspect = self.suspect_s();
         let eligible: Vec<Member> = self
             .membership
-            .live(self.now_s, 2.0 * timeout)
+            .live(self.now_s, (2.0 * timeout).max(suspect))
             .into_iter()
             .filter(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id) && !self.is_leaving(m))
             .collect();
@@ -38,6 +39,7 @@ impl AgentCore {
             now_s: self.now_s,
             me: self.cfg.me.id,
             timeout_s: timeout,
+            suspect_s: suspect,
             live_count: live.len(),
             docked_count: self.docked.len(),
             predecessor_dead: self.transport_dead.contains(&followed),
@@ -45,7 +47,7 @@ impl AgentCore {
             causal: self.cfg.tuning.causal_transport,
             rule: self.cfg.scenario.election.rule,
             eligible: &eligible,
-            followed_is_live: live.iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
+            followed_is_live: self.believed_members().iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
             last_command_s: self.hold.last_command_s(),
             reported_leader: live
                 .iter()
@@ -217,7 +219,7 @@ impl AgentCore {
 
     /// The coordinator role's tick ([`crate::leader_role`]): its notes become events.
     pub(super) fn lead(&mut self, f: &SensorFrame, out: &mut Outbox) {
-        let live = self.live_members();
+        let live = self.believed_members();
         let setup = RoleSetup { me: self.cfg.me.id, params: &self.cfg.array.params, scenario: &self.cfg.scenario, gains: &self.cfg.gains };
         let roster = Roster { now_s: self.now_s, docked: &self.docked, live: &live, leaving: &self.leaving, last_u: &self.last_u };
         let epoch = self.election.claimed().unwrap_or(0);
