@@ -220,38 +220,43 @@ pub struct PlantReport {
     pub samples: Vec<PlantSample>,
 }
 
-/// Parses a command CSV: header `t,u_1..u_n` (or any names), rows of numbers; t increasing.
+/// Parses a command CSV: header `t,u_1..u_n` (or any names), rows of numbers; t increasing;
+/// `#` starts a comment line. Read with the `csv` crate; every bad row is an error naming the
+/// file, the line and the column.
 pub fn parse_commands(text: &str, file: &str, n: usize) -> Result<Vec<(f64, Vec<f64>)>> {
-    let mut rows = Vec::new();
-    for (lineno, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
+    let mut reader =
+        csv::ReaderBuilder::new().has_headers(false).flexible(true).comment(Some(b'#')).trim(csv::Trim::All).from_reader(text.as_bytes());
+    let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
+    for record in reader.records() {
+        let record = record.with_context(|| format!("{file}: malformed CSV"))?;
+        let line = record.position().map_or(0, |p| p.line());
+        if record.iter().all(str::is_empty) {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if rows.is_empty() && fields[0].parse::<f64>().is_err() {
-            if fields.len() != n + 1 {
-                bail!("{file}:{}: header has {} columns, expected t and {n} motor columns", lineno + 1, fields.len());
+        let first_is_number = record.get(0).is_some_and(|t| t.parse::<f64>().is_ok());
+        if rows.is_empty() && !first_is_number {
+            if record.len() != n + 1 {
+                bail!("{file}:{line}: header has {} columns, expected t and {n} motor columns", record.len());
             }
             continue; // header
         }
-        if fields.len() != n + 1 {
-            bail!("{file}:{}: {} columns, expected t and {n} motor columns", lineno + 1, fields.len());
+        if record.len() != n + 1 {
+            bail!("{file}:{line}: {} columns, expected t and {n} motor columns", record.len());
         }
-        let nums: Vec<f64> = fields
+        let nums: Vec<f64> = record
             .iter()
             .enumerate()
             .map(|(c, s)| {
                 s.parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
-                    .with_context(|| format!("{file}:{}: column {}: {s:?} is not a finite number", lineno + 1, c + 1))
+                    .with_context(|| format!("{file}:{line}: column {}: {s:?} is not a finite number", c + 1))
             })
             .collect::<Result<_>>()?;
         if let Some((t_prev, _)) = rows.last()
             && nums[0] <= *t_prev
         {
-            bail!("{file}:{}: t = {} is not after the previous row's t = {t_prev}", lineno + 1, nums[0]);
+            bail!("{file}:{line}: t = {} is not after the previous row's t = {t_prev}", nums[0]);
         }
         rows.push((nums[0], nums[1..].to_vec()));
     }

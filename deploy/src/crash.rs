@@ -145,7 +145,19 @@ mod tests {
     const DT: f64 = 0.001;
 
     fn row(tick: u64, id: ModuleId, u: f64, hold: u8) -> AppliedRow {
-        AppliedRow { line: 0, tick, id, u, epoch: 1, leader: 4, setpoint_tick: tick, command_tick: tick, hold, membership_version: 1 }
+        AppliedRow {
+            line: 0,
+            t_s: tick as f64 * 1e-3,
+            tick,
+            id,
+            u,
+            epoch: 1,
+            leader: 4,
+            setpoint_tick: tick,
+            command_tick: tick,
+            hold,
+            membership_version: 1,
+        }
     }
 
     #[test]

@@ -134,31 +134,20 @@ pub struct TruthRow {
     pub grounded: bool,
 }
 
-/// Reads truth.csv.
+/// Reads truth.csv (through the one log schema, [`mrfa_shared::logs`]).
 pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("failed to read {}", path.display()))?;
-    text.lines()
-        .skip(1)
-        .enumerate()
-        .map(|(i, line)| {
-            let f: Vec<f64> = line
-                .split(',')
-                .take(15) // motor outputs follow; a released module's are empty
-                .map(|x| x.parse::<f64>())
-                .collect::<std::result::Result<_, _>>()
-                .with_context(|| format!("{}:{}: bad number", path.display(), i + 2))?;
-            anyhow::ensure!(f.len() >= 15, "{}:{}: {} columns", path.display(), i + 2, f.len());
-            Ok(TruthRow {
-                tick: f[0] as u64,
-                t_s: f[1],
-                com: Vector3::new(f[2], f[3], f[4]),
-                q: UnitQuaternion::new_unchecked(Quaternion::new(f[5], f[6], f[7], f[8])),
-                rate: Vector3::new(f[9], f[10], f[11]),
-                com_lattice: [f[12], f[13]],
-                grounded: f[14] != 0.0,
-            })
+    Ok(mrfa_shared::logs::read_truth(path)?
+        .into_iter()
+        .map(|r| TruthRow {
+            tick: r.tick,
+            t_s: r.t_s,
+            com: Vector3::new(r.x_m, r.y_m, r.z_m),
+            q: UnitQuaternion::new_unchecked(Quaternion::new(r.qw, r.qx, r.qy, r.qz)),
+            rate: Vector3::new(r.p_rad_s, r.q_rad_s, r.r_rad_s),
+            com_lattice: [r.com_lx_m, r.com_ly_m],
+            grounded: r.grounded,
         })
-        .collect()
+        .collect())
 }
 
 /// The invariants of a run's logs, from the one checker (`mrfa verify`, [`crate::verify`]).

@@ -308,29 +308,39 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     Ok(SimRun { summary, samples, ids: model.ids.clone(), mass_kg: model.mass_kg })
 }
 
-/// Writes `trajectory.csv`.
+/// Writes `trajectory.csv` (through the one log schema, [`mrfa_shared::logs`]).
 pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
-    use std::io::Write;
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("failed to create {}", path.display()))?);
-    write!(f, "t_s,z_d_m,z_m,phi_d_rad,phi_rad,theta_d_rad,theta_rad,psi_d_rad,psi_rad,tz_n,tau_x_nm,tau_y_nm,tau_z_nm,thrust_sum_n")?;
-    for id in &run.ids {
-        write!(f, ",u_{id}")?;
-    }
-    writeln!(f, ",armed,saturated,grounded")?;
+    use mrfa_shared::logs::{CsvLog, TrajectoryRecord, round_us, trajectory_header};
+    let mut log = CsvLog::create(path, &trajectory_header(&run.ids))?;
+    let mut row = TrajectoryRecord::default();
     for s in &run.samples {
-        write!(f, "{:.4}", s.t_s)?;
-        for c in 0..4 {
-            write!(f, ",{:.9},{:.9}", s.reference[c], s.actual[c])?;
-        }
-        for v in s.tau {
-            write!(f, ",{v:.9}")?;
-        }
-        write!(f, ",{:.9}", s.thrust_sum_n)?;
-        for v in &s.u {
-            write!(f, ",{v:.9}")?;
-        }
-        writeln!(f, ",{},{},{}", s.armed as u8, s.saturated as u8, s.grounded as u8)?;
+        let [z_d, phi_d, theta_d, psi_d] = s.reference;
+        let [z, phi, theta, psi] = s.actual;
+        let [tz, tx, ty, tzz] = s.tau;
+        row = TrajectoryRecord {
+            t_s: round_us(s.t_s),
+            z_d_m: z_d,
+            z_m: z,
+            phi_d_rad: phi_d,
+            phi_rad: phi,
+            theta_d_rad: theta_d,
+            theta_rad: theta,
+            psi_d_rad: psi_d,
+            psi_rad: psi,
+            tz_n: tz,
+            tau_x_nm: tx,
+            tau_y_nm: ty,
+            tau_z_nm: tzz,
+            thrust_sum_n: s.thrust_sum_n,
+            armed: s.armed,
+            saturated: s.saturated,
+            grounded: s.grounded,
+            u: std::mem::take(&mut row.u),
+        };
+        row.u.clear();
+        row.u.extend_from_slice(&s.u);
+        log.write(&row)?;
     }
-    f.flush()?;
+    log.flush()?;
     Ok(())
 }

@@ -235,7 +235,7 @@ pub fn describe(v: &Verdict, max: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant_logs::{APPLIED_HEADER, COMMANDS_HEADER, parse_applied, parse_commands};
+    use crate::plant_logs::{applied_header, commands_header, parse_applied, parse_commands};
 
     const E1: u64 = 131067; // term 1, leader 4
     const E2: u64 = 196606; // term 2, leader 1
@@ -243,8 +243,8 @@ mod tests {
     /// A clean handover: #4 leads ticks 1–3, #1 from tick 4 (its first command reaches #2 and
     /// #3 in tick 4; #5 still applies #4's last command in tick 4, inside the window).
     fn clean() -> (String, String) {
-        let mut commands = format!("{COMMANDS_HEADER}\n");
-        let mut applied = format!("{APPLIED_HEADER}\n");
+        let mut commands = format!("{}\n", commands_header());
+        let mut applied = format!("{}\n", applied_header());
         for k in 1..=3 {
             commands += &format!("{k},{E1},4,1,2;3;5\n");
             for id in [2, 3, 5] {

@@ -149,9 +149,10 @@ fn sim_writes_a_run_folder_and_prints_the_summary() {
         let p = PathBuf::from(&out).join(file);
         assert!(p.metadata().map(|m| m.len() > 200).unwrap_or(false), "{file} missing or empty");
     }
-    let csv = std::fs::read_to_string(PathBuf::from(&out).join("trajectory.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 20_501, "header + one row per 1 ms tick");
-    assert!(csv.lines().next().unwrap().contains("u_1,u_2,u_3,u_4,u_5,u_6"));
+    let rows = mrfa_shared::logs::read_trajectory(&PathBuf::from(&out).join("trajectory.csv")).unwrap();
+    assert_eq!(rows.len(), 20_500, "one row per 1 ms tick");
+    assert!(rows.iter().all(|r| r.u.len() == 6), "u_1 … u_6 per row");
+    assert!((rows[1000].t_s - 1.001).abs() < 1e-9 && rows[1000].armed, "{:?}", rows[1000]);
     let (ok, _, err) = mrfa(&["sim", "--scenario", "paper-a1", "--controller", "ref29", "--plant", "paper", "--model", "com"]);
     assert!(ok, "{err}");
 }

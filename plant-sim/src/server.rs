@@ -18,6 +18,7 @@ use mrfa_shared::{
     array::ArrayConfig,
     channels::{Channel, Inbox},
     events::TimedEvent,
+    logs::{self, AppliedRecord, CommandRecord, CsvLog, TruthRecord},
     scenario::Scenario,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
@@ -35,7 +36,7 @@ use serde::Serialize;
 use std::{
     collections::{BTreeMap, BTreeSet},
     fs::File,
-    io::{BufWriter, Write},
+    io::Write,
     path::PathBuf,
     sync::atomic::{AtomicBool, Ordering},
     time::{Duration, Instant},
@@ -101,30 +102,25 @@ pub struct ServerReport {
     pub crash: Option<String>,
 }
 
+/// The run folder's CSV logs ([`mrfa_shared::logs`]), with the rows reused every tick.
 struct Logs {
-    truth: BufWriter<File>,
-    applied: BufWriter<File>,
-    commands: BufWriter<File>,
+    truth: CsvLog<File>,
+    applied: CsvLog<File>,
+    commands: CsvLog<File>,
+    truth_row: TruthRecord,
+    command_row: CommandRecord,
 }
 
 impl Logs {
     fn create(out: &std::path::Path, ids: &[u16]) -> Result<Self> {
         std::fs::create_dir_all(out).with_context(|| format!("failed to create {}", out.display()))?;
-        let open = |f: &str| -> Result<BufWriter<File>> {
-            let p = out.join(f);
-            Ok(BufWriter::new(File::create(&p).with_context(|| format!("failed to create {}", p.display()))?))
-        };
-        let mut truth = open("truth.csv")?;
-        write!(truth, "tick,t_s,x_m,y_m,z_m,qw,qx,qy,qz,p_rad_s,q_rad_s,r_rad_s,com_lx_m,com_ly_m,grounded")?;
-        for id in ids {
-            write!(truth, ",w_{id}")?;
-        }
-        writeln!(truth)?;
-        let mut applied = open("applied.csv")?;
-        writeln!(applied, "t_s,tick,id,u,epoch,leader,setpoint_tick,command_tick,hold,membership_version")?;
-        let mut commands = open("commands.csv")?;
-        writeln!(commands, "tick,epoch,leader,membership_version,members")?;
-        Ok(Self { truth, applied, commands })
+        Ok(Self {
+            truth: CsvLog::create(&out.join("truth.csv"), &logs::truth_header(ids))?,
+            applied: CsvLog::create(&out.join("applied.csv"), &logs::APPLIED_COLUMNS)?,
+            commands: CsvLog::create(&out.join("commands.csv"), &logs::COMMAND_COLUMNS)?,
+            truth_row: TruthRecord { motor_output: vec![None; ids.len()], ..Default::default() },
+            command_row: CommandRecord::default(),
+        })
     }
 }
 
@@ -472,11 +468,19 @@ impl<'a> Server<'a> {
             }
             self.report.setpoints_applied += 1;
             self.audit.applied((sp.epoch, sp.leader_id, sp.command_tick));
-            writeln!(
-                self.logs.applied,
-                "{t_k:.6},{k},{},{:.12},{},{},{},{},{},{}",
-                sp.id, sp.u, sp.epoch, sp.leader_id, sp.tick, sp.command_tick, sp.hold, sp.membership_version
-            )?;
+            self.logs.applied.write(&AppliedRecord {
+                line: 0,
+                t_s: logs::round_us(t_k),
+                tick: k,
+                id: sp.id,
+                u: sp.u,
+                epoch: sp.epoch,
+                leader: sp.leader_id,
+                setpoint_tick: sp.tick,
+                command_tick: sp.command_tick,
+                hold: sp.hold,
+                membership_version: sp.membership_version,
+            })?;
             if sp.tick >= k {
                 self.wait.held.insert(sp.id);
             }
@@ -495,11 +499,11 @@ impl<'a> Server<'a> {
                 self.wait.commanded.extend(c.members().iter().copied());
             }
             self.audit.logged((c.epoch, c.leader_id, c.tick));
-            write!(self.logs.commands, "{},{},{},{},", c.tick, c.epoch, c.leader_id, c.membership_version)?;
-            for (i, m) in c.members().iter().enumerate() {
-                write!(self.logs.commands, "{}{m}", if i == 0 { "" } else { ";" })?;
-            }
-            writeln!(self.logs.commands)?;
+            let row = &mut self.logs.command_row;
+            (row.tick, row.epoch, row.leader, row.version) = (c.tick, c.epoch, c.leader_id, c.membership_version);
+            row.members.clear();
+            row.members.extend_from_slice(c.members());
+            self.logs.commands.write(row)?;
         }
         Ok(())
     }
@@ -513,35 +517,20 @@ impl<'a> Server<'a> {
         self.k += 1;
         let t = self.plant.truth();
         let q = t.world_from_body.quaternion();
-        let truth = &mut self.logs.truth;
-        write!(
-            truth,
-            "{},{:.6},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.12},{:.6},{:.6},{}",
-            self.k,
-            t.t_s,
-            t.com_pos_m.x,
-            t.com_pos_m.y,
-            t.com_pos_m.z,
-            q.w,
-            q.i,
-            q.j,
-            q.k,
-            t.body_rate_rad_s.x,
-            t.body_rate_rad_s.y,
-            t.body_rate_rad_s.z,
-            t.com_in_lattice_m.x,
-            t.com_in_lattice_m.y,
-            t.grounded as u8
-        )?;
+        let row = &mut self.logs.truth_row;
+        row.tick = self.k;
+        row.t_s = logs::round_us(t.t_s);
+        (row.x_m, row.y_m, row.z_m) = (t.com_pos_m.x, t.com_pos_m.y, t.com_pos_m.z);
+        (row.qw, row.qx, row.qy, row.qz) = (q.w, q.i, q.j, q.k);
+        (row.p_rad_s, row.q_rad_s, row.r_rad_s) = (t.body_rate_rad_s.x, t.body_rate_rad_s.y, t.body_rate_rad_s.z);
+        (row.com_lx_m, row.com_ly_m) = (t.com_in_lattice_m.x, t.com_in_lattice_m.y);
+        row.grounded = t.grounded;
         // Motor outputs of the modules docked at start (attached ones are not columns here).
         let modules = self.plant.modules();
-        for id in &self.ids {
-            match modules.iter().position(|m| m.id == *id) {
-                Some(i) => write!(truth, ",{:.9}", t.motor_output[i])?,
-                None => write!(truth, ",")?,
-            }
+        for (w, id) in row.motor_output.iter_mut().zip(&self.ids) {
+            *w = modules.iter().position(|m| m.id == *id).map(|i| t.motor_output[i]);
         }
-        writeln!(truth)?;
+        self.logs.truth.write(row)?;
         if self.report.crash.is_none()
             && let Some((tc, why)) = &t.crash
         {

@@ -19,6 +19,7 @@ pub mod channels;
 pub mod codec;
 pub mod events;
 pub mod lattice;
+pub mod logs;
 pub mod model;
 pub mod params;
 pub mod profile;

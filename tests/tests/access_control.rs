@@ -145,12 +145,11 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
     assert_eq!(s["crashed"], false);
     let leaders: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["leader"].as_u64().unwrap()).collect();
     assert_eq!(leaders, vec![4], "no forged presence or epoch moved the leadership");
-    let forged = FORGED_EPOCH.to_string();
-    let commands = std::fs::read_to_string(out.0.join("commands.csv")).unwrap();
-    assert!(!commands.lines().any(|l| l.split(',').nth(1) == Some(&forged)), "a forged command reached the plant");
-    let applied = std::fs::read_to_string(out.0.join("applied.csv")).unwrap();
-    assert!(applied.lines().count() > 1000);
-    assert!(!applied.lines().any(|l| l.contains(&forged)), "a forged setpoint or command reached a motor");
+    let commands = mrfa::plant_logs::read_commands(&out.0).unwrap();
+    assert!(!commands.iter().any(|c| c.epoch == FORGED_EPOCH), "a forged command reached the plant");
+    let applied = mrfa::plant_logs::read_applied(&out.0).unwrap();
+    assert!(applied.len() > 1000);
+    assert!(!applied.iter().any(|a| a.epoch == FORGED_EPOCH), "a forged setpoint or command reached a motor");
     assert_nothing_left(&name);
 }
 

@@ -276,13 +276,11 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     for k in ["foreign_array", "wire_version", "non_finite", "unknown_module"] {
         assert!(r[k].as_u64().unwrap() >= 1, "plant counted no {k} rejects: {r}");
     }
-    let applied = std::fs::read_to_string(out.0.join("applied.csv")).unwrap();
-    for line in applied.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        assert_ne!(f[2], "42", "a setpoint for a module outside the array was applied");
-        assert!(f[3].parse::<f64>().unwrap().is_finite(), "a non-finite setpoint was applied: {line}");
-        assert_ne!(f[4], u64::MAX.to_string(), "a forged setpoint was applied: {line}");
-        assert_ne!(f[4], "7777", "a setpoint older than the ESC timeout was applied: {line}");
+    for row in mrfa::plant_logs::read_applied(&out.0).unwrap() {
+        assert_ne!(row.id, 42, "a setpoint for a module outside the array was applied");
+        assert!(row.u.is_finite(), "a non-finite setpoint was applied: {row:?}");
+        assert_ne!(row.epoch, u64::MAX, "a forged setpoint was applied: {row:?}");
+        assert_ne!(row.epoch, 7777, "a setpoint older than the ESC timeout was applied: {row:?}");
     }
     assert!(plant["stale_setpoints_refused"].as_u64().unwrap() >= 1, "no stale setpoint refused: {plant}");
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.0.join("summary.json")).unwrap()).unwrap();

@@ -90,15 +90,8 @@ on_each_transport! {
         assert_eq!(causes(&s), ["start", "leader hung"]);
         // The resumed #4 never commanded again with its old epoch (the plant logs every command).
         let old_epoch = s["elections"][0]["epoch"].as_u64().unwrap();
-        let commands = std::fs::read_to_string(out.0.join("commands.csv")).unwrap();
-        let late_old: Vec<&str> = commands
-            .lines()
-            .skip(1)
-            .filter(|l| {
-                let f: Vec<&str> = l.split(',').collect();
-                f[0].parse::<u64>().unwrap() >= 5000 && f[1].parse::<u64>().unwrap() == old_epoch
-            })
-            .collect();
+        let commands = mrfa::plant_logs::read_commands(&out.0).unwrap();
+        let late_old: Vec<_> = commands.iter().filter(|c| c.tick >= 5000 && c.epoch == old_epoch).collect();
         assert!(late_old.is_empty(), "commands of the old epoch after the hang: {:?}", &late_old[..late_old.len().min(3)]);
         assert_eq!(s["invariants"]["stale_epoch_commands"], 0, "mrfa verify: stale-epoch commands");
         let hang = &events(&s)[0];

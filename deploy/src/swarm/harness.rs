@@ -524,6 +524,7 @@ impl<'a> Harness<'a> {
         if self.plant.set_motor(sp.id, t_k, sp.u) {
             self.rec.applied.push(AppliedRow {
                 line: self.rec.applied.len() + 2,
+                t_s: t_k,
                 tick: self.k,
                 id: sp.id,
                 u: sp.u,
