@@ -146,6 +146,13 @@ impl FlightTransport {
                 a.zenoh_config = None;
                 a.zenoh_listen = vec![ep(me)];
                 a.zenoh_connect = others.iter().filter(|s| **s != me).map(|s| ep(*s)).collect();
+                if a.zenoh_connect.is_empty() {
+                    // No peers to dial (the launcher, first up): an empty --zenoh-connect keeps the
+                    // config's endpoint, tcp/127.0.0.1:7447 — for `mrfa up` its own port, dialled
+                    // every 200 ms for the whole flight (CONNECTION_TO_SELF, 5 errors a second),
+                    // for `mrfa fly` whatever other array listens there.
+                    a.zenoh_set.push("connect/endpoints=[]".into());
+                }
                 a
             }
         }
@@ -579,6 +586,25 @@ fn write_events(path: &Path, events: &[Event]) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
+    use super::{FlightTransport, Slot};
+    use mrfa_shared::transport::{
+        any::{TransportArgs, TransportKind},
+        zenoh::load_config,
+    };
+
+    #[test]
+    fn a_mesh_process_dials_exactly_its_peers() {
+        let args = TransportArgs { transport: TransportKind::Zenoh, ..Default::default() };
+        let mesh = FlightTransport::Mesh { args, base: 7447, _reserved: None };
+        let connect = |me: Slot, others: &[Slot]| {
+            let c = load_config(&mesh.args_for(me, others).zenoh(), mrfa_shared::transport::zenoh::PEER_CONFIG).unwrap();
+            serde_json::from_str::<Vec<String>>(&c.get_json("connect/endpoints").unwrap()).unwrap()
+        };
+        assert!(connect(Slot::Launcher, &[]).is_empty(), "the launcher dialled the config's 7447: its own port");
+        assert_eq!(connect(Slot::Plant, &[Slot::Launcher]), ["tcp/127.0.0.1:7447"]);
+        assert_eq!(connect(Slot::Agent(2), &[Slot::Launcher, Slot::Plant, Slot::Agent(1)]).len(), 3);
+    }
+
     #[test]
     fn the_launcher_expects_the_build_ids_the_roles_print() {
         assert_eq!(env!("MRFA_AGENT_BUILD_ID"), module_agent::cli::BUILD_ID);
