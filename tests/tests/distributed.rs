@@ -159,10 +159,15 @@ on_each_transport! {
         let name = unique("failover");
         let out = RunDir::new(&name);
         let up = start_up(t, &name, &out);
-        let child = up.child;
-        std::thread::sleep(Duration::from_millis(1500));
+        // Synchronised on the mission clock (`mrfa status`), not on sleeps: #4 leads and has flown
+        // a second, is killed, someone else commands, and the array flies a second under it.
+        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "#4 leading for 1 s", |l, k| l == 4 && k >= 1000);
+        let killed_at = st["tick"].as_u64().unwrap();
         send(agent_pid(&name, 4), nix::sys::signal::Signal::SIGKILL);
-        std::thread::sleep(Duration::from_millis(1500));
+        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "a new leader", |l, k| l != 4 && k > killed_at);
+        let new_at = st["tick"].as_u64().unwrap();
+        wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "1 s under the new leader", |l, k| l != 4 && k >= new_at + 1000);
+        let child = up.child;
         send(child.id(), nix::sys::signal::Signal::SIGINT);
         let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -193,7 +198,11 @@ fn a_run_after_a_sigkilled_run_starts_cleanly() {
     for pid in processes_of(&name) {
         let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL);
     }
-    std::thread::sleep(Duration::from_millis(200));
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !processes_of(&name).is_empty() {
+        assert!(std::time::Instant::now() < deadline, "SIGKILLed processes of {name} still running: {:?}", processes_of(&name));
+        std::thread::sleep(Duration::from_millis(10));
+    }
     assert!(!iceoryx::namespace_files(&name).is_empty(), "a SIGKILLed run leaves shared memory (what this test is about)");
     let second = RunDir::new(&format!("{name}-b"));
     let s = fly(&["hover", "--lockstep"], &name, &second);

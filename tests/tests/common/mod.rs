@@ -224,18 +224,31 @@ pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
 /// Polls `mrfa status INSTANCE --json` until it answers that a leader is commanding (a command
 /// of a tick has been seen), at most `limit`; returns that answer.
 pub fn wait_until_commanding(instance: &str, tool_args: &[String], limit: Duration) -> serde_json::Value {
+    wait_for_status(instance, tool_args, limit, "a leader commanding", |_, _| true)
+}
+
+/// Polls `mrfa status INSTANCE --json` until a leader commands and `until(leader, tick)` holds,
+/// at most `limit` (`what` names the condition in the failure); returns that answer.
+pub fn wait_for_status(
+    instance: &str,
+    tool_args: &[String],
+    limit: Duration,
+    what: &str,
+    until: impl Fn(u64, u64) -> bool,
+) -> serde_json::Value {
     let deadline = Instant::now() + limit;
     loop {
         let o = Command::new(bin("mrfa")).args(["status", instance, "--json"]).args(tool_args).output().unwrap();
         if o.status.success()
             && let Ok(st) = serde_json::from_slice::<serde_json::Value>(&o.stdout)
-            && st["leader"].as_u64().is_some_and(|l| l > 0)
-            && st["tick"].as_u64().is_some()
+            && let (Some(leader), Some(tick)) = (st["leader"].as_u64(), st["tick"].as_u64())
+            && leader > 0
+            && until(leader, tick)
         {
             return st;
         }
         let last = format!("{} {}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-        assert!(Instant::now() < deadline, "mrfa up {instance}: no leader commanding within {limit:?}; last status: {last}");
+        assert!(Instant::now() < deadline, "mrfa up {instance}: not {what} within {limit:?}; last status: {last}");
         std::thread::sleep(Duration::from_millis(100));
     }
 }
