@@ -129,12 +129,25 @@ on_each_transport! {
         let up = start_up(t, &name, &out);
         let child = up.child;
         assert_eq!(processes_of(&name).len(), 7, "plant-sim and six agents");
-        let status = Command::new(bin("mrfa")).args(["status", &name, "--json"]).args(&up.tool_args).output().unwrap();
-        assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-        let st: Value = serde_json::from_slice(&status.stdout).unwrap();
-        // Module 4 leads unless a scheduling stall on this shared machine caused a (fenced) failover.
-        assert!((1..=6).contains(&st["leader"].as_u64().expect("a leader is commanding")), "{st}");
-        assert_eq!(st["members"].as_array().unwrap().len(), 6);
+        // Module 4 leads unless a scheduling stall on this shared machine caused a (fenced)
+        // failover; whoever leads, every member names it (a snapshot taken mid-handover may
+        // not: the status is read until it agrees, at most 5 s).
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        let st = loop {
+            let status = Command::new(bin("mrfa")).args(["status", &name, "--json"]).args(&up.tool_args).output().unwrap();
+            assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+            let st: Value = serde_json::from_slice(&status.stdout).unwrap();
+            let leader = st["leader"].as_u64().expect("a leader is commanding");
+            let members = st["members"].as_array().unwrap();
+            if members.iter().all(|m| m["leader_seen"].as_u64() == Some(leader)) || std::time::Instant::now() > deadline {
+                break st;
+            }
+        };
+        let leader = st["leader"].as_u64().unwrap();
+        let members = st["members"].as_array().unwrap();
+        assert_eq!(members.len(), 6);
+        assert!(members.iter().any(|m| m["id"].as_u64() == Some(leader)), "the leader is a member: {st}");
+        assert!(members.iter().all(|m| m["leader_seen"].as_u64() == Some(leader)), "one leader for all: {st}");
         assert!(st["members"].as_array().unwrap().iter().all(|m| m["u"].as_f64().is_some_and(|u| (0.0..=1.0).contains(&u))));
         send(child.id(), nix::sys::signal::Signal::SIGINT);
         let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
@@ -225,7 +238,14 @@ on_each_transport! {
         assert_eq!(sb["elections"][0]["leader"], 2, "the second array is MRFA-3: its own membership, its own leader");
         for s in [&sa, &sb] {
             assert_eq!(s["crashed"], false);
-            assert_eq!(s["frames_dropped"], 0, "neither array saw the other's frames");
+            // Every process of both arrays (not only the plant) refused no frame of another array:
+            // the namespaces kept them apart, nothing crossed to be refused.
+            let drops = s["drops"].as_array().expect("drops per process");
+            assert_eq!(drops.len(), 7, "{drops:?}");
+            for d in drops {
+                assert_eq!(d["rejects"]["foreign_array"], 0, "{} saw the other array's frames: {d}", d["process"]);
+                assert_eq!(d["transport"]["decode_failures"], 0, "{d}");
+            }
             assert_eq!(s["elections"].as_array().unwrap().len(), 1);
         }
         assert_nothing_left(&a);
