@@ -181,9 +181,7 @@ pub fn bench_loop(
     std::fs::write(&array, array_text)?;
     let duration = ticks as f64 / rate;
     let hover = files::SCENARIOS.iter().find(|s| s.0 == "hover").unwrap().1;
-    let scenario_text = hover
-        .replace("duration_s = 10.0", &format!("duration_s = {duration}"))
-        .replace("rate_hz = 1000.0", &format!("rate_hz = {rate:.1}"));
+    let scenario_text = files::edit_scenario(hover, &[(&["duration_s"], duration.into()), (&["control", "rate_hz"], rate.into())])?;
     let scenario = dir.join("scenario.toml");
     std::fs::write(&scenario, scenario_text)?;
     let gains = dir.join("gains.toml");

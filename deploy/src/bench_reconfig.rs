@@ -60,15 +60,29 @@ pub struct ReconfigReport {
 
 const HOVER_EVENTS_AT_S: f64 = 5.0;
 
-/// The hover scenario of the shipped failure scenarios with `events` instead of theirs.
-fn hover_with(events: &str, name: &str) -> String {
+/// The hover scenario of the shipped failure scenarios, named `name`, with `events` instead of
+/// theirs and, if given, another model (edited as TOML data: [`files::edit_scenario`]).
+fn hover_with(events: Vec<toml::Value>, name: &str, model: Option<&str>) -> Result<String> {
     let base = files::SCENARIOS.iter().find(|s| s.0 == "kill-follower").expect("shipped").1;
-    let head = &base[..base.find("[[events]]").unwrap_or(base.len())];
-    format!("{}\n{events}", head.replace("name = \"kill-follower\"", &format!("name = \"{name}\"")))
+    let mut edits: Vec<(&[&str], toml::Value)> = vec![(&["name"], name.into()), (&["events"], toml::Value::Array(events))];
+    if let Some(m) = model {
+        edits.push((&["control", "model"], m.into()));
+    }
+    files::edit_scenario(base, &edits)
 }
 
-fn kill(id: u16, signal: &str) -> String {
-    format!("[[events]]\nt_s = {HOVER_EVENTS_AT_S}\nkind = \"kill\"\nid = {id}\nsignal = \"{signal}\"\n\n")
+/// A `kill` event: `signal` to module `id`'s agent at `t_s`.
+fn kill_at(id: u16, signal: &str, t_s: f64) -> toml::Value {
+    let mut e = toml::Table::new();
+    e.insert("t_s".into(), t_s.into());
+    e.insert("kind".into(), "kill".into());
+    e.insert("id".into(), i64::from(id).into());
+    e.insert("signal".into(), signal.into());
+    toml::Value::Table(e)
+}
+
+fn kill(id: u16, signal: &str) -> toml::Value {
+    kill_at(id, signal, HOVER_EVENTS_AT_S)
 }
 
 fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flight::FlySummary, PathBuf, mrfa_shared::scenario::Scenario)> {
@@ -125,19 +139,20 @@ pub fn bench_reconfig(seeds: u64, json: bool) -> Result<()> {
     let dir = PathBuf::from(format!("runs/bench-reconfig-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut cases = Vec::new();
-    let plans: [(&str, String); 4] = [
-        ("SIGKILL follower #1", kill(1, "KILL")),
-        ("SIGSTOP follower #1 (300 ms)", format!("{}{}", kill(1, "STOP"), kill(1, "CONT").replace("t_s = 5", "t_s = 5.3"))),
-        ("SIGKILL leader #4", kill(4, "KILL")),
-        ("SIGSTOP leader #4 (300 ms)", format!("{}{}", kill(4, "STOP"), kill(4, "CONT").replace("t_s = 5", "t_s = 5.3"))),
+    let resume_s = HOVER_EVENTS_AT_S + 0.3;
+    let plans: [(&str, Vec<toml::Value>); 4] = [
+        ("SIGKILL follower #1", vec![kill(1, "KILL")]),
+        ("SIGSTOP follower #1 (300 ms)", vec![kill(1, "STOP"), kill_at(1, "CONT", resume_s)]),
+        ("SIGKILL leader #4", vec![kill(4, "KILL")]),
+        ("SIGSTOP leader #4 (300 ms)", vec![kill(4, "STOP"), kill_at(4, "CONT", resume_s)]),
     ];
     for seed in 1..=seeds {
         // The no-fault run of the same seed: the envelope the faults are compared with.
-        let (_, base_dir, base_sc) = fly(&dir, "baseline", &hover_with("", "baseline"), seed)?;
+        let (_, base_dir, base_sc) = fly(&dir, "baseline", &hover_with(Vec::new(), "baseline", None)?, seed)?;
         let (bz, ba) = window(&base_dir, &base_sc, HOVER_EVENTS_AT_S)?;
         for (i, (what, events)) in plans.iter().enumerate() {
             let name = format!("case{i}");
-            let (s, _, _) = fly(&dir, &name, &hover_with(events, &name), seed)?;
+            let (s, _, _) = fly(&dir, &name, &hover_with(events.clone(), &name, None)?, seed)?;
             let e = s.events.first().context("no event recorded")?;
             if !json {
                 eprintln!("  seed {seed}: {what}: detection {:?} ms, failover {:?} ms", e.detection_ms, e.failover_ms);
@@ -158,8 +173,7 @@ pub fn bench_reconfig(seeds: u64, json: bool) -> Result<()> {
     for (model, a, b) in ["origin", "com"].into_iter().flat_map(|m| (1..=6u16).flat_map(move |a| ((a + 1)..=6).map(move |b| (m, a, b)))) {
         {
             let name = format!("pair{a}{b}-{model}");
-            let text = hover_with(&format!("{}{}", kill(a, "KILL"), kill(b, "KILL")), &name)
-                .replace("model = \"origin\"", &format!("model = \"{model}\""));
+            let text = hover_with(vec![kill(a, "KILL"), kill(b, "KILL")], &name, Some(model))?;
             let (s, _, _) = fly(&dir, &name, &text, 1)?;
             let control = s.events.iter().rev().find_map(|e| e.control.clone()).unwrap_or_else(|| "-".into());
             let tilt = s.events.iter().map(|e| e.max_tilt_excursion_deg).fold(0.0, f64::max);
@@ -237,4 +251,23 @@ pub fn describe(r: &ReconfigReport) -> String {
         );
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrfa_shared::{model::ModelKind, scenario::Scenario};
+
+    #[test]
+    fn a_case_is_the_shipped_hover_with_its_own_events_name_and_model() {
+        let text = hover_with(vec![kill(4, "STOP"), kill_at(4, "CONT", 5.3)], "case3", Some("com")).unwrap();
+        let sc = Scenario::from_str(&text, "case3.toml").unwrap();
+        assert_eq!(sc.name, "case3");
+        assert_eq!(sc.control.model, ModelKind::Com);
+        let times: Vec<f64> = sc.events.iter().map(|e| e.t_s).collect();
+        assert_eq!(times, [5.0, 5.3], "the shipped kill at 5 s is replaced, not kept");
+        let baseline = Scenario::from_str(&hover_with(Vec::new(), "baseline", None).unwrap(), "baseline.toml").unwrap();
+        assert!(baseline.events.is_empty());
+        assert_eq!(baseline.control.model, ModelKind::Origin);
+    }
 }

@@ -49,3 +49,34 @@ pub fn load_gains(arg: &str) -> Result<GainSet> {
     let (text, file) = resolve("param", arg, GAINS)?;
     Ok(GainSet::from_str(&text, &file)?)
 }
+
+/// A shipped scenario's TOML text with values set by key path (`["control", "rate_hz"]`), as
+/// data: parsed, edited and written back (no string replacement that silently misses when a
+/// shipped file is reformatted). A path whose table is missing is an error naming it.
+pub fn edit_scenario(text: &str, edits: &[(&[&str], toml::Value)]) -> Result<String> {
+    let mut doc: toml::Table = toml::from_str(text).context("a shipped scenario does not parse")?;
+    for (path, value) in edits {
+        let (last, tables) = path.split_last().context("an empty key path")?;
+        let mut t = &mut doc;
+        for key in tables {
+            t = t.get_mut(*key).and_then(toml::Value::as_table_mut).with_context(|| format!("scenario has no table [{key}]"))?;
+        }
+        t.insert(last.to_string(), value.clone());
+    }
+    Ok(toml::to_string(&doc)?)
+}
+
+#[cfg(test)]
+mod edit_tests {
+    use super::*;
+
+    #[test]
+    fn edits_land_where_their_paths_say_and_a_missing_table_is_an_error() {
+        let hover = SCENARIOS.iter().find(|s| s.0 == "hover").unwrap().1;
+        let text = edit_scenario(hover, &[(&["duration_s"], 2.5.into()), (&["control", "rate_hz"], 500.0.into())]).unwrap();
+        let sc = Scenario::from_str(&text, "hover.toml").unwrap();
+        assert_eq!((sc.duration_s, sc.control.rate_hz), (2.5, 500.0));
+        let e = edit_scenario(hover, &[(&["nope", "x"], 1.into())]).unwrap_err().to_string();
+        assert!(e.contains("[nope]"), "{e}");
+    }
+}
