@@ -173,6 +173,15 @@ pub struct Tracked {
     pub in_flight: bool,
 }
 
+/// The tracking error |actual − reference| per channel [z m, φ θ ψ rad], yaw wrapped to ±π: the
+/// one definition every flight figure uses (`mrfa fly` summaries, `mrfa sim`, recordings).
+pub fn tracking_error(actual: [f64; 4], reference: [f64; 4]) -> [f64; 4] {
+    std::array::from_fn(|c| {
+        let e = actual[c] - reference[c];
+        if c == 3 { wrap_angle(e).abs() } else { e.abs() }
+    })
+}
+
 /// Tracking of `truth` against `scenario`'s profile at the lattice point `centre` (the centre
 /// of the first leader's module).
 pub fn tracked(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) -> Vec<Tracked> {
@@ -193,10 +202,7 @@ pub fn tracked(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) ->
                 landed = true;
             }
             let in_flight = !r.grounded && r.t_s >= scenario.control.arm_s && !landed;
-            let error = std::array::from_fn(|c| {
-                let e = actual[c] - reference[c];
-                if c == 3 { wrap_angle(e).abs() } else { e.abs() }
-            });
+            let error = tracking_error(actual, reference);
             Tracked { t_s: r.t_s, actual, reference, error, in_flight }
         })
         .collect()
@@ -401,4 +407,15 @@ pub fn describe(s: &FlySummary, out: &Path) -> String {
 
 fn ok(b: bool) -> &'static str {
     if b { "ok" } else { "BROKEN" }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_tracking_error_wraps_yaw_only() {
+        let pi = std::f64::consts::PI;
+        let e = super::tracking_error([1.0, 0.1, -0.2, pi - 0.01], [1.5, 0.0, 0.0, -pi + 0.01]);
+        let want = [0.5, 0.1, 0.2, 0.02];
+        assert!(e.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12), "{e:?}");
+    }
 }

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use array_coordinator::{
     alloc::MotorHealth,
-    control::{ftsmc::Controller, ftsmc::wrap_angle, gains::GainSet},
+    control::{ftsmc::Controller, gains::GainSet},
     coordinator::{Coordinator, Measurement},
 };
 use mrfa_shared::{
@@ -230,11 +230,11 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         let euler = truth.euler_rad();
         let actual = [truth.point_m(&reference_point).z, euler[0], euler[1], euler[2]];
         let reference = [refs[0].value, refs[1].value, refs[2].value, refs[3].value];
+        let error = crate::flight::tracking_error(actual, reference);
         for c in 0..4 {
-            let e = if c == 3 { wrap_angle(actual[c] - reference[c]) } else { actual[c] - reference[c] };
-            acc[c] += e.abs();
+            acc[c] += error[c];
             if !truth.grounded && out.armed {
-                max_err[c] = max_err[c].max(e.abs());
+                max_err[c] = max_err[c].max(error[c]);
             }
         }
         let (sat, unatt) = match &out.allocation {
