@@ -12,7 +12,7 @@ fn theorem1_bound_is_1_48906_s_with_delta_0_99_and_1_47416_s_with_delta_1() {
     let t1 = reaching_tmax(&g, 1.0, 1.0, SplitVariant::Optimal);
     assert!((t99 - 1.48906).abs() < 5e-6, "T_max(0.99) = {t99}");
     assert!((t1 - 1.47416).abs() < 5e-6, "T_max(1) = {t1}");
-    assert!((reaching_tmax_closed_form(&g, 1.0, 0.99) - t99).abs() < 1e-12);
+    approx::assert_abs_diff_eq!(reaching_tmax_closed_form(&g, 1.0, 0.99), t99, epsilon = 1e-12);
 }
 
 #[test]
@@ -39,7 +39,7 @@ fn ref29_lemma1_bound_is_3_747_s() {
 #[test]
 fn lemma3_delta_solves_its_fixed_point_and_bounds_the_tanh_gap() {
     let d = lemma3_delta();
-    assert!((d - (-(d + 1.0)).exp()).abs() < 1e-12);
+    approx::assert_abs_diff_eq!(d, (-(d + 1.0)).exp(), epsilon = 1e-12);
     assert!((d - 0.2785).abs() < 1e-4, "δ = {d}");
     for eps in [1e-3, 0.005, 0.1, 1.0, 7.0] {
         for i in -2000..=2000 {

@@ -37,7 +37,7 @@ fn mrfa2_and_mrfa3_inertia_keep_the_product_term() {
                 assert!((j[(r, c)] - w[r][c]).abs() < 5e-6, "J[{r}{c}] = {} vs {}", j[(r, c)], w[r][c]);
             }
         }
-        assert!((j[(2, 2)] - jzz).abs() < 5e-6);
+        approx::assert_abs_diff_eq!(j[(2, 2)], jzz, epsilon = 5e-6);
     }
 }
 
@@ -65,7 +65,7 @@ fn hex19_hover_balances_its_ten_cw_against_nine_ccw_rotors() {
     let m = a.model(ModelKind::Origin);
     let out = Allocator::healthy(&m).unwrap().unbounded(&m.hover_motor_wrench());
     assert!(out.unattained.norm() < 1e-9);
-    assert!((u_sum(&out.u) * 8.0 - m.mass_kg * 9.81).abs() < 1e-9);
+    approx::assert_abs_diff_eq!(u_sum(&out.u) * 8.0, m.mass_kg * 9.81, epsilon = 1e-9);
     assert!(out.u.iter().all(|u| (u - 0.2882).abs() < 0.02));
 }
 
@@ -183,7 +183,7 @@ fn the_acceleration_moment_is_the_weight_moment_scaled_by_a_over_g_and_vanishes_
     let g = m.params.gravity_m_s2;
     // MRFA-1's CoM is 0.1732 m along +x from #4: m r_c × a ẑ = (0, −m x_c a, 0) about #4.
     let am = m.acceleration_moment(2.0);
-    assert!((am[2] - m.gravity_wrench()[2] * 2.0 / g).abs() < 1e-12);
+    approx::assert_abs_diff_eq!(am[2], m.gravity_wrench()[2] * 2.0 / g, epsilon = 1e-12);
     assert!((am[2] + 1.41 * 0.173_205 * 2.0).abs() < 1e-4, "{am}");
     assert!(am[0] == 0.0 && am[3] == 0.0 && am[1].abs() < 1e-12);
     let about_com = a.model(ModelKind::Com).acceleration_moment(2.0);

@@ -209,7 +209,7 @@ mod tests {
         let (_, seen) = explain("t = 3.000 s: ground impact at 3.10 m/s", 3.0, &applied, DT, &[], &[], &[]);
         assert_eq!(seen.len(), 1, "{seen:?}");
         assert_eq!(seen[0].what, "#5 stale (no fresh setpoint for more than 50 ms)");
-        assert!((seen[0].t_s - 2.5).abs() < 1e-9);
+        approx::assert_abs_diff_eq!(seen[0].t_s, 2.5, epsilon = 1e-9);
     }
 
     #[test]

@@ -43,14 +43,14 @@ fn check_prints_the_model_of_mrfa1() {
     assert_eq!(v["array"], "mrfa-1");
     assert_eq!(v["origin"], 4);
     assert_eq!(v["modules"].as_array().unwrap().len(), 6);
-    assert!((f(&v["mass_kg"]) - 1.41).abs() < 1e-12);
+    approx::assert_abs_diff_eq!(f(&v["mass_kg"]), 1.41, epsilon = 1e-12);
     let j = &v["inertia_about_origin"];
     assert!((f(&j[0][0]) - 0.09635).abs() < 5e-6 && (f(&j[1][1]) - 0.18095).abs() < 5e-6 && (f(&j[2][2]) - 0.27730).abs() < 5e-6);
     assert_eq!(v["b_e1"].as_array().unwrap().len(), 4);
     assert_eq!(v["b_e1"][0].as_array().unwrap().len(), 6);
     assert_eq!(v["b_e2"][3], serde_json::json!([0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
     for u in v["hover_u"].as_array().unwrap() {
-        assert!((f(u) - 0.2882).abs() < 1e-4);
+        approx::assert_abs_diff_eq!(f(u), 0.2882, epsilon = 1e-4);
     }
     assert_eq!(v["rank"], 4);
     assert!(f(&v["acai"]) > 0.0);
@@ -83,7 +83,7 @@ fn check_rejects_a_bad_file_naming_file_module_and_field() {
 fn alloc_hovers_and_finds_the_corner_without_2_and_6() {
     let v = json(&["alloc", "mrfa-1", "--wrench", "13.8321,0,0,0", "--json"]);
     for u in v["u"].as_array().unwrap() {
-        assert!((f(u) - 0.2882).abs() < 1e-4);
+        approx::assert_abs_diff_eq!(f(u), 0.2882, epsilon = 1e-4);
     }
     let v = json(&["alloc", "mrfa-1", "--wrench", "13.8321,0,0,0", "--failed", "2,6", "--bounded", "--json"]);
     let u: Vec<f64> = v["u"].as_array().unwrap().iter().map(f).collect();
@@ -100,7 +100,7 @@ fn alloc_hovers_and_finds_the_corner_without_2_and_6() {
 #[test]
 fn reaching_law_reports_the_bound_and_six_reach_times() {
     let v = json(&["reaching-law", "--json"]);
-    assert!((f(&v["tmax_s"]) - 1.48906).abs() < 5e-6);
+    approx::assert_abs_diff_eq!(f(&v["tmax_s"]), 1.48906, epsilon = 5e-6);
     let runs = v["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 6);
     for r in runs {
@@ -124,7 +124,7 @@ fn plant_runs_open_loop_from_a_command_csv() {
     assert_eq!(samples.len(), 51, "every 10 ms");
     let last = samples.last().unwrap();
     assert!((f(&last["com_pos_m"][2]) - 10.0).abs() < 1e-6, "uniform hover holds height: {last}");
-    assert!((f(&last["t"]) - 0.5).abs() < 1e-9);
+    approx::assert_abs_diff_eq!(f(&last["t"]), 0.5, epsilon = 1e-9);
     assert_eq!(last["quat_wxyz"].as_array().unwrap().len(), 4);
     std::fs::write(&csv, "t,u_1,u_2\n0,0.1,0.1\n").unwrap();
     let (ok, _, err) = mrfa(&["plant", "mrfa-1", "--commands", &csv, "--duration", "0.1"]);

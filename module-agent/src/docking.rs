@@ -97,7 +97,7 @@ mod tests {
     fn a_lost_motor_holds_then_decays() {
         assert_eq!(predicted_output(0.3, 1.0, 1.04, 0.05, 0.02), Some(0.3));
         let later = predicted_output(0.3, 1.0, 1.07, 0.05, 0.02).unwrap();
-        assert!((later - 0.3 * (-1.0f64).exp()).abs() < 1e-12);
+        approx::assert_abs_diff_eq!(later, 0.3 * (-1.0f64).exp(), epsilon = 1e-12);
         assert_eq!(predicted_output(0.3, 1.0, 1.3, 0.05, 0.02), None);
     }
 }

@@ -171,7 +171,7 @@ mod tests {
         assert!((s.recent_max_s(0.4) - 0.004).abs() < 1e-12, "the second peer's longest silence");
         assert_eq!(s.timeout_s(0.4, T, CAP), T);
         s.observe(0.5, 3, 0.014, CAP); // …until a second peer shows a long one too
-        assert!((s.timeout_s(0.6, T, CAP) - 0.032).abs() < 1e-12);
+        approx::assert_abs_diff_eq!(s.timeout_s(0.6, T, CAP), 0.032, epsilon = 1e-12);
     }
 
     #[test]
@@ -208,7 +208,7 @@ mod tests {
         assert!((s.timeout_s(11.8, T, CAP) - 0.034).abs() < 1e-12, "next bucket: still remembered");
         assert_eq!(s.timeout_s(12.1, T, CAP), T, "two buckets later: forgotten");
         both(&mut s, 11.5, 0.008); // a later observation moves the buckets on
-        assert!((s.recent_max_s(11.6) - 0.015).abs() < 1e-12);
+        approx::assert_abs_diff_eq!(s.recent_max_s(11.6), 0.015, epsilon = 1e-12);
         both(&mut s, 12.3, 0.004);
         assert!((s.recent_max_s(12.4) - 0.008).abs() < 1e-12, "10.2's silence has aged out, 11.5's has not");
         both(&mut s, 20.0, 0.005);
@@ -220,6 +220,6 @@ mod tests {
         let mut s = Suspicion::default();
         both(&mut s, 7.1, 0.004);
         both(&mut s, 6.9, 0.011); // drained after a frame of the next bucket
-        assert!((s.recent_max_s(7.2) - 0.011).abs() < 1e-12);
+        approx::assert_abs_diff_eq!(s.recent_max_s(7.2), 0.011, epsilon = 1e-12);
     }
 }

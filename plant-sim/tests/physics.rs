@@ -140,7 +140,7 @@ fn attach_and_detach_rebuild_mass_properties_and_refuse_bad_cells() {
     assert_eq!(p.attach(ModuleSpec { cell: Cell::new(5, 5), ..new }), Err(DockError::NotAdjacent(Cell::new(5, 5))));
     p.attach(new).unwrap();
     let (m, _, _) = p.mass_properties();
-    assert!((m - 7.0 * 0.235).abs() < 1e-12);
+    approx::assert_abs_diff_eq!(m, 7.0 * 0.235, epsilon = 1e-12);
     // Material points stay where they were.
     let after = p.truth().point_m(&a.modules[0].cell.centre_m(0.2));
     assert!((after - before).norm() < 1e-12);

@@ -92,14 +92,14 @@ mod tests {
     fn minimum_jerk_segment_has_matching_derivatives() {
         let c = Channel { knots: vec![(1.0, 0.0), (4.0, 2.0)] };
         assert_eq!(c.at(0.0).value, 0.0);
-        assert!((c.at(2.5).value - 1.0).abs() < 1e-12);
+        approx::assert_abs_diff_eq!(c.at(2.5).value, 1.0, epsilon = 1e-12);
         assert_eq!(c.at(5.0).value, 2.0);
         let h = 1e-6;
         for t in [1.3, 2.0, 3.7] {
             let num_d1 = (c.at(t + h).value - c.at(t - h).value) / (2.0 * h);
             let num_d2 = (c.at(t + h).d1 - c.at(t - h).d1) / (2.0 * h);
-            assert!((num_d1 - c.at(t).d1).abs() < 1e-6);
-            assert!((num_d2 - c.at(t).d2).abs() < 1e-5);
+            approx::assert_abs_diff_eq!(num_d1, c.at(t).d1, epsilon = 1e-6);
+            approx::assert_abs_diff_eq!(num_d2, c.at(t).d2, epsilon = 1e-5);
         }
     }
 }

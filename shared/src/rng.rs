@@ -115,6 +115,6 @@ mod tests {
         let mut w = HeldNoise::band_limited(1, 2, 0.05, 0.1);
         assert_eq!(w.at(0.0), w.at(0.0999));
         assert_ne!(w.at(0.0999), w.at(0.1));
-        assert!((w.sigma - 0.7071).abs() < 1e-4);
+        approx::assert_abs_diff_eq!(w.sigma, 0.7071, epsilon = 1e-4);
     }
 }

@@ -73,7 +73,7 @@ on_each_transport! {
         assert_eq!(truth.len(), reference.samples.len());
         let mut worst: f64 = 0.0;
         for (row, s) in truth.iter().zip(&reference.samples) {
-            assert!((row.t_s - s.t_s).abs() < 1e-9);
+            approx::assert_abs_diff_eq!(row.t_s, s.t_s, epsilon = 1e-9);
             let q = row.q.quaternion();
             let d = [
                 row.com.x - s.com_pos_m[0],

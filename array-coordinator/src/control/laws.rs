@@ -254,8 +254,8 @@ mod tests {
         let g = SurfaceGains { c1: 2.0, alpha: 1.5, c2: 2.0, beta: 0.6, eps: 0.01 };
         let h = 1e-9;
         for e in [g.eps, -g.eps] {
-            assert!((g.phi(e - h) - g.phi(e + h)).abs() < 1e-6);
-            assert!((g.phi_prime(e - h) - g.phi_prime(e + h)).abs() < 1e-5);
+            approx::assert_abs_diff_eq!(g.phi(e - h), g.phi(e + h), epsilon = 1e-6);
+            approx::assert_abs_diff_eq!(g.phi_prime(e - h), g.phi_prime(e + h), epsilon = 1e-5);
         }
         assert_eq!(g.phi(0.0), 0.0);
         assert!(g.g(0.0).is_finite());
@@ -285,6 +285,6 @@ mod tests {
     fn n1_runs_from_o_to_l() {
         let c = ChatteringGains { eps1: 0.005, l: 1.5, o: 0.8, n_coef: 1.0, n_exp: 1.0 };
         assert_eq!(c.n1(0.0), 0.8);
-        assert!((c.n1(100.0) - 1.5).abs() < 1e-12);
+        approx::assert_abs_diff_eq!(c.n1(100.0), 1.5, epsilon = 1e-12);
     }
 }
