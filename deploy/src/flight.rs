@@ -416,6 +416,8 @@ mod tests {
         let pi = std::f64::consts::PI;
         let e = super::tracking_error([1.0, 0.1, -0.2, pi - 0.01], [1.5, 0.0, 0.0, -pi + 0.01]);
         let want = [0.5, 0.1, 0.2, 0.02];
-        assert!(e.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12), "{e:?}");
+        for (a, b) in e.into_iter().zip(want) {
+            approx::assert_abs_diff_eq!(a, b, epsilon = 1e-12);
+        }
     }
 }

@@ -312,12 +312,11 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
 pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
     use mrfa_shared::logs::{CsvLog, TrajectoryRecord, round_us, trajectory_header};
     let mut log = CsvLog::create(path, &trajectory_header(&run.ids))?;
-    let mut row = TrajectoryRecord::default();
     for s in &run.samples {
         let [z_d, phi_d, theta_d, psi_d] = s.reference;
         let [z, phi, theta, psi] = s.actual;
         let [tz, tx, ty, tzz] = s.tau;
-        row = TrajectoryRecord {
+        log.write(&TrajectoryRecord {
             t_s: round_us(s.t_s),
             z_d_m: z_d,
             z_m: z,
@@ -335,11 +334,8 @@ pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
             armed: s.armed,
             saturated: s.saturated,
             grounded: s.grounded,
-            u: std::mem::take(&mut row.u),
-        };
-        row.u.clear();
-        row.u.extend_from_slice(&s.u);
-        log.write(&row)?;
+            u: s.u.clone(),
+        })?;
     }
     log.flush()?;
     Ok(())

@@ -468,19 +468,7 @@ impl<'a> Server<'a> {
             }
             self.report.setpoints_applied += 1;
             self.audit.applied((sp.epoch, sp.leader_id, sp.command_tick));
-            self.logs.applied.write(&AppliedRecord {
-                line: 0,
-                t_s: logs::round_us(t_k),
-                tick: k,
-                id: sp.id,
-                u: sp.u,
-                epoch: sp.epoch,
-                leader: sp.leader_id,
-                setpoint_tick: sp.tick,
-                command_tick: sp.command_tick,
-                hold: sp.hold,
-                membership_version: sp.membership_version,
-            })?;
+            self.logs.applied.write(&AppliedRecord::of(&sp, k, t_k))?;
             if sp.tick >= k {
                 self.wait.held.insert(sp.id);
             }

@@ -148,6 +148,23 @@ pub struct AppliedRecord {
 }
 
 impl AppliedRecord {
+    /// The row of setpoint `sp` applied in tick `tick` at `t_s` (line 0: not read from a file).
+    pub fn of(sp: &crate::wire::agent_to_plant::MotorSetpoint, tick: u64, t_s: f64) -> Self {
+        Self {
+            line: 0,
+            t_s: round_us(t_s),
+            tick,
+            id: sp.id,
+            u: sp.u,
+            epoch: sp.epoch,
+            leader: sp.leader_id,
+            setpoint_tick: sp.tick,
+            command_tick: sp.command_tick,
+            hold: sp.hold,
+            membership_version: sp.membership_version,
+        }
+    }
+
     /// A fresh setpoint: from a command, not a hold or fail-safe.
     pub fn fresh(&self) -> bool {
         self.hold == 0
@@ -303,21 +320,16 @@ pub enum Header<'a> {
 
 impl Header<'_> {
     fn check(&self, file: &str, got: &csv::StringRecord) -> Result<(), LogError> {
-        let (fixed, prefix) = match *self {
-            Header::Named(c) => (c, None),
-            Header::PerModule(c, p) => (c, Some(p)),
-        };
-        let got_fixed: Vec<&str> = if prefix.is_some() { got.iter().take(fixed.len()).collect() } else { fixed.to_vec() };
-        let extra_ok = match prefix {
+        let (ok, want) = match *self {
             // By name: any order (pandas may have rewritten it), but every column and no other.
-            None => got.len() == fixed.len() && fixed.iter().all(|c| got.iter().any(|g| g == *c)),
-            Some(p) => got.iter().skip(fixed.len()).all(|c| c.strip_prefix(p).is_some_and(|id| id.parse::<ModuleId>().is_ok())),
+            Header::Named(c) => (got.len() == c.len() && c.iter().all(|n| got.iter().any(|g| g == *n)), c.join(",")),
+            Header::PerModule(c, p) => {
+                let per_module = |col: &str| col.strip_prefix(p).is_some_and(|id| id.parse::<ModuleId>().is_ok());
+                let ok = got.len() >= c.len() && got.iter().zip(c).all(|(g, n)| g == *n) && got.iter().skip(c.len()).all(per_module);
+                (ok, format!("{},{p}<id>…", c.join(",")))
+            }
         };
-        if got_fixed != fixed || !extra_ok {
-            let want = match prefix {
-                None => fixed.join(","),
-                Some(p) => format!("{},{p}<id>…", fixed.join(",")),
-            };
+        if !ok {
             let got: Vec<&str> = got.iter().collect();
             return Err(LogError::new(file, Some(1), format!("header {:?} is not {want:?}", got.join(","))));
         }

@@ -132,22 +132,12 @@ on_each_transport! {
         // Module 4 leads unless a scheduling stall on this shared machine caused a (fenced)
         // failover; whoever leads, every member names it (a snapshot taken mid-handover may
         // not: the status is read until it agrees, at most 5 s).
-        let deadline = std::time::Instant::now() + Duration::from_secs(5);
-        let st = loop {
-            let status = Command::new(bin("mrfa")).args(["status", &name, "--json"]).args(&up.tool_args).output().unwrap();
-            assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-            let st: Value = serde_json::from_slice(&status.stdout).unwrap();
-            let leader = st["leader"].as_u64().expect("a leader is commanding");
-            let members = st["members"].as_array().unwrap();
-            if members.iter().all(|m| m["leader_seen"].as_u64() == Some(leader)) || std::time::Instant::now() > deadline {
-                break st;
-            }
-        };
+        let names = |l: u64, st: &Value| st["members"].as_array().is_some_and(|ms| ms.iter().all(|m| m["leader_seen"].as_u64() == Some(l)));
+        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(5), "one leader named by every member", |l, _, st| names(l, st));
         let leader = st["leader"].as_u64().unwrap();
         let members = st["members"].as_array().unwrap();
         assert_eq!(members.len(), 6);
         assert!(members.iter().any(|m| m["id"].as_u64() == Some(leader)), "the leader is a member: {st}");
-        assert!(members.iter().all(|m| m["leader_seen"].as_u64() == Some(leader)), "one leader for all: {st}");
         assert!(st["members"].as_array().unwrap().iter().all(|m| m["u"].as_f64().is_some_and(|u| (0.0..=1.0).contains(&u))));
         send(child.id(), nix::sys::signal::Signal::SIGINT);
         let o = wait_with_watchdog(child, &name, Duration::from_secs(20));
@@ -174,12 +164,12 @@ on_each_transport! {
         let up = start_up(t, &name, &out);
         // Synchronised on the mission clock (`mrfa status`), not on sleeps: #4 leads and has flown
         // a second, is killed, someone else commands, and the array flies a second under it.
-        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "#4 leading for 1 s", |l, k| l == 4 && k >= 1000);
+        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "#4 leading for 1 s", |l, k, _| l == 4 && k >= 1000);
         let killed_at = st["tick"].as_u64().unwrap();
         send(agent_pid(&name, 4), nix::sys::signal::Signal::SIGKILL);
-        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "a new leader", |l, k| l != 4 && k > killed_at);
+        let st = wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "a new leader", |l, k, _| l != 4 && k > killed_at);
         let new_at = st["tick"].as_u64().unwrap();
-        wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "1 s under the new leader", |l, k| l != 4 && k >= new_at + 1000);
+        wait_for_status(&name, &up.tool_args, Duration::from_secs(20), "1 s under the new leader", |l, k, _| l != 4 && k >= new_at + 1000);
         let child = up.child;
         send(child.id(), nix::sys::signal::Signal::SIGINT);
         let o = wait_with_watchdog(child, &name, Duration::from_secs(20));

@@ -522,19 +522,8 @@ impl<'a> Harness<'a> {
         }
         let t_k = self.k as f64 * self.dt_us as f64 / 1e6;
         if self.plant.set_motor(sp.id, t_k, sp.u) {
-            self.rec.applied.push(AppliedRow {
-                line: self.rec.applied.len() + 2,
-                t_s: t_k,
-                tick: self.k,
-                id: sp.id,
-                u: sp.u,
-                epoch: sp.epoch,
-                leader: sp.leader_id,
-                setpoint_tick: sp.tick,
-                command_tick: sp.command_tick,
-                hold: sp.hold,
-                membership_version: sp.membership_version,
-            });
+            let line = self.rec.applied.len() + 2;
+            self.rec.applied.push(AppliedRow { line, ..AppliedRow::of(sp, self.k, t_k) });
         }
     }
 

@@ -176,9 +176,13 @@ impl AgentCore {
     /// (whom the leader allocates to; a module the machine did not schedule for 15 ms is not
     /// dropped and re-admitted, a hung one is dropped once the suspicion runs out).
     pub(super) fn believed_members(&self) -> Vec<Member> {
-        let mut live = self.membership.live(self.now_s, self.suspect_s());
-        live.retain(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id));
-        live
+        let suspect_s = self.suspect_s();
+        self.membership.all().filter(|m| self.believed(m, suspect_s)).copied().collect()
+    }
+
+    /// Whether `m` is docked, heard within `suspect_s` and not reported dead.
+    pub(super) fn believed(&self, m: &Member, suspect_s: f64) -> bool {
+        self.now_s - m.last_seen_s <= suspect_s && self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id)
     }
 
     pub(super) fn is_leaving(&self, m: &Member) -> bool {

@@ -47,7 +47,7 @@ impl AgentCore {
             causal: self.cfg.tuning.causal_transport,
             rule: self.cfg.scenario.election.rule,
             eligible: &eligible,
-            followed_is_live: self.believed_members().iter().any(|m| m.spec.id == followed && !self.is_leaving(m)),
+            followed_is_live: self.membership.get(followed).is_some_and(|m| self.believed(m, suspect) && !self.is_leaving(m)),
             last_command_s: self.hold.last_command_s(),
             reported_leader: live
                 .iter()

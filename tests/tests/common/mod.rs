@@ -224,17 +224,17 @@ pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
 /// Polls `mrfa status INSTANCE --json` until it answers that a leader is commanding (a command
 /// of a tick has been seen), at most `limit`; returns that answer.
 pub fn wait_until_commanding(instance: &str, tool_args: &[String], limit: Duration) -> serde_json::Value {
-    wait_for_status(instance, tool_args, limit, "a leader commanding", |_, _| true)
+    wait_for_status(instance, tool_args, limit, "a leader commanding", |_, _, _| true)
 }
 
-/// Polls `mrfa status INSTANCE --json` until a leader commands and `until(leader, tick)` holds,
+/// Polls `mrfa status INSTANCE --json` until a leader commands and `until(leader, tick, status)` holds,
 /// at most `limit` (`what` names the condition in the failure); returns that answer.
 pub fn wait_for_status(
     instance: &str,
     tool_args: &[String],
     limit: Duration,
     what: &str,
-    until: impl Fn(u64, u64) -> bool,
+    until: impl Fn(u64, u64, &serde_json::Value) -> bool,
 ) -> serde_json::Value {
     let deadline = Instant::now() + limit;
     loop {
@@ -243,7 +243,7 @@ pub fn wait_for_status(
             && let Ok(st) = serde_json::from_slice::<serde_json::Value>(&o.stdout)
             && let (Some(leader), Some(tick)) = (st["leader"].as_u64(), st["tick"].as_u64())
             && leader > 0
-            && until(leader, tick)
+            && until(leader, tick, &st)
         {
             return st;
         }
