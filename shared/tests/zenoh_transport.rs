@@ -49,8 +49,15 @@ fn frames_cross_the_hub_and_wake_the_right_inbox() {
     });
     assert_eq!(got.unwrap().u, 0.25);
     // A presence whose key (…/presence/3) names another module than its frame is dropped.
-    ppub.publish(&presence("zt-a", 3)).unwrap();
-    until("a presence", || presences.try_recv().unwrap().is_some_and(|p| p.id == 3));
+    // Published until it arrives, like the setpoint: the presence subscriber's declaration
+    // travels on its own, and a frame sent before the route exists is not delivered (the
+    // setpoint's route being up proves nothing about it; under load the one publication
+    // this test used to make was lost 2 times in 15).
+    until("a presence", || {
+        ppub.publish(&presence("zt-a", 3)).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        std::iter::from_fn(|| presences.try_recv().unwrap()).any(|p| p.id == 3)
+    });
     assert_eq!(plant.live_agents(), Some(vec![3]));
 }
 

@@ -271,11 +271,17 @@ on_each_transport! {
         let (ok, msg) = mrfa(&["detach", &name, "--id", "7"]);
         assert!(ok && msg.contains("agent exited"), "{msg}");
         // `mrfa echo` decodes a channel as JSON lines.
-        let o = Command::new(bin("mrfa")).args(["echo", &name, "command", "--count", "3", "--duration", "10"]).args(&up.tool_args).output().unwrap();
+        let o = Command::new(bin("mrfa"))
+            .args(["echo", &name, "command", "--count", "3", "--duration", "10"])
+            .args(&up.tool_args)
+            .output()
+            .unwrap();
         let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
         assert_eq!(lines.len(), 3, "{}", String::from_utf8_lossy(&o.stderr));
         assert!(
-            lines.iter().all(|c| c["ids"].as_array().unwrap().len() == c["count"].as_u64().unwrap() as usize && c["epoch"].as_u64() > Some(0))
+            lines
+                .iter()
+                .all(|c| c["ids"].as_array().unwrap().len() == c["count"].as_u64().unwrap() as usize && c["epoch"].as_u64() > Some(0))
         );
         let (ok, msg) = mrfa(&["echo", &name, "nonsense"]);
         assert!(!ok && msg.contains("unknown channel"), "{msg}");

@@ -29,7 +29,10 @@ impl AgentCore {
     /// ACAI of the array without module `gone` (its mass and its column removed), with the
     /// current health of the others; the refusal text when it is not > 0.
     pub(super) fn acai_without(&self, gone: ModuleId) -> Result<f64, String> {
-        let live = self.live_members();
+        // The members the leader allocates to (believed within the suspicion timeout), not
+        // the stricter member-timeout set: a follower the loaded machine did not schedule for
+        // 12 ms is flown as live, and a detach check that counted it lost refused (ACAI −0.05).
+        let live = self.believed_members();
         let roster = self.roster(&live);
         let env = &self.cfg.scenario.environment;
         let slots: Vec<(ModuleSpec, Slot)> = roster.slots().into_iter().filter(|(s, _)| s.id != gone).collect();
@@ -83,7 +86,7 @@ impl AgentCore {
                 if !self.docked.contains_key(&id) {
                     return self.reply(req, 0, &format!("detach refused: module {id} is not docked"), out);
                 }
-                if !self.live_members().iter().any(|m| m.spec.id == id) {
+                if !self.believed_members().iter().any(|m| m.spec.id == id) {
                     return self.reply(
                         req,
                         0,
@@ -105,7 +108,12 @@ impl AgentCore {
                     return self.reply(req, 2, &text, out);
                 }
                 self.leaving.insert(id);
-                self.reply(req, 1, &format!("module {id} may leave: ACAI without it {margin:.4}; its column is dropped"), out);
+                self.reply(
+                    req,
+                    1,
+                    &format!("module {id} may leave: ACAI without it {margin:.4}; its share ramps out to its own weight"),
+                    out,
+                );
             }
             admin::COMMIT_DETACH => {
                 let id = req.id;
@@ -127,7 +135,7 @@ impl AgentCore {
     }
 
     /// Sees the leader's answers: an accepted detach marks the module as leaving everywhere
-    /// (so a later leader keeps its column dropped), and the module itself announces it.
+    /// (so a later leader keeps it ramped out), and the module itself announces it.
     pub fn on_admin_reply(&mut self, r: &WorldResponse) {
         if r.check(self.hash).is_err() {
             return;
