@@ -122,6 +122,60 @@ pub struct Coordinator {
     /// Since when (mission time) control is short of full; None while full.
     short_since: Option<f64>,
     short_pending: bool,
+    /// Columns being brought into or out of the allocation (model index order).
+    ramps: Vec<ColumnRamp>,
+}
+
+/// Which way a column ramps (docs/control.md, "Ramped joins and leaves").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ramp {
+    /// Joining, restarted or recovered: its share goes from 0 to what the allocation gives it.
+    In,
+    /// Leaving gracefully: its share goes from what the allocation gives it to `to_u` (the PWM
+    /// that carries its own weight), and stays there until the plant releases it.
+    Out {
+        /// Final PWM.
+        to_u: f64,
+    },
+}
+
+/// One column's ramp: module index in the model, direction, start and length [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ColumnRamp {
+    /// Column (model index).
+    pub index: usize,
+    /// Direction.
+    pub ramp: Ramp,
+    /// Mission time the ramp began [s].
+    pub since_s: f64,
+    /// Its length [s].
+    pub duration_s: f64,
+}
+
+impl ColumnRamp {
+    /// Progress w ∈ [0, 1] at `t_s`: a smoothstep 3x² − 2x³ (no step in the slope at either end).
+    pub fn weight(&self, t_s: f64) -> f64 {
+        if self.duration_s <= 0.0 {
+            return 1.0;
+        }
+        let x = ((t_s - self.since_s) / self.duration_s).clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
+    }
+
+    /// The PWM the column is held at, given what the unramped allocation gives it.
+    pub fn pwm(&self, t_s: f64, allocated_u: f64) -> f64 {
+        let w = self.weight(t_s);
+        let u = match self.ramp {
+            Ramp::In => w * allocated_u,
+            Ramp::Out { to_u } => (1.0 - w) * allocated_u + w * to_u,
+        };
+        u.clamp(0.0, 1.0)
+    }
+
+    /// True while it changes anything at `t_s` (an in-ramp ends; an out-ramp holds).
+    pub fn active(&self, t_s: f64) -> bool {
+        matches!(self.ramp, Ramp::Out { .. }) || self.weight(t_s) < 1.0
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -174,6 +228,7 @@ impl Coordinator {
             landing: Landing::No,
             short_since: None,
             short_pending: false,
+            ramps: Vec::new(),
         };
         c.land_unless_full();
         Ok(c)
@@ -240,6 +295,16 @@ impl Coordinator {
         &self.health
     }
 
+    /// The columns being ramped (replaces the previous set; indices are model indices).
+    pub fn set_ramps(&mut self, ramps: Vec<ColumnRamp>) {
+        self.ramps = ramps;
+    }
+
+    /// The columns being ramped.
+    pub fn ramps(&self) -> &[ColumnRamp] {
+        &self.ramps
+    }
+
     /// Reallocates for a new health vector (same model); on error nothing changes. Does not
     /// reclassify (it is called every tick while a lost motor's thrust decays).
     pub fn set_health(&mut self, health: Vec<MotorHealth>) -> Result<(), AllocError> {
@@ -298,9 +363,38 @@ impl Coordinator {
             let a_z = control.tau[0] * tilt / self.model.mass_kg - p.gravity_m_s2;
             wrench += self.model.acceleration_moment(a_z);
         }
-        let allocation = if self.options.saturation { self.allocator.bounded(&wrench) } else { self.allocator.unbounded(&wrench) };
+        let allocation = self.allocate(t_s, &wrench);
         let u = allocation.u.clone();
         TickOutput { u, control, allocation: Some(allocation), armed, state }
+    }
+
+    fn allocate_with(&self, allocator: &Allocator, wrench: &Vector4<f64>) -> Allocation {
+        if self.options.saturation { allocator.bounded(wrench) } else { allocator.unbounded(wrench) }
+    }
+
+    /// The allocation of `wrench`, with ramping columns held at their ramp's PWM: the full
+    /// allocation first, then each ramping column fixed at a blend of its share in it, the
+    /// others allocated around that known contribution (a stuck column, MATH.md §13). The
+    /// wrench is met exactly at every step, the feedback stays with the other motors, and both
+    /// ends are continuous: at w = 1 an in-ramp's fixed share is its own optimum, so the rest
+    /// get what the full allocation gives them.
+    fn allocate(&self, t_s: f64, wrench: &Vector4<f64>) -> Allocation {
+        let full = self.allocate_with(&self.allocator, wrench);
+        if !self.ramps.iter().any(|r| r.active(t_s) && r.index < self.health.len()) {
+            return full;
+        }
+        let mut health = self.health.clone();
+        let n = health.len();
+        for r in self.ramps.iter().filter(|r| r.active(t_s) && r.index < n) {
+            health[r.index] = MotorHealth::Stuck(r.pwm(t_s, full.u[r.index]));
+        }
+        let held =
+            if self.allocator.full_rank() { Allocator::new(&self.model, &health) } else { Allocator::best_effort(&self.model, &health) };
+        match held {
+            Ok(a) => self.allocate_with(&a, wrench),
+            // The others alone span less than the four axes: no ramp this tick.
+            Err(_) => full,
+        }
     }
 
     fn begin_landing(&mut self, t_s: f64, state: &ControlState) {

@@ -56,6 +56,8 @@ pub struct ReconfigReport {
     pub cases: Vec<Case>,
     /// The 15 double losses.
     pub double_losses: Vec<DoubleLoss>,
+    /// Flight quality through every shipped reconfiguration scenario.
+    pub scenarios: Vec<crate::bench_scenarios::ScenarioRow>,
 }
 
 const HOVER_EVENTS_AT_S: f64 = 5.0;
@@ -85,7 +87,9 @@ fn kill(id: u16, signal: &str) -> toml::Value {
     kill_at(id, signal, HOVER_EVENTS_AT_S)
 }
 
-fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flight::FlySummary, PathBuf, mrfa_shared::scenario::Scenario)> {
+/// Flies the scenario `text` (written to `dir/NAME.toml`) with `seed` in lockstep into
+/// `dir/NAME-SEED` and summarizes it.
+pub(crate) fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flight::FlySummary, PathBuf, mrfa_shared::scenario::Scenario)> {
     let file = dir.join(format!("{name}.toml"));
     std::fs::write(&file, text)?;
     let sc = mrfa_shared::scenario::Scenario::from_file(&file)?;
@@ -134,10 +138,21 @@ pub fn expected_double_loss(pair: [u16; 2]) -> &'static str {
     }
 }
 
-/// Runs the benchmark; `seeds` runs per case.
-pub fn bench_reconfig(seeds: u64, json: bool) -> Result<()> {
+/// Runs the benchmark; `seeds` runs per case; `table_only`: the scenario table alone.
+pub fn bench_reconfig(seeds: u64, table_only: bool, json: bool) -> Result<()> {
     let dir = PathBuf::from(format!("runs/bench-reconfig-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
+    if table_only {
+        let rows = crate::bench_scenarios::table(&dir, seeds, !json)?;
+        std::fs::write(dir.join("table.json"), serde_json::to_string_pretty(&rows)?)?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&rows)?);
+        } else {
+            print!("{}", crate::bench_scenarios::describe(&rows));
+            println!("folder {}", dir.display());
+        }
+        return Ok(());
+    }
     let mut cases = Vec::new();
     let resume_s = HOVER_EVENTS_AT_S + 0.3;
     let plans: [(&str, Vec<toml::Value>); 4] = [
@@ -190,7 +205,8 @@ pub fn bench_reconfig(seeds: u64, json: bool) -> Result<()> {
             });
         }
     }
-    let report = ReconfigReport { cases, double_losses };
+    let scenarios = crate::bench_scenarios::table(&dir, seeds, !json)?;
+    let report = ReconfigReport { cases, double_losses, scenarios };
     std::fs::write(dir.join("bench.json"), serde_json::to_string_pretty(&report)?)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -250,6 +266,8 @@ pub fn describe(r: &ReconfigReport) -> String {
             d.tilt_deg
         );
     }
+    t += "\n";
+    t += &crate::bench_scenarios::describe(&r.scenarios);
     t
 }
 

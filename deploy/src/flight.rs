@@ -182,15 +182,19 @@ pub fn tracking_error(actual: [f64; 4], reference: [f64; 4]) -> [f64; 4] {
     })
 }
 
-/// Tracking of `truth` against `scenario`'s profile at the lattice point `centre` (the centre
-/// of the first leader's module).
+/// Tracking of `truth` against `scenario`'s profile at the point the coordinator controls:
+/// the lattice point `centre` (the centre of the first leader's module) with the paper's
+/// model, the true centre of mass with the CoM-aware one. (Measured at the module centre, a
+/// CoM-aware flight's ±10° doublets read as a 3 cm height error that is only the lever arm
+/// between the two points: 0.17 m × sin 10°.)
 pub fn tracked(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) -> Vec<Tracked> {
     let mut landed = false;
+    let at_com = scenario.control.model == mrfa_shared::model::ModelKind::Com;
     truth
         .iter()
         .map(|r| {
             let com_l = Vector3::new(r.com_lattice[0], r.com_lattice[1], 0.0);
-            let z = (r.com + r.q * (centre - com_l)).z;
+            let z = if at_com { r.com.z } else { (r.com + r.q * (centre - com_l)).z };
             let (roll, pitch, yaw) = r.q.euler_angles();
             let actual = [z, roll, pitch, yaw];
             let reference = scenario.profile.at(r.t_s).map(|p| p.value);
@@ -208,6 +212,13 @@ pub fn tracked(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) ->
         .collect()
 }
 
+/// The lattice point [`tracked`] measures the paper's model at: the centre of the first
+/// leader's module (the array's origin if nobody led).
+pub fn first_leader_centre(array: &mrfa_shared::array::ArrayConfig, elections: &[crate::attribution::Election]) -> Vector3<f64> {
+    let leader = elections.first().map_or(array.origin, |e| e.leader);
+    array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default()
+}
+
 /// Builds summary.json and the plots for a finished flight.
 pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result<FlySummary> {
     let plant: serde_json::Value = serde_json::from_str(
@@ -218,8 +229,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let commands = crate::plant_logs::read_commands(&run.out)?;
     let elections = crate::attribution::elections(&run.events, &commands, scenario.control_dt_s(), &run.actions);
     let motor_verdicts = crate::attribution::motor_verdicts(&run.events, &run.actions);
-    let leader = elections.first().map(|e| e.leader).unwrap_or(array.origin);
-    let centre = array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default();
+    let centre = first_leader_centre(&array, &elections);
     let recording = crate::recording::record::finish_flight(&run.out, &truth, scenario, centre)?;
     let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
     let mut errors: Vec<event_metrics::ErrorRow> = Vec::new();

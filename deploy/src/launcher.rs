@@ -391,6 +391,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         hosts: hosts.clone(),
         lockstep: opts.lockstep,
         realtime: opts.realtime,
+        ramp_s: sc.control.ramp_s,
     };
     let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
     let result = (|| -> Result<(f64, bool)> {

@@ -7,6 +7,7 @@ pub mod attribution;
 pub mod bench;
 pub mod bench_failover;
 pub mod bench_reconfig;
+pub mod bench_scenarios;
 pub mod certs;
 pub mod commands;
 pub mod crash;

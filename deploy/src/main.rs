@@ -392,6 +392,10 @@ enum BenchCommand {
         /// Seeds per case.
         #[arg(long, default_value_t = 3)]
         seeds: u64,
+        /// Only the flight-quality table: every shipped reconfiguration scenario × model
+        /// (origin, com) × seed, worst 2 s excursion after an event and whole-flight max.
+        #[arg(long)]
+        table: bool,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -581,7 +585,9 @@ fn run(cli: Cli) -> Result<()> {
             live(&array, Action::Attach { spec: mrfa_shared::ModuleSpec { id, cell: mrfa_shared::Cell::new(q, r), hand } }, &transport)
         }
         Some(Command::Detach { array, id, transport }) => live(&array, Action::Detach { id }, &transport),
-        Some(Command::Bench { what: BenchCommand::Reconfig { seeds, json } }) => mrfa::bench_reconfig::bench_reconfig(seeds, json),
+        Some(Command::Bench { what: BenchCommand::Reconfig { seeds, table, json } }) => {
+            mrfa::bench_reconfig::bench_reconfig(seeds, table, json)
+        }
         Some(Command::Bench { what: BenchCommand::Failover { signal, kills, run } }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
             let opts = mrfa::bench_failover::FailoverOptions { transport: run.transport, signal, kills, realtime: run.realtime.mode };

@@ -33,9 +33,9 @@ use std::{
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
 /// How long a (re)started agent may take to open its ports.
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
-/// Mission time a leaving module's motor gets to spin down before the plant releases it
-/// (five motor time constants).
-const SPIN_DOWN_S: f64 = 0.1;
+/// Mission time after a leaving module's ramp before the plant releases it (2.5 motor time
+/// constants: its thrust has settled at its own weight).
+const RELEASE_MARGIN_S: f64 = 0.05;
 
 /// One executed action (summary.json and events.jsonl).
 #[derive(Debug, Clone, Serialize)]
@@ -140,6 +140,8 @@ pub struct Supervisor {
     cut_leader_host: Option<u8>,
     /// The host the last cut or heal acted on, and its modules (for its record).
     last_partition: Option<(String, Vec<ModuleId>)>,
+    /// The scenario's column ramp [s].
+    ramp_s: f64,
 }
 
 /// What the supervisor is started with.
@@ -164,6 +166,9 @@ pub struct SupervisorSetup {
     pub lockstep: bool,
     /// Real-time scheduling asked of the agents.
     pub realtime: mrfa_shared::realtime::RealtimeMode,
+    /// The scenario's column ramp [s] (`control.ramp_s`): a leaving module is ramped out to
+    /// its own weight before the plant releases it.
+    pub ramp_s: f64,
 }
 
 impl Supervisor {
@@ -182,6 +187,7 @@ impl Supervisor {
             hosts: setup.hosts,
             lockstep: setup.lockstep,
             realtime: setup.realtime,
+            ramp_s: setup.ramp_s,
             scenario_file: setup.scenario_file,
             gains_file: setup.gains_file,
             children: Vec::new(),
@@ -523,10 +529,11 @@ impl Supervisor {
                 _ => bail!("{msg}"),
             }
         };
-        // Column dropped: the motor spins down, then the plant releases the body.
+        // The leader ramps the module's share out to its own weight (docs/control.md): once
+        // it carries only itself, the plant releases the body and the rest feel nothing.
         self.resume(0)?;
         let t0 = self.t_s;
-        self.wait_mission(t0 + SPIN_DOWN_S, ANSWER_TIMEOUT)?;
+        self.wait_mission(t0 + self.ramp_s + RELEASE_MARGIN_S, ANSWER_TIMEOUT)?;
         let release = self.next_request(kind::DETACH, id);
         let (ok, plant_msg) = self.plant(release)?;
         if !ok {

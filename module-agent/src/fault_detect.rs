@@ -26,6 +26,13 @@ pub const PROBE_U: f64 = 0.05;
 pub const DITHER_U: f64 = 0.02;
 /// Mean prediction below which nothing is decided.
 const MIN_EVIDENCE: f64 = 0.03;
+/// Consecutive samples of a motor reading 0 while it should spin at ≥ [`FAST_OFF_MIN_U`]
+/// that prove it off before a whole window is in: a healthy motor's output falls by at most
+/// 1 − e^(−dt/τ) ≈ 5 % a tick, so from ≥ 0.1 it cannot read < 0.005 even once. Four ticks
+/// instead of twenty: the array loses a motor's thrust uncompensated for 4 ms, not 20.
+const FAST_OFF_SAMPLES: usize = 4;
+/// Least prediction for the fast "off" verdict.
+const FAST_OFF_MIN_U: f64 = 0.1;
 
 /// The command to send to a motor with `health` when the leader asks for `u`, at mission time
 /// `t_s` (see the module docs).
@@ -87,10 +94,11 @@ impl FaultDetector {
         if self.window.len() > WINDOW {
             self.window.pop_front();
         }
-        if self.window.len() < WINDOW {
-            return None;
-        }
-        let verdict = self.decide()?;
+        let verdict = match self.fast_off() {
+            Some(v) => v,
+            None if self.window.len() < WINDOW => return None,
+            None => self.decide()?,
+        };
         if verdict == self.health {
             return None;
         }
@@ -105,6 +113,13 @@ impl FaultDetector {
         }
         self.health = verdict;
         Some(verdict)
+    }
+
+    /// [`FAST_OFF_SAMPLES`] readings of 0 against a clearly spinning prediction: off.
+    fn fast_off(&self) -> Option<MotorHealth> {
+        let n = self.window.len();
+        let recent = self.window.range(n.saturating_sub(FAST_OFF_SAMPLES)..);
+        (n >= FAST_OFF_SAMPLES && recent.into_iter().all(|&(w, hat)| w < 0.005 && hat >= FAST_OFF_MIN_U)).then_some(MotorHealth::Dead)
     }
 
     fn decide(&self) -> Option<MotorHealth> {
@@ -174,10 +189,25 @@ mod tests {
     }
 
     #[test]
+    fn a_healthy_motor_cut_to_zero_is_not_read_as_off() {
+        // The steepest healthy fall: full thrust, then 0 (a disarm, a landing cut).
+        let (tau, dt): (f64, f64) = (0.02, 0.001);
+        let decay = (-dt / tau).exp();
+        let mut d = FaultDetector::new(tau, dt);
+        let (mut w, mut u_prev) = (0.0, 0.0);
+        for k in 0..600u64 {
+            assert_eq!(d.update(k, w, Some(u_prev)), None, "tick {k}: a healthy motor flagged at w = {w}");
+            let cmd = if k < 300 { 1.0 } else { 0.0 };
+            w = cmd + (w - cmd) * decay;
+            u_prev = cmd;
+        }
+    }
+
+    #[test]
     fn off_stuck_and_degraded_are_told_apart_within_a_window() {
         let off = run(|_, _| 0.0);
         assert_eq!(off[0].1, MotorHealth::Dead);
-        assert!(off[0].0 <= 100 + WINDOW + 1, "{off:?}");
+        assert_eq!(off[0].0, 100 + FAST_OFF_SAMPLES - 1, "off is told in four samples: {off:?}");
         let stuck = run(|_, _| 0.4);
         assert!(matches!(stuck[0].1, MotorHealth::Stuck(v) if (v - 0.4).abs() < 1e-9), "{stuck:?}");
         let degraded = run(|w, _| 0.6 * w);

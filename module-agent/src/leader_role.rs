@@ -6,7 +6,7 @@ use crate::{docking::predicted_output, membership::Member};
 use array_coordinator::{
     alloc::MotorHealth,
     control::{ftsmc::Controller, gains::GainSet},
-    coordinator::{Coordinator, Measurement},
+    coordinator::{ColumnRamp, Coordinator, Measurement, Ramp},
 };
 use mrfa_shared::{
     ModuleId, ModuleSpec,
@@ -23,7 +23,7 @@ use std::collections::{BTreeMap, BTreeSet};
 pub enum Slot {
     /// Live, reporting this motor health.
     Live(MotorHealth),
-    /// Graceful detach accepted: column dropped, mass kept.
+    /// Graceful detach accepted: mass kept, its share ramped out to its own weight.
     Leaving,
     /// Agent lost: mass kept, column replaced by the predicted output of its ESC.
     Lost,
@@ -38,7 +38,7 @@ pub struct Roster<'a> {
     pub docked: &'a BTreeMap<ModuleId, ModuleSpec>,
     /// Docked members whose presence is fresh and whom the transport does not report dead.
     pub live: &'a [Member],
-    /// Detaches accepted by the leader (column dropped).
+    /// Detaches accepted by the leader (share ramped out to the own weight).
     pub leaving: &'a BTreeSet<ModuleId>,
     /// Last commanded PWM per module and when it was commanded (t_s, u).
     pub last_u: &'a BTreeMap<ModuleId, (f64, f64)>,
@@ -70,7 +70,8 @@ impl Roster<'_> {
     pub fn slot_health(&self, id: ModuleId, slot: Slot, esc_timeout_s: f64, motor_tau_s: f64) -> MotorHealth {
         match slot {
             Slot::Live(h) => h,
-            Slot::Leaving => MotorHealth::Dead,
+            // Driven: the allocation's share is where its out-ramp starts.
+            Slot::Leaving => MotorHealth::Healthy,
             Slot::Lost => self
                 .last_u
                 .get(&id)
@@ -127,12 +128,20 @@ pub struct LeaderRole {
     membership_version: u64,
     /// The live set of the previous tick (membership-change notes).
     last_live: Option<Vec<ModuleId>>,
+    /// Columns ramping in or out, and since when (mission time) [s].
+    ramps: BTreeMap<ModuleId, (Ramp, f64)>,
+}
+
+/// True when a slot's motor takes a share of the allocation.
+fn driven(slot: Slot) -> bool {
+    matches!(slot, Slot::Live(MotorHealth::Healthy | MotorHealth::Degraded(_)))
 }
 
 impl LeaderRole {
     /// Leadership starts afresh (claimed) or ended (stood down): the next tick rebuilds.
     pub fn reset(&mut self, forget_members: bool) {
         self.built = None;
+        self.ramps.clear();
         if forget_members {
             self.last_live = None;
         }
@@ -169,14 +178,23 @@ impl LeaderRole {
         let landing = self.built.as_ref().is_some_and(|b| b.coordinator.landing());
         let kind = if landing { ModelKind::Com } else { setup.scenario.control.model };
         let switching = self.built.as_ref().is_some_and(|b| b.kind != kind);
+        let ramp_s = setup.scenario.control.ramp_s;
         if self.built.as_ref().is_some_and(|b| b.key == key && b.kind == kind) {
             let b = self.built.as_mut().expect("checked");
             if b.coordinator.health() != health.as_slice() {
                 // Only a lost motor's predicted output moved: same model, new right-hand side.
                 let _ = b.coordinator.set_health(health);
             }
+            let before = self.ramps.len();
+            self.ramps.retain(|_, (ramp, since)| matches!(ramp, Ramp::Out { .. }) || roster.now_s - *since < ramp_s);
+            if self.ramps.len() != before {
+                let ramps = column_ramps(&self.ramps, &b.ids, ramp_s);
+                b.coordinator.set_ramps(ramps);
+            }
             return true;
         }
+        let previous: Option<Vec<(ModuleId, Slot)>> = self.built.as_ref().map(|b| b.key.clone());
+        self.update_ramps(previous.as_deref(), &key, roster.now_s, setup.params.hover_u(), notes);
         let specs: Vec<ModuleSpec> = slots.iter().map(|(s, _)| *s).collect();
         let model = ArrayModel::new(&specs, setup.params, setup.me, kind).map_err(|e| e.to_string());
         let result = match (model, self.built.as_mut()) {
@@ -202,6 +220,7 @@ impl LeaderRole {
         b.ids = slots.iter().map(|(s, _)| s.id).collect();
         b.key = key;
         b.kind = kind;
+        b.coordinator.set_ramps(column_ramps(&self.ramps, &b.ids, ramp_s));
         let version = self.membership_version as f64;
         if switching {
             notes.push(Note::new(event_kind::REALLOCATED, version, "landing on the CoM-aware model"));
@@ -211,6 +230,40 @@ impl LeaderRole {
         notes.push(Note::new(event_kind::REALLOCATED, version, text));
         notes.push(Note::new(event_kind::CONTROL, class.acai(), format!("{} (ACAI {:.4})", class.describe(), class.acai())));
         true
+    }
+
+    /// Starts and ends column ramps for a change of slots from `previous` (None: the first model
+    /// of a term, flown as it is) to `key` at `now_s`: a module that takes a share again ramps
+    /// in, one that leaves ramps out to `own_weight_u`; a module that stops being driven (lost,
+    /// a motor verdict) leaves the allocation at once, ramp or not.
+    fn update_ramps(
+        &mut self,
+        previous: Option<&[(ModuleId, Slot)]>,
+        key: &[(ModuleId, Slot)],
+        now_s: f64,
+        own_weight_u: f64,
+        notes: &mut Vec<Note>,
+    ) {
+        self.ramps.retain(|id, _| key.iter().any(|(k, slot)| k == id && (driven(*slot) || *slot == Slot::Leaving)));
+        for &(id, slot) in key {
+            let before = previous.and_then(|p| p.iter().find(|(k, _)| *k == id).map(|(_, s)| *s));
+            if slot == Slot::Leaving {
+                if !matches!(self.ramps.get(&id), Some((Ramp::Out { .. }, _))) {
+                    self.ramps.insert(id, (Ramp::Out { to_u: own_weight_u }, now_s));
+                    notes.push(Note {
+                        about: id,
+                        ..Note::new(
+                            event_kind::REALLOCATED,
+                            own_weight_u,
+                            format!("module {id} ramps out to its own weight (PWM {own_weight_u:.3})"),
+                        )
+                    });
+                }
+            } else if driven(slot) && previous.is_some() && !before.is_some_and(driven) {
+                self.ramps.insert(id, (Ramp::In, now_s));
+                notes.push(Note { about: id, ..Note::new(event_kind::REALLOCATED, 0.0, format!("module {id} ramps into the allocation")) });
+            }
+        }
     }
 
     /// One tick of the role: refreshes the model, runs the controller on the leader's own
@@ -255,6 +308,14 @@ impl LeaderRole {
         cmd.count = n as u32;
         Some(cmd)
     }
+}
+
+/// The coordinator's view of the ramps: model indices in place of ids.
+fn column_ramps(ramps: &BTreeMap<ModuleId, (Ramp, f64)>, ids: &[ModuleId], duration_s: f64) -> Vec<ColumnRamp> {
+    ramps
+        .iter()
+        .filter_map(|(id, &(ramp, since_s))| ids.iter().position(|m| m == id).map(|index| ColumnRamp { index, ramp, since_s, duration_s }))
+        .collect()
 }
 
 #[cfg(test)]
@@ -304,7 +365,9 @@ mod tests {
         let members = live(w, live_ids);
         let setup = RoleSetup { me: 4, params: &w.array.params, scenario: &w.scenario, gains: &w.gains };
         let roster = Roster { now_s: t_s, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
-        let reading = ModuleReading { id: 4, z_m: 1.0, ..Default::default() };
+        // On the reference, at rest: the command is the hover allocation.
+        let z = w.scenario.profile.at(t_s)[0];
+        let reading = ModuleReading { id: 4, z_m: z.value, vz_m_s: z.d1, ..Default::default() };
         let mut notes = Vec::new();
         let c = role.tick(&setup, &roster, &w.dead, 7, ((t_s * 1000.0) as u64, t_s, Some(&reading)), &mut notes);
         (c, notes)
@@ -358,18 +421,126 @@ mod tests {
     }
 
     #[test]
-    fn a_leaving_member_keeps_its_mass_loses_its_column_and_is_still_commanded() {
+    fn a_leaving_member_keeps_its_mass_and_is_ramped_out_to_its_own_weight() {
+        // In the climb's acceleration (1.2 s): every module's share is above its own weight.
         let (mut w, mut role) = (world(), LeaderRole::default());
-        tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
+        let (c, _) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.2);
+        let share = c.unwrap().u[5];
         w.leaving.insert(6);
         let members = live(&w, &[1, 2, 3, 4, 5, 6]);
-        let roster = Roster { now_s: 1.0, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
+        let roster = Roster { now_s: 1.2, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
         assert_eq!(roster.slots()[5].1, Slot::Leaving);
-        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.001);
+        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.201);
         let c = c.unwrap();
         assert_eq!(c.membership_version, 2, "{notes:?}");
-        assert_eq!(c.members(), &[1, 2, 3, 4, 5, 6], "it is live: it is told to idle");
-        assert!(c.u[5].abs() < 1e-9, "its column is dropped: u = {}", c.u[5]);
+        assert!(notes.iter().any(|n| n.about == 6 && n.text.contains("ramps out")), "{notes:?}");
+        assert_eq!(c.members(), &[1, 2, 3, 4, 5, 6], "it is live: it is told its share");
+        approx::assert_abs_diff_eq!(c.u[5], share, epsilon = 0.01); // the ramp starts where it was
+        let own = w.array.params.hover_u();
+        let mut last = c.u[5];
+        for k in 2..=400 {
+            let c = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.2 + k as f64 * 0.001).0.unwrap();
+            assert!((c.u[5] - last).abs() < 0.01, "tick {k}: a step from {last} to {}", c.u[5]);
+            last = c.u[5];
+        }
+        approx::assert_abs_diff_eq!(last, own, epsilon = 1e-9); // it carries its own weight, then stays there
+        assert!((share - own).abs() > 0.02, "the test moves something: share {share}, own {own}");
+    }
+
+    #[test]
+    fn a_member_that_comes_back_is_ramped_in_and_a_lost_one_drops_out_at_once() {
+        let (mut w, mut role) = (world(), LeaderRole::default());
+        // In hover (3.5–4.5 s of flyable): the same share all along.
+        let (c, _) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 3.6);
+        let share = c.unwrap().u[1];
+        // Lost (and its ESC timed out): its column is gone on the next tick.
+        w.last_u.insert(2, (3.6, share));
+        let (c, _) = tick(&mut role, &w, &[1, 3, 4, 5, 6], 3.7);
+        assert_eq!(c.unwrap().members(), &[1, 3, 4, 5, 6]);
+        // Back: 0 on its first tick, then up a smooth ramp to its share over ramp_s.
+        let ramp_s = w.scenario.control.ramp_s;
+        let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 3.8);
+        assert!(notes.iter().any(|n| n.about == 2 && n.text.contains("ramps into")), "{notes:?}");
+        let mut last = c.unwrap().u[1];
+        assert!(last < 1e-9, "the first share of a module that comes back is 0, not {last}");
+        let mut halfway = 0.0;
+        for k in 1..=((ramp_s + 0.05) * 1000.0) as usize {
+            let t = 3.8 + k as f64 * 0.001;
+            let u = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], t).0.unwrap().u[1];
+            assert!((u - last).abs() < 0.005, "t = {t}: a step from {last} to {u}");
+            if (t - 3.8 - ramp_s / 2.0).abs() < 5e-4 {
+                halfway = u;
+            }
+            last = u;
+        }
+        approx::assert_abs_diff_eq!(halfway, share / 2.0, epsilon = 0.01);
+        approx::assert_abs_diff_eq!(last, share, epsilon = 1e-6); // and no step where the ramp ends
+        assert!(role.ramps.is_empty(), "the ramp is over: {:?}", role.ramps);
+        // Lost again mid-ramp: no ramp survives it.
+        tick(&mut role, &w, &[1, 3, 4, 5, 6], 4.0);
+        tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 5.0);
+        w.last_u.insert(2, (5.0, 0.0));
+        let (c, _) = tick(&mut role, &w, &[1, 3, 4, 5, 6], 5.05);
+        assert_eq!(c.unwrap().members(), &[1, 3, 4, 5, 6]);
+        assert!(role.ramps.is_empty(), "{:?}", role.ramps);
+    }
+
+    /// A fresh role on module `me` and the reading it takes at `t_s` of the array's state,
+    /// given at module 4's centre (height, vertical speed, ZYX angles, body rates).
+    fn fresh_leader(w: &World, me: ModuleId, state: (f64, f64, [f64; 3], [f64; 3])) -> (LeaderRole, ModuleReading) {
+        use array_coordinator::coordinator::world_z_row;
+        let (z4, vz4, euler, rates) = state;
+        let centre = |id: ModuleId| w.docked[&id].cell.centre_m(w.array.params.side_m);
+        let lever = centre(me) - centre(4);
+        let (e, om) = (Vector3::from(euler), Vector3::from(rates));
+        let row = world_z_row(&e);
+        let reading = ModuleReading {
+            id: me,
+            z_m: z4 + row.dot(&lever),
+            vz_m_s: vz4 + row.dot(&om.cross(&lever)),
+            euler_rad: euler,
+            body_rate_rad_s: rates,
+            ..Default::default()
+        };
+        (LeaderRole::default(), reading)
+    }
+
+    fn command_of(w: &World, role: &mut LeaderRole, me: ModuleId, reading: &ModuleReading, t_s: f64) -> ArrayCommand {
+        let members = live(w, &[1, 2, 3, 4, 5, 6]);
+        let setup = RoleSetup { me, params: &w.array.params, scenario: &w.scenario, gains: &w.gains };
+        let roster = Roster { now_s: t_s, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
+        role.tick(&setup, &roster, &w.dead, 7, ((t_s * 1000.0).round() as u64, t_s, Some(reading)), &mut Vec::new()).unwrap()
+    }
+
+    #[test]
+    fn a_new_leader_commands_what_the_old_one_did() {
+        // The control law is memoryless (docs/control.md): a leader elected this tick, about
+        // another module, has no state to warm up. On the reference at rest the two models
+        // agree exactly; moving, they regulate points a lever arm apart and differ by that.
+        let w = world();
+        let hover = w.scenario.profile.at(4.0)[0].value;
+        let at_rest = (hover, 0.0, [0.0; 3], [0.0; 3]);
+        let (mut a, ra) = fresh_leader(&w, 4, at_rest);
+        let (mut b, rb) = fresh_leader(&w, 1, at_rest);
+        let (old, new) = (command_of(&w, &mut a, 4, &ra, 4.0), command_of(&w, &mut b, 1, &rb, 4.0));
+        for i in 0..6 {
+            approx::assert_abs_diff_eq!(old.u[i], new.u[i], epsilon = 1e-9);
+        }
+        // Moving: the paper's models about #4 and #1 regulate points a lever arm apart, and
+        // their commands differ by that (the model's bias, not a controller state); the
+        // CoM-aware models of both regulate the centre of mass and agree exactly.
+        let moving = (hover - 0.002, 0.005, [0.1f64.to_radians(), -0.1f64.to_radians(), 0.0], [0.01, -0.01, 0.0]);
+        let step_with = |w: &World| {
+            let (mut a, ra) = fresh_leader(w, 4, moving);
+            let (mut b, rb) = fresh_leader(w, 1, moving);
+            let (old, new) = (command_of(w, &mut a, 4, &ra, 4.0), command_of(w, &mut b, 1, &rb, 4.0));
+            (0..6).map(|i| (old.u[i] - new.u[i]).abs()).fold(0.0, f64::max)
+        };
+        let origin = step_with(&w);
+        assert!(origin > 1e-4 && origin < 0.05, "origin model: a handover step of {origin}");
+        let mut com = world();
+        com.scenario.control.model = mrfa_shared::model::ModelKind::Com;
+        approx::assert_abs_diff_eq!(step_with(&com), 0.0, epsilon = 1e-9);
     }
 
     #[test]

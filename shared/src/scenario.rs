@@ -71,6 +71,9 @@ pub struct ControlOptions {
     pub arm_s: f64,
     /// After this time, touching the ground disarms (None: never).
     pub land_after_s: Option<f64>,
+    /// Length of the ramp that brings a joining, restarted or recovered module's column into
+    /// the allocation, and a gracefully leaving one's out to its own weight [s] (0: at once).
+    pub ramp_s: f64,
 }
 
 impl Default for ControlOptions {
@@ -84,6 +87,7 @@ impl Default for ControlOptions {
             rate_hz: 1000.0,
             arm_s: 0.0,
             land_after_s: None,
+            ramp_s: 0.25,
         }
     }
 }
@@ -298,6 +302,7 @@ impl Scenario {
         positive("duration_s", raw.duration_s)?;
         positive("control.rate_hz", raw.control.rate_hz)?;
         non_negative("control.arm_s", raw.control.arm_s)?;
+        non_negative("control.ramp_s", raw.control.ramp_s)?;
         positive("environment.physics_dt_s", raw.environment.physics_dt_s)?;
         non_negative("environment.motor_tau_s", raw.environment.motor_tau_s)?;
         positive("environment.esc_timeout_s", raw.environment.esc_timeout_s)?;

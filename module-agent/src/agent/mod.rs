@@ -141,7 +141,7 @@ pub struct AgentCore {
     docked: BTreeMap<ModuleId, ModuleSpec>,
     /// Modules that left (commit time): their late presences are ignored.
     departed: BTreeMap<ModuleId, f64>,
-    /// Detaches accepted by the leader (column dropped).
+    /// Detaches accepted by the leader (share ramped out to the own weight).
     leaving: BTreeSet<ModuleId>,
     me_leaving: bool,
     left: bool,
