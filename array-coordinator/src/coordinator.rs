@@ -5,6 +5,7 @@ use crate::{
     acai::acai,
     alloc::{AllocError, Allocation, Allocator, MotorHealth},
     control::ftsmc::{ControlOutput, ControlState, Controller},
+    estimator::{Estimate, EstimatorInput, Nominal, PayloadEstimator},
 };
 use mrfa_shared::{
     ModuleId,
@@ -12,7 +13,7 @@ use mrfa_shared::{
     profile::{Channel, Profile},
     scenario::ControlOptions,
 };
-use nalgebra::{DVector, Vector3, Vector4};
+use nalgebra::{DVector, Vector2, Vector3, Vector4};
 use serde::Serialize;
 
 /// What the coordinator's own module measures (its IMU and altimeter).
@@ -124,6 +125,10 @@ pub struct Coordinator {
     short_pending: bool,
     /// Columns being brought into or out of the allocation (model index order).
     ramps: Vec<ColumnRamp>,
+    /// The online payload estimate (`[control.estimator]`), and the motor wrench the last
+    /// tick's allocation produced (what it learns from).
+    estimator: Option<PayloadEstimator>,
+    produced: Option<Vector4<f64>>,
 }
 
 /// Which way a column ramps (docs/control.md, "Ramped joins and leaves").
@@ -215,6 +220,7 @@ impl Coordinator {
     ) -> Result<Self, AllocError> {
         let (allocator, controllability) = prepare(&model, &health)?;
         let own_index = model.index_of(own_id).unwrap_or(0);
+        let estimator = options.estimator.enabled.then(|| PayloadEstimator::new(options.estimator, 1.0 / options.rate_hz));
         let mut c = Self {
             model,
             allocator,
@@ -229,6 +235,8 @@ impl Coordinator {
             short_since: None,
             short_pending: false,
             ramps: Vec::new(),
+            estimator,
+            produced: None,
         };
         c.land_unless_full();
         Ok(c)
@@ -239,6 +247,12 @@ impl Coordinator {
     pub fn reconfigure(&mut self, model: ArrayModel, health: Vec<MotorHealth>, own_id: ModuleId) -> Result<Controllability, AllocError> {
         let (allocator, controllability) = prepare(&model, &health)?;
         self.own_index = model.index_of(own_id).unwrap_or(0);
+        if let Some(e) = self.estimator.as_mut() {
+            // The payload stays on; its moment is now taken about the new reference point.
+            let shift = model.reference_in_lattice_m - self.model.reference_in_lattice_m;
+            e.move_reference(Vector2::new(shift.x, shift.y));
+        }
+        self.produced = None; // about the old reference point
         self.model = model;
         self.allocator = allocator;
         self.health = health;
@@ -348,24 +362,85 @@ impl Coordinator {
         {
             self.landed = true;
         }
-        let p = &self.model.params;
-        let control = self.controller.step(self.model.mass_kg, p.gravity_m_s2, &self.model.inertia_kg_m2, &state, &refs);
+        let p = self.model.params;
+        let g = p.gravity_m_s2;
+        let estimate = self.update_estimate(&state);
+        let mass_kg = self.model.mass_kg + estimate.delta_mass_kg;
+        let inertia = self.model.inertia_kg_m2 + estimate.delta_inertia(self.model.mass_kg);
+        let control = self.controller.step(mass_kg, g, &inertia, &state, &refs);
         let armed = t_s >= self.options.arm_s && !self.landed;
         if !armed {
+            self.produced = None;
             return TickOutput { u: DVector::zeros(self.model.len()), control, allocation: None, armed, state };
         }
         let mut tau: Vector4<f64> = control.tau;
-        tau[0] -= self.model.b_e2[(0, 0)] * self.model.mass_kg * p.gravity_m_s2; // net convention
-        let mut wrench = self.model.motor_wrench(&tau);
+        tau[0] -= self.model.b_e2[(0, 0)] * mass_kg * g; // net convention
+        let payload_weight = estimate.gravity_wrench(g);
+        let mut wrench = self.model.motor_wrench(&tau) + payload_weight;
         if self.options.acceleration_feedforward {
             // The vertical acceleration the height law commands (its T_z back through (30)).
             let tilt = state.euler_rad[0].cos() * state.euler_rad[1].cos();
-            let a_z = control.tau[0] * tilt / self.model.mass_kg - p.gravity_m_s2;
-            wrench += self.model.acceleration_moment(a_z);
+            let a_z = control.tau[0] * tilt / mass_kg - g;
+            wrench += self.model.acceleration_moment(a_z) + payload_weight * (a_z / g);
         }
         let allocation = self.allocate(t_s, &wrench);
+        self.produced = Some(wrench - allocation.unattained);
         let u = allocation.u.clone();
         TickOutput { u, control, allocation: Some(allocation), armed, state }
+    }
+
+    /// The payload estimate in use (None: `[control.estimator]` is off).
+    pub fn payload_estimate(&self) -> Option<Estimate> {
+        self.estimator.as_ref().map(|e| self.bounded(e.estimate(self.model.params.gravity_m_s2)))
+    }
+
+    /// The payload estimator (None: `[control.estimator]` is off).
+    pub fn estimator(&self) -> Option<&PayloadEstimator> {
+        self.estimator.as_ref()
+    }
+
+    /// The nominal model the estimate is a difference from.
+    pub fn nominal(&self) -> Nominal {
+        let gw = self.model.gravity_wrench();
+        let g = self.model.params.gravity_m_s2;
+        Nominal {
+            mass_kg: self.model.mass_kg,
+            // B_e2 G = [.., g S_y, −g S_x, ..] (MATH.md (6)).
+            moment_kg_m: Vector2::new(-gw[2] / g, gw[1] / g),
+            inertia_kg_m2: self.model.inertia_kg_m2,
+            gravity_m_s2: g,
+        }
+    }
+
+    /// Feeds the estimator this tick's state and the last tick's wrench; the estimate to fly with.
+    fn update_estimate(&mut self, state: &ControlState) -> Estimate {
+        let Some(applied) = self.payload_estimate() else { return Estimate::default() };
+        let nominal = self.nominal();
+        let input = EstimatorInput {
+            vz_m_s: state.vz_m_s,
+            z_m: state.z_m,
+            euler_rad: state.euler_rad,
+            body_rate_rad_s: state.body_rate_rad_s,
+            produced: self.produced,
+        };
+        if let Some(e) = self.estimator.as_mut() {
+            e.update(&input, &nominal, &applied);
+        }
+        self.payload_estimate().unwrap_or_default()
+    }
+
+    /// An estimate the model may use: the total mass within [½, 2] × nominal and the total
+    /// CoM within the array's reach (a wrong estimate must not be able to fly the array away).
+    fn bounded(&self, e: Estimate) -> Estimate {
+        let m0 = self.model.mass_kg;
+        let delta_mass_kg = e.delta_mass_kg.clamp(-0.5 * m0, m0);
+        let s0 = self.nominal().moment_kg_m;
+        let reach = self.model.pos_in_array_m.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        let total = s0 + Vector2::from(e.delta_moment_kg_m);
+        let limit = reach * (m0 + delta_mass_kg);
+        let total = if total.norm() > limit { total * (limit / total.norm()) } else { total };
+        let d = total - s0;
+        Estimate { delta_mass_kg, delta_moment_kg_m: [d.x, d.y] }
     }
 
     fn allocate_with(&self, allocator: &Allocator, wrench: &Vector4<f64>) -> Allocation {

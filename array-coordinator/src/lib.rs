@@ -4,7 +4,8 @@
 //! virtual input [T_z, τ_x, τ_y, τ_z] with the fixed-time sliding-mode controller
 //! ([`control`]), allocates it to the motors with minimum energy ([`alloc`]: the paper's
 //! pseudo-inverse, or the bounded allocator with failed-actuator handling), and judges how
-//! much authority is left ([`acai`]). Everything here is a pure function of its inputs and the
+//! much authority is left ([`acai`]). With `[control.estimator]` it learns an unknown payload's
+//! mass and moment online and flies with them ([`estimator`]). Everything here is a pure function of its inputs and the
 //! injected time: no I/O, no clocks.
 //!
 //! ```
@@ -23,3 +24,4 @@ pub mod acai;
 pub mod alloc;
 pub mod control;
 pub mod coordinator;
+pub mod estimator;

@@ -114,7 +114,7 @@ pub fn explain(
     // Injected actions first: at equal times the (stable) sort keeps them before what they caused.
     let mut seen: Vec<Incident> = actions
         .iter()
-        .filter(|a| a.ok && window(a.t_s) && a.kind != "gust")
+        .filter(|a| a.ok && window(a.t_s) && !mrfa_shared::events::plant_only(&a.kind))
         .map(|a| Incident { t_s: a.t_s, what: format!("{} #{} injected ({})", a.kind, a.id, a.message) })
         .collect();
     seen.extend(stale(applied, dt, from_tick, crash_tick));

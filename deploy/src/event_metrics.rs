@@ -108,7 +108,7 @@ pub fn metrics(
             } else {
                 None
             };
-            let reallocation_ms = if a.ok && a.kind != "gust" {
+            let reallocation_ms = if a.ok && !mrfa_shared::events::plant_only(&a.kind) {
                 let key = before.map(|c| (c.epoch, c.version));
                 commands
                     .iter()

@@ -570,6 +570,7 @@ pub fn event_kind_name(kind: u16) -> &'static str {
         event_kind::EVENT_DUE => "event_due",
         event_kind::ACTION => "action",
         event_kind::REFUSED => "refused",
+        event_kind::ESTIMATE => "estimate",
         _ => "other",
     }
 }

@@ -6,6 +6,7 @@ pub mod analysis;
 pub mod attribution;
 pub mod bench;
 pub mod bench_failover;
+pub mod bench_payload;
 pub mod bench_reconfig;
 pub mod bench_scenarios;
 pub mod certs;

@@ -119,6 +119,9 @@ enum Command {
         /// Coordinator model reference point (default: the scenario's).
         #[arg(long, value_enum)]
         model: Option<ModelArg>,
+        /// Online payload estimator (default: the scenario's `[control.estimator] enabled`).
+        #[arg(long, value_enum)]
+        estimator: Option<OnOff>,
         /// Output folder.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -400,6 +403,16 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Unknown payloads, in process (mission time): the payload scenarios × model (origin, com)
+    /// × estimator (off, on) × seed; transient and settled errors, the estimate against the truth.
+    Payload {
+        /// Seeds per case.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Failover on the wall clock: MRFA-1 hovers in real time, K times the current leader gets
     /// the signal; times from the request to the new leader's claim, its first command and the
     /// new epoch's setpoints from every live module, and the excursions after each.
@@ -429,6 +442,11 @@ enum BenchCommand {
     },
 }
 
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum ModelArg {
     Origin,
@@ -588,6 +606,10 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::Bench { what: BenchCommand::Reconfig { seeds, table, json } }) => {
             mrfa::bench_reconfig::bench_reconfig(seeds, table, json)
         }
+        Some(Command::Bench { what: BenchCommand::Payload { seeds, json } }) => {
+            let rows = mrfa::bench_payload::table(seeds)?;
+            emit(json, &rows, |rows| mrfa::bench_payload::describe(rows))
+        }
         Some(Command::Bench { what: BenchCommand::Failover { signal, kills, run } }) => {
             let signal = mrfa_shared::events::Signal::parse(&signal).map_err(anyhow::Error::msg)?;
             let opts = mrfa::bench_failover::FailoverOptions { transport: run.transport, signal, kills, realtime: run.realtime.mode };
@@ -721,7 +743,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Some(Command::Sim { array, scenario, controller, seed, plant, model, out, json, .. }) => {
+        Some(Command::Sim { array, scenario, controller, seed, plant, model, estimator, out, json, .. }) => {
             let sc = files::load_scenario(scenario.as_deref().unwrap_or("flyable"))?;
             let a = files::load_array(array.as_deref().unwrap_or(&sc.array))?;
             let gains = files::load_gains(&sc.control.gains)?;
@@ -738,10 +760,14 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(m) = model {
                 setup.model = m.into();
             }
+            if let Some(e) = estimator {
+                setup.scenario.control.estimator.enabled = e == OnOff::On;
+            }
             let run = mrfa::report::run_with_progress(&setup, !json && std::io::stderr().is_terminal())?;
             if let Some(dir) = &out {
                 std::fs::create_dir_all(dir).with_context(|| format!("failed to create {}", dir.display()))?;
                 sim::write_csv(&run, &dir.join("trajectory.csv"))?;
+                sim::write_estimates(&run, &dir.join("estimate.csv"))?;
                 plots::sim_plots(&run, dir, setup.array.params.gravity_m_s2)?;
                 std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&run.summary)?)?;
             }

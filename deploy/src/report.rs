@@ -71,6 +71,12 @@ pub fn describe(s: &Summary, out: Option<&Path>) -> String {
         Some(why) => format!("  CRASHED: {why}\n"),
         None => "  no crash\n".into(),
     };
+    for e in &s.events {
+        t += &format!("  event at {:.3} s: {} {}: {}\n", e.t_s, e.kind, if e.applied { "applied" } else { "NOT applied" }, e.message);
+    }
+    if let Some((m, [x, y])) = s.final_estimate {
+        t += &format!("  estimator at the end: mass {m:.3} kg, CoM ({:+.1}, {:+.1}) mm (lattice frame)\n", x * 1e3, y * 1e3);
+    }
     if let Some(dir) = out {
         t += &format!("  wrote {}/trajectory.csv, summary.json, tracking.png, virtual_inputs.png, motor_inputs.png\n", dir.display());
     }

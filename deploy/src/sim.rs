@@ -64,6 +64,26 @@ pub struct Sample {
     pub quat_wxyz: [f64; 4],
     /// True body rates [rad/s].
     pub body_rate_rad_s: [f64; 3],
+    /// True mass [kg] and CoM in the lattice frame [m] (x, y): a payload included.
+    pub true_mass_kg: f64,
+    /// See `true_mass_kg`.
+    pub true_com_m: [f64; 2],
+    /// The coordinator's estimate of the same (None: `[control.estimator]` off).
+    pub estimated: Option<(f64, [f64; 2])>,
+}
+
+/// A scenario event as the in-process simulator met it.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimEvent {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// Kind (as in scenario files).
+    pub kind: &'static str,
+    /// Applied to the world; false: the in-process simulator cannot (kills, faults, docking
+    /// and partitions need the agents: `mrfa fly`, or `mrfa sim --swarm` for elections).
+    pub applied: bool,
+    /// What happened, or why not.
+    pub message: String,
 }
 
 /// Per-channel numbers.
@@ -144,6 +164,13 @@ pub struct Summary {
     pub crashed: bool,
     /// Why.
     pub crash_reason: Option<String>,
+    /// The scenario's events (payload, payload_drop and gust are applied in process).
+    pub events: Vec<SimEvent>,
+    /// The payload estimate at the end (None: `[control.estimator]` off): mass [kg] and CoM
+    /// in the lattice frame [m].
+    pub final_estimate: Option<(f64, [f64; 2])>,
+    /// Sudden changes the estimator declared (its quick estimate left the flown one).
+    pub estimator_changes: Option<u64>,
 }
 
 /// A finished run.
@@ -209,8 +236,18 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let (mut acc, mut max_err) = ([0.0; 4], [0.0f64; 4]);
     let (mut u_min, mut u_max) = (f64::INFINITY, f64::NEG_INFINITY);
     let (mut armed_ticks, mut saturated, mut unattained) = (0u64, 0u64, 0u64);
+    let schedule = sc.schedule(setup.seed, &model.ids);
+    let mut due = schedule.iter().peekable();
+    let mut events = Vec::with_capacity(schedule.len());
     for k in 0..ticks {
         let t = k as f64 * dt;
+        while let Some(ev) = due.next_if(|e| e.t_s <= t + 1e-9) {
+            let (applied, message) = match world.apply(&ev.action) {
+                Ok(m) => (true, m),
+                Err(m) => (false, m),
+            };
+            events.push(SimEvent { t_s: ev.t_s, kind: ev.action.kind(), applied, message });
+        }
         let s = world.sense_module(own_index);
         let meas = Measurement {
             z_m: s.z_m,
@@ -267,6 +304,9 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
                 [q.w, q.i, q.j, q.k]
             },
             body_rate_rad_s: truth.body_rate_rad_s.into(),
+            true_mass_kg: truth.mass_kg,
+            true_com_m: [truth.com_in_lattice_m.x, truth.com_in_lattice_m.y],
+            estimated: estimated(&coordinator),
         });
         if k.is_multiple_of(100) {
             progress(k);
@@ -304,8 +344,40 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         unattained_fraction: frac(unattained),
         crashed: truth.crash.is_some(),
         crash_reason: truth.crash.map(|(t, why)| format!("t = {t:.3} s: {why}")),
+        events,
+        final_estimate: estimated(&coordinator),
+        estimator_changes: coordinator.estimator().map(|e| e.changes()),
     };
     Ok(SimRun { summary, samples, ids: model.ids.clone(), mass_kg: model.mass_kg })
+}
+
+/// Writes `estimate.csv` (nothing when the estimator was off).
+pub fn write_estimates(run: &SimRun, path: &std::path::Path) -> Result<()> {
+    use mrfa_shared::logs::{CsvLog, ESTIMATE_COLUMNS, EstimateRecord, round_us};
+    if run.samples.iter().all(|s| s.estimated.is_none()) {
+        return Ok(());
+    }
+    let mut log = CsvLog::create(path, &ESTIMATE_COLUMNS)?;
+    for s in &run.samples {
+        let Some((mass_kg, [com_x_m, com_y_m])) = s.estimated else { continue };
+        let [true_com_x_m, true_com_y_m] = s.true_com_m;
+        log.write(&EstimateRecord {
+            t_s: round_us(s.t_s),
+            true_mass_kg: s.true_mass_kg,
+            true_com_x_m,
+            true_com_y_m,
+            mass_kg,
+            com_x_m,
+            com_y_m,
+        })?;
+    }
+    log.flush()?;
+    Ok(())
+}
+
+/// The coordinator's payload estimate as total mass and lattice-frame CoM.
+fn estimated(c: &Coordinator) -> Option<(f64, [f64; 2])> {
+    c.payload_estimate().map(|e| e.totals(&c.nominal(), &c.model().reference_in_lattice_m))
 }
 
 /// Writes `trajectory.csv` (through the one log schema, [`mrfa_shared::logs`]).

@@ -442,10 +442,10 @@ impl Supervisor {
                 }
                 Ok((0, msg))
             }
-            Action::Gust { force_n } => {
-                let mut req = self.next_request(kind::GUST, 0);
-                req.value = force_n;
-                let (ok, msg) = self.plant(req)?;
+            Action::Gust { .. } | Action::Payload { .. } | Action::PayloadDrop => {
+                // Plant-only: the request carries everything (the modules are not told).
+                let next = self.next_request(0, 0);
+                let (ok, msg) = self.plant(request_of(action, next.header, next.request_id))?;
                 if !ok {
                     bail!("{msg}");
                 }
@@ -633,6 +633,8 @@ pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
         },
         kind::DETACH => Action::Detach { id },
         kind::GUST => Action::Gust { force_n: req.value },
+        kind::PAYLOAD => Action::Payload { mass_kg: req.value, pos_m: [req.x_m, req.y_m] },
+        kind::PAYLOAD_DROP => Action::PayloadDrop,
         kind::CUT | kind::HEAL => {
             let host = match id {
                 0 => HostRef::Leader,
@@ -660,6 +662,8 @@ pub fn request_of(action: &Action, header: Header, request_id: u64) -> WorldRequ
         }
         Action::Detach { .. } => r.kind = kind::DETACH,
         Action::Gust { force_n } => (r.kind, r.value) = (kind::GUST, force_n),
+        Action::Payload { mass_kg, pos_m: [x, y] } => (r.kind, r.value, r.x_m, r.y_m) = (kind::PAYLOAD, mass_kg, x, y),
+        Action::PayloadDrop => r.kind = kind::PAYLOAD_DROP,
         Action::Cut { host } | Action::Heal { host } => {
             r.kind = if matches!(action, Action::Cut { .. }) { kind::CUT } else { kind::HEAL };
             r.id = match host {

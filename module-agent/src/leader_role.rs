@@ -130,6 +130,40 @@ pub struct LeaderRole {
     last_live: Option<Vec<ModuleId>>,
     /// Columns ramping in or out, and since when (mission time) [s].
     ramps: BTreeMap<ModuleId, (Ramp, f64)>,
+    /// The payload estimate last reported: (mission time, mass [kg], CoM in the lattice frame [m]).
+    reported: Option<(f64, f64, [f64; 2])>,
+}
+
+/// An estimate is reported when the mass moved by this fraction or the CoM by this much since
+/// the last report, at most once per [`ESTIMATE_REPORT_S`].
+const ESTIMATE_MASS_STEP: f64 = 0.02;
+const ESTIMATE_COM_STEP_M: f64 = 0.005;
+const ESTIMATE_REPORT_S: f64 = 0.5;
+
+/// The ESTIMATE note when the coordinator's estimate moved enough since `reported`.
+fn estimate_note(c: &Coordinator, t_s: f64, reported: &mut Option<(f64, f64, [f64; 2])>) -> Option<Note> {
+    let e = c.payload_estimate()?;
+    let nominal = c.nominal();
+    let (mass, com) = e.totals(&nominal, &c.model().reference_in_lattice_m);
+    // Nothing reported yet: the first estimate is news.
+    let moved = match *reported {
+        None => true,
+        Some((_, m0, c0)) => {
+            (mass - m0).abs() > ESTIMATE_MASS_STEP * nominal.mass_kg || (com[0] - c0[0]).hypot(com[1] - c0[1]) > ESTIMATE_COM_STEP_M
+        }
+    };
+    let t0 = reported.map_or(f64::NEG_INFINITY, |r| r.0);
+    if !moved || t_s - t0 < ESTIMATE_REPORT_S {
+        return None;
+    }
+    *reported = Some((t_s, mass, com));
+    let text = format!(
+        "mass {mass:.3} kg ({:+.3} kg vs model), CoM ({:+.0}, {:+.0}) mm in the lattice frame",
+        e.delta_mass_kg,
+        com[0] * 1e3,
+        com[1] * 1e3
+    );
+    Some(Note::new(event_kind::ESTIMATE, mass, text))
 }
 
 /// True when a slot's motor takes a share of the allocation.
@@ -142,6 +176,7 @@ impl LeaderRole {
     pub fn reset(&mut self, forget_members: bool) {
         self.built = None;
         self.ramps.clear();
+        self.reported = None;
         if forget_members {
             self.last_live = None;
         }
@@ -293,6 +328,7 @@ impl LeaderRole {
         };
         let b = self.built.as_mut()?;
         let out = b.coordinator.tick(t_s, &meas);
+        notes.extend(estimate_note(&b.coordinator, t_s, &mut self.reported));
         let mut cmd =
             ArrayCommand { epoch, membership_version: self.membership_version, tick, t_s, leader_id: setup.me, ..Default::default() };
         // The membership of a command: the live docked modules (lost ones are in the model
@@ -541,6 +577,28 @@ mod tests {
         let mut com = world();
         com.scenario.control.model = mrfa_shared::model::ModelKind::Com;
         approx::assert_abs_diff_eq!(step_with(&com), 0.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn with_the_estimator_on_the_leader_reports_its_estimate_once_and_again_only_when_it_moves() {
+        let mut w = world();
+        let all = [1, 2, 3, 4, 5, 6];
+        let (_, notes) = tick(&mut LeaderRole::default(), &w, &all, 1.0);
+        assert!(!kinds(&notes).contains(&event_kind::ESTIMATE), "estimator off: no estimate");
+        w.scenario.control.estimator.enabled = true;
+        let mut role = LeaderRole::default();
+        let (_, notes) = tick(&mut role, &w, &all, 1.0);
+        let estimates: Vec<&Note> = notes.iter().filter(|n| n.kind == event_kind::ESTIMATE).collect();
+        assert_eq!(estimates.len(), 1, "{notes:?}");
+        approx::assert_abs_diff_eq!(estimates[0].value, 6.0 * 0.235, epsilon = 1e-9);
+        assert!(estimates[0].text.starts_with("mass 1.410 kg (+0.000 kg vs model), CoM (+173, +0) mm"), "{}", estimates[0].text);
+        // On the ground-effect side of the climb (below 0.3 m) nothing is learnt: unchanged,
+        // not reported again.
+        for k in 1..200 {
+            let t = 1.0 + k as f64 * 1e-3;
+            let (_, notes) = tick(&mut role, &w, &all, t);
+            assert!(!kinds(&notes).contains(&event_kind::ESTIMATE), "unchanged at {t} s: not reported again");
+        }
     }
 
     #[test]

@@ -70,6 +70,8 @@ pub struct Truth {
     pub body_rate_rad_s: Vector3<f64>,
     /// Centre of mass in the lattice frame [m].
     pub com_in_lattice_m: Vector3<f64>,
+    /// Total mass, payload included [kg].
+    pub mass_kg: f64,
     /// Motor outputs, ascending module id.
     pub motor_output: Vec<f64>,
     /// Resting on the ground.
@@ -106,4 +108,9 @@ pub trait World {
     }
     /// Ground truth now.
     fn truth(&self) -> Truth;
+    /// Applies a scenario action that only the world hears of (a gust, a payload picked up or
+    /// dropped); the text says what happened, the error why not.
+    fn apply(&mut self, action: &mrfa_shared::events::Action) -> Result<String, String> {
+        Err(format!("this world does not model {} events", action.kind()))
+    }
 }

@@ -128,6 +128,7 @@ impl World for PaperPlant {
             body_rate_rad_s: Vector3::new(x[9], x[10], x[11]),
             // The paper plant tracks the origin module's centre, so that is its "CoM" point.
             com_in_lattice_m: self.model.reference_in_lattice_m,
+            mass_kg: self.model.mass_kg,
             motor_output: self.u.iter().copied().collect(),
             grounded: false,
             crash: None,

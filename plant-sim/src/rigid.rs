@@ -7,6 +7,7 @@
 use crate::{ModuleSensors, Truth, World};
 use mrfa_shared::{
     Cell, ModuleId, ModuleSpec,
+    events::Action,
     model::inertia_about,
     params::ModuleParams,
     rng::{HeldNoise, Rng},
@@ -68,6 +69,28 @@ pub enum DockError {
     /// Detaching would split the array or leave nothing.
     #[error("detaching module {0} would split the array")]
     WouldSplit(ModuleId),
+    /// A payload's mass is not a positive number.
+    #[error("payload mass {0} kg must be finite and > 0")]
+    PayloadMass(f64),
+    /// A payload must hang under a module.
+    #[error("payload at ({0:.3}, {1:.3}) m is not under any module (farther than one hexagon side from every centre)")]
+    PayloadOutside(f64, f64),
+    /// The array carries a payload already.
+    #[error("the array already carries a payload ({0} kg): drop it first")]
+    PayloadCarried(f64),
+    /// Nothing to drop.
+    #[error("the array carries no payload")]
+    NoPayload,
+}
+
+/// A rigid mass fixed to the array that its modules know nothing of (MATH.md §14): a point
+/// mass in the plane of the module centres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    /// Mass [kg].
+    pub mass_kg: f64,
+    /// Where it is fixed, lattice frame [m].
+    pub pos_in_lattice_m: Vector3<f64>,
 }
 
 /// The rigid plant.
@@ -94,6 +117,8 @@ pub struct RigidPlant {
     reach_m: f64,
     /// Per motor: thrust and torque about the CoM per unit output (rebuilt on every change).
     effects: Vec<Effect>,
+    /// The payload carried, if any.
+    payload: Option<Payload>,
 }
 
 /// Thrust along body z and torque about the CoM (body frame).
@@ -172,6 +197,7 @@ impl RigidPlant {
             push: None,
             reach_m: 0.0,
             effects: Vec::new(),
+            payload: None,
         };
         plant.rebuild_mass_properties();
         // Start with the CoM over the earth origin, whatever the lattice offset.
@@ -199,12 +225,46 @@ impl RigidPlant {
         (self.mass_kg, self.com_lattice_m, self.inertia)
     }
 
+    /// The payload carried, if any.
+    pub fn payload(&self) -> Option<Payload> {
+        self.payload
+    }
+
+    /// Fixes a payload to the array from now on (its momentum: at rest relative to the body,
+    /// picked up without a jolt). It must hang under a module.
+    pub fn carry(&mut self, payload: Payload) -> Result<(), DockError> {
+        if let Some(p) = self.payload {
+            return Err(DockError::PayloadCarried(p.mass_kg));
+        }
+        if !(payload.mass_kg.is_finite() && payload.mass_kg > 0.0) {
+            return Err(DockError::PayloadMass(payload.mass_kg));
+        }
+        let at = payload.pos_in_lattice_m;
+        if !self.motors.iter().any(|m| (m.centre_lattice_m - at).norm() <= self.params.side_m + 1e-9) {
+            return Err(DockError::PayloadOutside(at.x, at.y));
+        }
+        self.payload = Some(payload);
+        self.rebuild_mass_properties();
+        Ok(())
+    }
+
+    /// Releases the payload; the array keeps its motion.
+    pub fn drop_payload(&mut self) -> Result<Payload, DockError> {
+        let p = self.payload.take().ok_or(DockError::NoPayload)?;
+        self.rebuild_mass_properties();
+        Ok(p)
+    }
+
     fn rebuild_mass_properties(&mut self) {
         let centres: Vec<Vector3<f64>> = self.motors.iter().map(|m| m.centre_lattice_m).collect();
         let old_com = self.com_lattice_m;
-        self.mass_kg = self.params.mass_kg * centres.len() as f64;
-        self.com_lattice_m = centres.iter().sum::<Vector3<f64>>() / centres.len() as f64;
-        self.inertia = inertia_about(&centres, &self.com_lattice_m, &self.params);
+        let modules_kg = self.params.mass_kg * centres.len() as f64;
+        let (payload_kg, payload_at) = self.payload.map_or((0.0, Vector3::zeros()), |p| (p.mass_kg, p.pos_in_lattice_m));
+        self.mass_kg = modules_kg + payload_kg;
+        self.com_lattice_m = (centres.iter().sum::<Vector3<f64>>() * self.params.mass_kg + payload_at * payload_kg) / self.mass_kg;
+        let r = payload_at - self.com_lattice_m;
+        self.inertia = inertia_about(&centres, &self.com_lattice_m, &self.params)
+            + payload_kg * (Matrix3::identity() * r.norm_squared() - r * r.transpose());
         self.inertia_inv = self.inertia.try_inverse().expect("positive definite");
         // Keep every material point where it is: the CoM moves in the earth frame, and the new
         // CoM moves with the rigid body's velocity field.
@@ -435,6 +495,21 @@ impl World for RigidPlant {
         self.motors.len()
     }
 
+    fn apply(&mut self, action: &Action) -> Result<String, String> {
+        match *action {
+            Action::Gust { force_n } => {
+                self.push(Vector3::new(force_n, 0.0, 0.0), self.t_s + 0.1);
+                Ok(format!("gust of {force_n} N along x for 0.1 s"))
+            }
+            Action::Payload { mass_kg, pos_m: [x, y] } => {
+                self.carry(Payload { mass_kg, pos_in_lattice_m: Vector3::new(x, y, 0.0) }).map_err(|e| e.to_string())?;
+                Ok(format!("payload of {mass_kg} kg picked up at ({x}, {y}) m"))
+            }
+            Action::PayloadDrop => self.drop_payload().map(|p| format!("payload of {} kg dropped", p.mass_kg)).map_err(|e| e.to_string()),
+            other => Err(format!("{} is not a plant action (it needs the agents: mrfa fly)", other.kind())),
+        }
+    }
+
     fn sense_module(&mut self, index: usize) -> ModuleSensors {
         let noise = &self.env.sensor_noise;
         let (roll, pitch, yaw) = self.att.euler_angles();
@@ -473,6 +548,7 @@ impl World for RigidPlant {
             world_from_body: self.att,
             body_rate_rad_s: self.rate_rad_s,
             com_in_lattice_m: self.com_lattice_m,
+            mass_kg: self.mass_kg,
             motor_output: self.motors.iter().map(|m| m.output).collect(),
             grounded: self.grounded,
             crash: self.crash.clone(),

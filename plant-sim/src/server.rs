@@ -17,7 +17,7 @@ use mrfa_shared::{
     Cell, Hand, ModuleSpec,
     array::ArrayConfig,
     channels::{Channel, Inbox},
-    events::TimedEvent,
+    events::{Action, TimedEvent},
     logs::{self, AppliedRecord, CommandRecord, CsvLog, TruthRecord},
     scenario::Scenario,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
@@ -605,10 +605,6 @@ fn handle_request(req: &WorldRequest, plant: &mut RigidPlant, clock: &mut Clock,
                 Err(e) => (false, e.to_string()),
             }
         }
-        kind::GUST => {
-            plant.push(Vector3::new(req.value, 0.0, 0.0), plant.time_s() + 0.1);
-            (true, format!("gust of {} N along x for 0.1 s", req.value))
-        }
         kind::ATTACH => {
             // A checked request: an attach's κ is 1 or 2 (Frame::check).
             let hand = Hand::from_kappa(req.kappa).unwrap_or(Hand::Ccw);
@@ -616,6 +612,18 @@ fn handle_request(req: &WorldRequest, plant: &mut RigidPlant, clock: &mut Clock,
             match plant.attach(spec) {
                 Ok(()) => (true, format!("module {} docked at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r)),
                 Err(e) => (false, format!("attach refused: {e}")),
+            }
+        }
+        // What only the world hears of: one code path with the in-process simulator.
+        kind::GUST | kind::PAYLOAD | kind::PAYLOAD_DROP => {
+            let action = match req.kind {
+                kind::GUST => Action::Gust { force_n: req.value },
+                kind::PAYLOAD => Action::Payload { mass_kg: req.value, pos_m: [req.x_m, req.y_m] },
+                _ => Action::PayloadDrop,
+            };
+            match plant.apply(&action) {
+                Ok(done) => (true, done),
+                Err(why) => (false, format!("{} refused: {why}", action.kind())),
             }
         }
         kind::DETACH => match plant.detach(req.id) {

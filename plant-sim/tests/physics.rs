@@ -148,3 +148,35 @@ fn attach_and_detach_rebuild_mass_properties_and_refuse_bad_cells() {
     p.detach(7).unwrap();
     assert_eq!(p.modules().len(), 6);
 }
+
+#[test]
+fn a_payload_moves_the_mass_and_the_com_and_tilts_an_array_flown_for_the_nominal_one() {
+    use plant_sim::rigid::Payload;
+    let a = mrfa1();
+    let h = a.params.hover_u();
+    let mut p = RigidPlant::new(&a.modules, &a.params, ideal(), 0, 10.0, false);
+    let (m0, c0, j0) = p.mass_properties();
+    let at = Cell::new(1, 1).centre_m(a.params.side_m); // under module 2
+    let payload = Payload { mass_kg: 0.3 * m0, pos_in_lattice_m: at };
+    let bad = |mass_kg, x| Payload { mass_kg, pos_in_lattice_m: nalgebra::Vector3::new(x, 0.0, 0.0) };
+    assert_eq!(p.carry(bad(-1.0, 0.0)), Err(DockError::PayloadMass(-1.0)));
+    assert_eq!(p.carry(bad(0.2, 5.0)), Err(DockError::PayloadOutside(5.0, 0.0)));
+    assert_eq!(p.drop_payload(), Err(DockError::NoPayload));
+    let module_2 = p.truth().point_m(&at);
+    p.carry(payload).unwrap();
+    assert_eq!(p.carry(payload), Err(DockError::PayloadCarried(0.3 * m0)));
+    let (m, c, j) = p.mass_properties();
+    approx::assert_abs_diff_eq!(m, 1.3 * m0, epsilon = 1e-12);
+    let expected_com = (c0 * m0 + at * 0.3 * m0) / m;
+    assert!((c - expected_com).norm() < 1e-12, "{c} vs {expected_com}");
+    assert!(j[(0, 0)] > j0[(0, 0)] && j[(2, 2)] > j0[(2, 2)]);
+    assert!((p.truth().point_m(&at) - module_2).norm() < 1e-12, "picked up without moving the body");
+    // Hover thrust for the nominal mass: it sinks, and the payload at +x, +y tips it (negative roll).
+    run(&mut p, &[h; 6], 0.2);
+    let t = p.truth();
+    assert!(t.com_vel_m_s.z < -0.3 && t.body_rate_rad_s.x < -0.1, "{t:?}");
+    assert_eq!(p.drop_payload(), Ok(payload));
+    let (m, c, _) = p.mass_properties();
+    approx::assert_abs_diff_eq!(m, m0, epsilon = 1e-12);
+    assert!((c - c0).norm() < 1e-12);
+}

@@ -174,6 +174,15 @@ pub enum Action {
         /// Which computer.
         host: HostRef,
     },
+    /// The array picks up a rigid payload the coordinator is not told of (plant only).
+    Payload {
+        /// Mass [kg].
+        mass_kg: f64,
+        /// Where it is fixed, lattice frame (the plane of the module centres) [m].
+        pos_m: [f64; 2],
+    },
+    /// The array drops the payload it carries.
+    PayloadDrop,
 }
 
 impl Action {
@@ -190,16 +199,24 @@ impl Action {
             Self::Gust { .. } => "gust",
             Self::Cut { .. } => "cut",
             Self::Heal { .. } => "heal",
+            Self::Payload { .. } => "payload",
+            Self::PayloadDrop => "payload_drop",
         }
     }
-    /// The module it concerns (0 for a gust, a cut or a heal).
+    /// The module it concerns (0 for a gust, a cut, a heal or a payload).
     pub fn id(&self) -> ModuleId {
         match *self {
             Self::Kill { id, .. } | Self::Restart { id } | Self::Fault { id, .. } | Self::Detach { id } => id,
             Self::Attach { spec } => spec.id,
-            Self::Gust { .. } | Self::Cut { .. } | Self::Heal { .. } => 0,
+            Self::Gust { .. } | Self::Cut { .. } | Self::Heal { .. } | Self::Payload { .. } | Self::PayloadDrop => 0,
         }
     }
+}
+
+/// True for the kinds only the plant hears of (gust, payload, payload_drop): no module is
+/// told, so no reallocation or election follows from them.
+pub fn plant_only(kind: &str) -> bool {
+    matches!(kind, "gust" | "payload" | "payload_drop")
 }
 
 /// An action at a mission time.
@@ -218,7 +235,7 @@ pub struct TimedEvent {
 pub struct RawEvent {
     /// Mission time [s].
     pub t_s: f64,
-    /// kill | restart | fault | attach | detach | gust | cut | heal.
+    /// kill | restart | fault | attach | detach | gust | cut | heal | payload | payload_drop.
     pub kind: String,
     /// Module.
     #[serde(default)]
@@ -241,6 +258,12 @@ pub struct RawEvent {
     /// cut, heal: `h1` … `hK` or `leader`.
     #[serde(default)]
     pub host: Option<String>,
+    /// payload: mass [kg].
+    #[serde(default)]
+    pub mass_kg: Option<f64>,
+    /// payload: [x, y] in the lattice frame [m] (a cell's centre: `mrfa_shared::Cell::centre_m`).
+    #[serde(default)]
+    pub pos_m: Option<[f64; 2]>,
 }
 
 impl RawEvent {
@@ -276,7 +299,23 @@ impl RawEvent {
                 let host = HostRef::parse(h)?;
                 if self.kind == "cut" { Action::Cut { host } } else { Action::Heal { host } }
             }
-            other => return Err(format!("kind = {other:?}: expected kill, restart, fault, attach, detach, gust, cut or heal")),
+            "payload" => {
+                let m = self.mass_kg.ok_or("kind = \"payload\" needs `mass_kg`")?;
+                if !(m.is_finite() && m > 0.0) {
+                    return Err(format!("mass_kg = {m} must be finite and > 0"));
+                }
+                let pos = self.pos_m.ok_or("kind = \"payload\" needs `pos_m` = [x, y] (lattice frame, metres)")?;
+                if !pos.iter().all(|v| v.is_finite()) {
+                    return Err(format!("pos_m = {pos:?} must be finite"));
+                }
+                Action::Payload { mass_kg: m, pos_m: pos }
+            }
+            "payload_drop" => Action::PayloadDrop,
+            other => {
+                return Err(format!(
+                    "kind = {other:?}: expected kill, restart, fault, attach, detach, gust, cut, heal, payload or payload_drop"
+                ));
+            }
         };
         Ok(TimedEvent { t_s: self.t_s, action })
     }
@@ -415,6 +454,8 @@ mod tests {
             hand: None,
             force_n: None,
             host: None,
+            mass_kg: None,
+            pos_m: None,
         };
         assert!(e.parse().unwrap_err().contains("cell"));
         let e = RawEvent { kind: "kill".into(), signal: Some("HUP".into()), cell: None, ..e };
@@ -428,5 +469,17 @@ mod tests {
         let heal = RawEvent { kind: "heal".into(), host: Some("h2".into()), ..cut };
         assert_eq!(heal.parse().unwrap().action, Action::Heal { host: HostRef::Index(2) });
         assert_eq!(HostRef::Index(2).to_string(), "h2");
+        let payload = RawEvent { kind: "payload".into(), host: None, ..heal };
+        assert!(payload.parse().unwrap_err().contains("needs `mass_kg`"));
+        let payload = RawEvent { mass_kg: Some(-0.4), ..payload };
+        assert!(payload.parse().unwrap_err().contains("mass_kg = -0.4"));
+        let payload = RawEvent { mass_kg: Some(0.4), ..payload };
+        assert!(payload.parse().unwrap_err().contains("needs `pos_m`"));
+        let payload = RawEvent { pos_m: Some([0.3, f64::NAN]), ..payload };
+        assert!(payload.parse().unwrap_err().contains("pos_m"));
+        let payload = RawEvent { pos_m: Some([0.3, -0.2]), ..payload };
+        assert_eq!(payload.parse().unwrap().action, Action::Payload { mass_kg: 0.4, pos_m: [0.3, -0.2] });
+        let drop = RawEvent { kind: "payload_drop".into(), ..payload };
+        assert_eq!(drop.parse().unwrap().action, Action::PayloadDrop);
     }
 }

@@ -268,6 +268,29 @@ pub fn trajectory_header(ids: &[ModuleId]) -> Vec<String> {
     TRAJECTORY_COLUMNS.iter().map(|c| c.to_string()).chain(ids.iter().map(|id| format!("u_{id}"))).collect()
 }
 
+/// The payload estimate against the truth, one row per control tick (estimate.csv of
+/// `mrfa sim` with `[control.estimator]` on).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EstimateRecord {
+    /// Mission time [s].
+    pub t_s: f64,
+    /// True mass, payload included [kg].
+    pub true_mass_kg: f64,
+    /// True CoM, lattice frame [m].
+    pub true_com_x_m: f64,
+    /// See `true_com_x_m`.
+    pub true_com_y_m: f64,
+    /// The coordinator's estimated mass [kg].
+    pub mass_kg: f64,
+    /// Its estimated CoM, lattice frame [m].
+    pub com_x_m: f64,
+    /// See `com_x_m`.
+    pub com_y_m: f64,
+}
+
+/// estimate.csv's header.
+pub const ESTIMATE_COLUMNS: [&str; 7] = ["t_s", "true_mass_kg", "true_com_x_m", "true_com_y_m", "mass_kg", "com_x_m", "com_y_m"];
+
 /// A CSV log being written: the header first, then one row per [`CsvLog::write`].
 pub struct CsvLog<W: Write> {
     w: csv::Writer<W>,

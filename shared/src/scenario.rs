@@ -74,6 +74,50 @@ pub struct ControlOptions {
     /// Length of the ramp that brings a joining, restarted or recovered module's column into
     /// the allocation, and a gracefully leaving one's out to its own weight [s] (0: at once).
     pub ramp_s: f64,
+    /// `[control.estimator]`: the online estimate of an unknown payload's mass and moment.
+    pub estimator: EstimatorOptions,
+}
+
+/// `[control.estimator]`: the online mass and centre-of-mass estimator (docs/control.md,
+/// "Unknown payloads").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorOptions {
+    /// Estimate and correct the model (false: the nominal model only).
+    pub enabled: bool,
+    /// Forgetting time constant of the least squares flown with: the data of the last
+    /// `window_s` seconds count [s].
+    pub window_s: f64,
+    /// Forgetting time constant of the quick estimate that watches for a sudden change [s].
+    pub change_window_s: f64,
+    /// A change is declared when the quick estimate's mass leaves the flown one's by this
+    /// fraction of the nominal mass …
+    pub change_mass_fraction: f64,
+    /// … or its centre of mass by this distance [m]; the flown estimate then restarts from
+    /// the quick one's data.
+    pub change_com_m: f64,
+    /// Time constant of the low-pass filter both sides of the regression go through (it
+    /// differentiates the vertical speed and the body rates) [s].
+    pub filter_s: f64,
+    /// The motors' first-order lag the estimator assumes between command and thrust [s].
+    pub motor_tau_s: f64,
+    /// No update below this height (ground effect and contact) [m].
+    pub min_height_m: f64,
+}
+
+impl Default for EstimatorOptions {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            window_s: 1.0,
+            change_window_s: 0.03,
+            change_mass_fraction: 0.1,
+            change_com_m: 0.03,
+            filter_s: 0.02,
+            motor_tau_s: 0.02,
+            min_height_m: 0.3,
+        }
+    }
 }
 
 impl Default for ControlOptions {
@@ -88,6 +132,7 @@ impl Default for ControlOptions {
             arm_s: 0.0,
             land_after_s: None,
             ramp_s: 0.25,
+            estimator: EstimatorOptions::default(),
         }
     }
 }
@@ -303,6 +348,14 @@ impl Scenario {
         positive("control.rate_hz", raw.control.rate_hz)?;
         non_negative("control.arm_s", raw.control.arm_s)?;
         non_negative("control.ramp_s", raw.control.ramp_s)?;
+        let est = &raw.control.estimator;
+        positive("control.estimator.window_s", est.window_s)?;
+        positive("control.estimator.filter_s", est.filter_s)?;
+        positive("control.estimator.change_window_s", est.change_window_s)?;
+        positive("control.estimator.change_mass_fraction", est.change_mass_fraction)?;
+        positive("control.estimator.change_com_m", est.change_com_m)?;
+        non_negative("control.estimator.motor_tau_s", est.motor_tau_s)?;
+        non_negative("control.estimator.min_height_m", est.min_height_m)?;
         positive("environment.physics_dt_s", raw.environment.physics_dt_s)?;
         non_negative("environment.motor_tau_s", raw.environment.motor_tau_s)?;
         positive("environment.esc_timeout_s", raw.environment.esc_timeout_s)?;

@@ -9,7 +9,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Wire version of every frame in this module.
-pub const WIRE_VERSION: u16 = 4;
+pub const WIRE_VERSION: u16 = 5;
 
 /// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
 pub const MAX_MODULES: usize = 64;
@@ -338,6 +338,9 @@ pub mod agent_to_all {
         pub const ACTION: u16 = 12;
         /// A request was refused by the leader (value: request id; text: why).
         pub const REFUSED: u16 = 13;
+        /// The leader's online estimate of the array's mass and centre of mass moved (value:
+        /// mass [kg]; text: mass, payload and CoM about the reference point).
+        pub const ESTIMATE: u16 = 14;
     }
 
     /// Something worth logging.
@@ -548,6 +551,10 @@ pub mod world {
         pub const CUT: u8 = 11;
         /// Supervisor only: bring a cut computer back (`id` as for CUT).
         pub const HEAL: u8 = 12;
+        /// The array picks up a payload: `value` = mass [kg] at (`x_m`, `y_m`), lattice frame.
+        pub const PAYLOAD: u8 = 13;
+        /// The array drops its payload.
+        pub const PAYLOAD_DROP: u8 = 14;
     }
 
     /// Request kinds on the admin channel (launcher → agents; the leader answers).
@@ -586,6 +593,10 @@ pub mod world {
         /// Padding.
         #[serde(skip)]
         pub _pad: [u8; 3],
+        /// Payload position x, lattice frame [m].
+        pub x_m: f64,
+        /// Payload position y, lattice frame [m].
+        pub y_m: f64,
     }
 
     impl Frame for WorldRequest {
@@ -593,7 +604,7 @@ pub mod world {
             &self.header
         }
         fn content_valid(&self) -> bool {
-            self.value.is_finite()
+            self.value.is_finite() && self.x_m.is_finite() && self.y_m.is_finite()
         }
         fn codes_valid(&self) -> bool {
             // An attach names a handedness; a fault request names a fault (KILL: a signal 0-2).
@@ -699,7 +710,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<agent_to_all::Presence>(), 64);
         assert_eq!(core::mem::size_of::<agent_to_all::Event>(), 144);
         assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 696);
-        assert_eq!(core::mem::size_of::<world::WorldRequest>(), 48);
+        assert_eq!(core::mem::size_of::<world::WorldRequest>(), 64);
         assert_eq!(core::mem::size_of::<world::WorldResponse>(), 152);
     }
 

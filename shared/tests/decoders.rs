@@ -105,8 +105,8 @@ fn event() -> impl Strategy<Value = Event> {
 }
 
 fn request() -> impl Strategy<Value = WorldRequest> {
-    (header(), any::<u64>(), any::<f64>(), any::<[u8; 3]>(), any::<u16>(), any::<[i32; 2]>()).prop_map(|(h, rid, value, b, id, c)| {
-        WorldRequest {
+    (header(), any::<u64>(), any::<f64>(), any::<[u8; 3]>(), any::<u16>(), any::<[i32; 2]>(), any::<[f64; 2]>()).prop_map(
+        |(h, rid, value, b, id, c, xy)| WorldRequest {
             header: h,
             request_id: rid,
             value,
@@ -116,9 +116,11 @@ fn request() -> impl Strategy<Value = WorldRequest> {
             cell_q: c[0],
             cell_r: c[1],
             fault: b[2],
+            x_m: xy[0],
+            y_m: xy[1],
             ..Default::default()
-        }
-    })
+        },
+    )
 }
 
 fn response() -> impl Strategy<Value = WorldResponse> {

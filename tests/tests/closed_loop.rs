@@ -115,3 +115,37 @@ fn a_seeded_run_is_reproducible_and_another_seed_differs() {
     let c = sim::run(&setup, &mut |_| {}).unwrap();
     assert_ne!(a.summary.accumulated_error.z, c.summary.accumulated_error.z);
 }
+
+#[test]
+fn an_unknown_payload_is_learnt_and_flown_within_the_targets_and_without_the_estimator_it_is_not() {
+    use mrfa::bench_payload::{self, ESTIMATE_TARGET, SETTLED_TARGET, TRANSIENT_TARGET};
+    // The payload scenario: 30 % of MRFA-1's mass under module 2, picked up at 4.5 s in hover,
+    // dropped at 22.5 s. The coordinator is not told.
+    let with = fly("payload", None, None, None);
+    let events: Vec<(&str, bool)> = with.summary.events.iter().map(|e| (e.kind, e.applied)).collect();
+    assert_eq!(events, [("payload", true), ("payload_drop", true)]);
+    let at = |t: f64| with.samples.iter().find(|s| s.t_s >= t - 1e-9).unwrap();
+    // Before the pick-up: the nominal model is right, and the estimate says so.
+    let before = at(4.4);
+    let (m, c) = before.estimated.expect("the scenario turns the estimator on");
+    assert!((m / before.true_mass_kg - 1.0).abs() < 0.02, "before: {m} kg vs {}", before.true_mass_kg);
+    // 2 s after the pick-up: within 5 % of the true mass and 1 cm of the true CoM.
+    let after = at(6.5);
+    approx::assert_abs_diff_eq!(after.true_mass_kg, 1.3 * 1.41, epsilon = 1e-9);
+    let (m, c_hat) = after.estimated.unwrap();
+    assert!((m / after.true_mass_kg - 1.0).abs() <= ESTIMATE_TARGET.0, "mass {m} vs {}", after.true_mass_kg);
+    let miss = (c_hat[0] - after.true_com_m[0]).hypot(c_hat[1] - after.true_com_m[1]);
+    assert!(miss <= ESTIMATE_TARGET.1, "CoM {c_hat:?} vs {:?}", after.true_com_m);
+    assert!((c_hat[0] - c[0]).hypot(c_hat[1] - c[1]) > 0.05, "the CoM estimate moved towards module 2");
+    // 2 s after the drop it is back at the nominal array.
+    let dropped = at(24.5);
+    let (m, c_hat) = dropped.estimated.unwrap();
+    assert!((m / dropped.true_mass_kg - 1.0).abs() <= ESTIMATE_TARGET.0 && (c_hat[0] - dropped.true_com_m[0]).abs() <= ESTIMATE_TARGET.1);
+    // The flight: the bench's measures, with the estimator and without it.
+    let on = bench_payload::measure("payload", ModelKind::Origin, true, 1).unwrap();
+    assert!(on.meets_targets(), "{on:?}");
+    assert!(on.transient.attitude_deg <= TRANSIENT_TARGET.1 && on.settled.attitude_deg <= SETTLED_TARGET.1);
+    let off = bench_payload::measure("payload", ModelKind::Origin, false, 1).unwrap();
+    assert!(off.estimate.is_none());
+    assert!(off.settled.attitude_deg > 5.0, "without the estimator the payload tilts the array: {off:?}");
+}
