@@ -248,7 +248,12 @@ fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     let _g = serial();
     let name = unique("forge");
     let out = RunDir::new(&name);
-    let child = start_up("iceoryx2", &name, &out).child;
+    let up = start_up("iceoryx2", &name, &out);
+    // The forged setpoint of tick 0 below must be older than the 50 ms ESC timeout when it
+    // arrives: under load the intruder used to start 30 ticks into the flight, where tick 0 is
+    // still fresh and rightly applied (1 run in 4 under two `yes` hogs).
+    wait_for_status(&name, &up.tool_args, Duration::from_secs(30), "200 ticks into the flight", |_, tick, _| tick >= 200);
+    let child = up.child;
     let t = iceoryx::Iceoryx::new(&name, &node_name("intruder", 0)).unwrap();
     let mut motor = t.publisher::<MotorSetpoint>(Channel::Motor).unwrap();
     let mut command = t.publisher::<ArrayCommand>(Channel::Command).unwrap();

@@ -139,6 +139,34 @@ on_each_transport! {
 }
 
 on_each_transport! {
+    fn an_unknown_payload_is_learnt_by_the_leader_and_flown_within_two_cm_and_two_degrees(t) {
+        let _g = serial();
+        let name = unique("pl");
+        let out = RunDir::new(&name);
+        let s = fly_in(t, "payload", &name, &[], &out);
+        let ev = events(&s);
+        let kinds: Vec<&str> = ev.iter().map(|e| e["kind"].as_str().unwrap()).collect();
+        assert_eq!(kinds, ["payload", "payload_drop"]);
+        assert!(ev.iter().all(|e| e["ok"] == true), "the plant took both: {ev:?}");
+        assert!(ev.iter().all(|e| e["reallocation_ms"].is_null()), "nobody else is told, nothing reallocates: {ev:?}");
+        assert_excursions(&s, 2.0, 2.0, "payload");
+        // The leader's estimate events: the last before the drop is within 5 % of the true
+        // 1.833 kg, the last of the flight back at the nominal 1.41 kg.
+        let text = std::fs::read_to_string(out.0.join("events.jsonl")).unwrap();
+        let estimates: Vec<(f64, f64)> = text
+            .lines()
+            .map(|l| serde_json::from_str::<Value>(l).unwrap())
+            .filter(|e| e["kind"] == "estimate")
+            .map(|e| (f(&e["t_s"]), f(&e["value"])))
+            .collect();
+        let before_drop = estimates.iter().rev().find(|e| e.0 < 22.5).expect("an estimate while carrying");
+        assert!((before_drop.1 / 1.833 - 1.0).abs() < 0.05, "carrying: {before_drop:?} of {estimates:?}");
+        let last = estimates.last().unwrap();
+        assert!(last.0 > 22.5 && (last.1 / 1.41 - 1.0).abs() < 0.05, "after the drop: {last:?} of {estimates:?}");
+    }
+}
+
+on_each_transport! {
     fn a_cascade_of_losses_ends_with_acai_saying_stop_and_a_landing(t) {
         let _g = serial();
         let s = fly_scenario(t, "cascade", "cc", &[]);
