@@ -98,6 +98,10 @@ pub fn classify(model: &ArrayModel, health: &[MotorHealth]) -> Controllability {
     }
 }
 
+/// How much a seeded payload estimate (a new leader's, from its predecessor) weighs, in seconds
+/// of data: half the flown window, so that the new leader's own data take over within a second.
+pub const SEED_WEIGHT_S: f64 = 0.5;
+
 /// How long the live motors must stay short of full control before the coordinator commits
 /// to an emergency landing: a member that is only late (a real-time hiccup) comes back within
 /// tens of milliseconds, and a landing, once begun, is flown to the ground.
@@ -392,6 +396,27 @@ impl Coordinator {
     /// The payload estimate in use (None: `[control.estimator]` is off).
     pub fn payload_estimate(&self) -> Option<Estimate> {
         self.estimator.as_ref().map(|e| self.bounded(e.estimate(self.model.params.gravity_m_s2)))
+    }
+
+    /// The payload estimate as the wire carries it: extra mass [kg] and its first moment about
+    /// the lattice origin [kg m] (x, y), independent of which module leads; zeros when off.
+    pub fn payload_in_lattice(&self) -> [f64; 3] {
+        let Some(e) = self.payload_estimate() else { return [0.0; 3] };
+        let p = self.model.reference_in_lattice_m;
+        let [sx, sy] = e.delta_moment_kg_m;
+        [e.delta_mass_kg, sx + e.delta_mass_kg * p.x, sy + e.delta_mass_kg * p.y]
+    }
+
+    /// Starts the estimator from a predecessor's [`Coordinator::payload_in_lattice`] (a new
+    /// leader from the last command it accepted), trusted like [`SEED_WEIGHT_S`] of data.
+    /// Nothing happens with the estimator off.
+    pub fn seed_payload(&mut self, payload_in_lattice: [f64; 3]) {
+        let g = self.model.params.gravity_m_s2;
+        let p = self.model.reference_in_lattice_m;
+        let [dm, sx, sy] = payload_in_lattice;
+        if let Some(e) = self.estimator.as_mut() {
+            e.seed(&Estimate { delta_mass_kg: dm, delta_moment_kg_m: [sx - dm * p.x, sy - dm * p.y] }, SEED_WEIGHT_S, g);
+        }
     }
 
     /// The payload estimator (None: `[control.estimator]` is off).

@@ -168,6 +168,17 @@ impl PayloadEstimator {
         Estimate { delta_mass_kg: s[0], delta_moment_kg_m: [s[1], s[2]] }
     }
 
+    /// Starts from `seed` (a predecessor's estimate, e.g. the old leader's), trusted like
+    /// `weight_s` seconds of data at a_T = g: new data move it as they would have moved the
+    /// predecessor's own estimate after that long.
+    pub fn seed(&mut self, seed: &Estimate, weight_s: f64, gravity_m_s2: f64) {
+        let info = gravity_m_s2 * gravity_m_s2 * weight_s / self.dt_s;
+        let theta = Vector3::new(seed.delta_mass_kg, seed.delta_moment_kg_m[0], seed.delta_moment_kg_m[1]);
+        // sums / (info + prior) is the seed exactly.
+        self.slow = Sums { info, sums: theta * (info + self.prior(gravity_m_s2)) };
+        self.fast = self.slow;
+    }
+
     /// The reference point moved by `shift_m` (array frame, new minus old): the same payload
     /// has the first moment ΔS − Δm·shift about the new point.
     pub fn move_reference(&mut self, shift_m: Vector2<f64>) {

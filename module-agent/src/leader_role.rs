@@ -132,6 +132,9 @@ pub struct LeaderRole {
     ramps: BTreeMap<ModuleId, (Ramp, f64)>,
     /// The payload estimate last reported: (mission time, mass [kg], CoM in the lattice frame [m]).
     reported: Option<(f64, f64, [f64; 2])>,
+    /// The payload estimate of the last command this agent accepted (ArrayCommand::payload):
+    /// where its own estimator starts when it becomes the leader.
+    inherited: [f64; 3],
 }
 
 /// An estimate is reported when the mass moved by this fraction or the CoM by this much since
@@ -180,6 +183,11 @@ impl LeaderRole {
         if forget_members {
             self.last_live = None;
         }
+    }
+
+    /// Notes the payload estimate of an accepted command (the leader's, kept for a takeover).
+    pub fn inherit(&mut self, payload_in_lattice: [f64; 3]) {
+        self.inherited = payload_in_lattice;
     }
 
     /// The current membership version.
@@ -238,8 +246,13 @@ impl LeaderRole {
             (Ok(model), None) => {
                 let controller = Controller::new(setup.gains.clone(), setup.scenario.control.controller);
                 let sc = setup.scenario;
+                let inherited = self.inherited;
                 Coordinator::new(model, health.clone(), controller, sc.profile.clone(), sc.control.clone(), setup.me)
-                    .map(|coordinator| self.built = Some(Built { coordinator, ids: Vec::new(), key: Vec::new(), kind }))
+                    .map(|mut coordinator| {
+                        // Bumpless for the estimator: start where the last leader was.
+                        coordinator.seed_payload(inherited);
+                        self.built = Some(Built { coordinator, ids: Vec::new(), key: Vec::new(), kind })
+                    })
                     .map_err(|e| e.to_string())
             }
         };
@@ -342,6 +355,7 @@ impl LeaderRole {
             }
         }
         cmd.count = n as u32;
+        cmd.payload = b.coordinator.payload_in_lattice();
         Some(cmd)
     }
 }
@@ -599,6 +613,27 @@ mod tests {
             let (_, notes) = tick(&mut role, &w, &all, t);
             assert!(!kinds(&notes).contains(&event_kind::ESTIMATE), "unchanged at {t} s: not reported again");
         }
+    }
+
+    #[test]
+    fn a_new_leader_starts_its_estimator_from_the_last_accepted_commands_payload() {
+        let mut w = world();
+        w.scenario.control.estimator.enabled = true;
+        let inherited = [0.4, 0.4 * 0.5196, 0.4 * 0.3];
+        let mut role = LeaderRole::default();
+        role.inherit(inherited);
+        let (cmd, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
+        let cmd = cmd.expect("a command");
+        for (a, b) in cmd.payload.iter().zip(inherited) {
+            approx::assert_abs_diff_eq!(*a, b, epsilon = 1e-12);
+        }
+        let estimate = notes.iter().find(|n| n.kind == event_kind::ESTIMATE).expect("reported");
+        approx::assert_abs_diff_eq!(estimate.value, 1.81, epsilon = 1e-9);
+        // Without the estimator the command carries zeros.
+        w.scenario.control.estimator.enabled = false;
+        let mut role = LeaderRole::default();
+        role.inherit(inherited);
+        assert_eq!(tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0).0.unwrap().payload, [0.0; 3]);
     }
 
     #[test]

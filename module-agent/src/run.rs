@@ -30,7 +30,10 @@ const IDLE_PERIOD: Duration = Duration::from_millis(10);
 /// Longest wait for a peer's presence in lockstep over a non-causal transport: well under the
 /// plant's guard (1 s), so that the plant does not give up on agents that are waiting, and long
 /// enough to outlast a scheduling stall of a live peer on a loaded machine.
-const BARRIER_GUARD: Duration = Duration::from_millis(250);
+/// (250 ms ran out under CI's load — hex-19 over three routers in network namespaces, tick
+/// p99 281 ms — and the leader, seeing every peer late in mission time, stood down: a spurious
+/// election in `partition-split`.)
+const BARRIER_GUARD: Duration = Duration::from_millis(600);
 /// Poll period of that wait (presences raise no inbox event).
 const BARRIER_POLL: Duration = Duration::from_micros(50);
 /// A stall this long is logged (whatever the transport; over Zenoh the links are drained too).
@@ -228,6 +231,12 @@ fn await_peers(
             return Ok(overslept);
         }
         if Instant::now() >= deadline {
+            eprintln!(
+                "module-agent {}: no presence of {missing:?} for frame {} within {} ms: not waited for until they speak again",
+                core.id(),
+                f.tick,
+                BARRIER_GUARD.as_millis()
+            );
             barrier.give_up(&missing);
             return Ok(overslept);
         }

@@ -122,6 +122,7 @@ struct CommandMsg {
     t_s: f64,
     leader_id: u16,
     members: Vec<(u16, f64)>,
+    payload: [f64; 3],
 }
 
 impl Codec for ArrayCommand {
@@ -136,6 +137,7 @@ impl Codec for ArrayCommand {
             t_s: self.t_s,
             leader_id: self.leader_id,
             members,
+            payload: self.payload,
         })
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
@@ -149,6 +151,7 @@ impl Codec for ArrayCommand {
             t_s: m.t_s,
             leader_id: m.leader_id,
             count: m.members.len() as u32,
+            payload: m.payload,
             ..Default::default()
         };
         for (i, (id, u)) in m.members.into_iter().enumerate() {
@@ -327,6 +330,7 @@ mod tests {
             t_s: 0.0,
             leader_id: 1,
             members: vec![(1, 0.5); MAX_MODULES + 1],
+            payload: [0.0; 3],
         };
         let e = ArrayCommand::decode(&to_vec(&msg)).unwrap_err();
         assert_eq!(e.to_string(), format!("ArrayCommand: {} entries > {MAX_MODULES}", MAX_MODULES + 1));
@@ -336,7 +340,7 @@ mod tests {
     const GOLDEN: [&str; 7] = [
         "050499eb93d8090788270000000000001440010104000000000000000040000000000000e0bf9a9999999999b93f9a9999999999c9bf333333333333d33f000000000000000000000000000000000000000000000000000000000000d03f333333333333d33f",
         "050499eb93d8090704020300010401000000000000e03f14ae47e17a14ce3ffbff070000000000001440",
-        "050499eb93d80907fbff070288270000000000001440040201000000000000d03f04000000000000e03f",
+        "050499eb93d80907fbff070288270000000000001440040201000000000000d03f04000000000000e03f000000000000000000000000000000000000000000000000",
         "050499eb93d80907fbff078827882702000000000000d03f040400",
         "050499eb93d809070000000000001440010404fbff07000000000000f03f0e6d6f64756c652034206c65616473",
         "050499eb93d8090709666666666666d63f07000600000200000000000000000000000000000000",

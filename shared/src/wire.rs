@@ -420,6 +420,10 @@ pub mod coordinator_to_agent {
         pub ids: [u16; MAX_MODULES],
         /// PWM per module.
         pub u: [f64; MAX_MODULES],
+        /// The leader's payload estimate (issue 16): extra mass [kg] and its first moment about
+        /// the lattice origin [kg m] (x, y); zeros without the estimator. Every agent keeps the
+        /// last it accepted, so that a new leader starts its estimator where the old one was.
+        pub payload: [f64; 3],
     }
 
     impl Default for ArrayCommand {
@@ -435,6 +439,7 @@ pub mod coordinator_to_agent {
                 count: 0,
                 ids: [0; MAX_MODULES],
                 u: [0.0; MAX_MODULES],
+                payload: [0.0; 3],
             }
         }
     }
@@ -456,7 +461,7 @@ pub mod coordinator_to_agent {
             &self.header
         }
         fn content_valid(&self) -> bool {
-            self.count as usize <= MAX_MODULES && self.t_s.is_finite() && finite(&self.u[..self.count as usize])
+            self.count as usize <= MAX_MODULES && self.t_s.is_finite() && finite(&self.u[..self.count as usize]) && finite(&self.payload)
         }
     }
 }
@@ -709,7 +714,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<Header>(), 16);
         assert_eq!(core::mem::size_of::<agent_to_all::Presence>(), 64);
         assert_eq!(core::mem::size_of::<agent_to_all::Event>(), 144);
-        assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 696);
+        assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 720);
         assert_eq!(core::mem::size_of::<world::WorldRequest>(), 64);
         assert_eq!(core::mem::size_of::<world::WorldResponse>(), 152);
     }

@@ -46,8 +46,15 @@ fn sensors() -> impl Strategy<Value = SensorFrame> {
 }
 
 fn command() -> impl Strategy<Value = ArrayCommand> {
-    (header(), any::<[u64; 3]>(), any::<f64>(), any::<u16>(), prop::collection::vec((any::<u16>(), any::<f64>()), 0..=MAX_MODULES))
-        .prop_map(|(h, n, t_s, leader, members)| {
+    (
+        header(),
+        any::<[u64; 3]>(),
+        any::<f64>(),
+        any::<u16>(),
+        prop::collection::vec((any::<u16>(), any::<f64>()), 0..=MAX_MODULES),
+        any::<[f64; 3]>(),
+    )
+        .prop_map(|(h, n, t_s, leader, members, payload)| {
             let mut c = ArrayCommand {
                 header: h,
                 epoch: n[0],
@@ -56,6 +63,7 @@ fn command() -> impl Strategy<Value = ArrayCommand> {
                 t_s,
                 leader_id: leader,
                 count: members.len() as u32,
+                payload,
                 ..Default::default()
             };
             for (i, (id, u)) in members.into_iter().enumerate() {
