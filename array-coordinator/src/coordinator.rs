@@ -133,6 +133,9 @@ pub struct Coordinator {
     /// tick's allocation produced (what it learns from).
     estimator: Option<PayloadEstimator>,
     produced: Option<Vector4<f64>>,
+    /// The estimator's estimate within [`Coordinator::bounded`], refreshed when it changes (read
+    /// several times a tick: control, the command's `payload`, the leader's report).
+    flown: Estimate,
 }
 
 /// Which way a column ramps (docs/control.md, "Ramped joins and leaves").
@@ -241,6 +244,7 @@ impl Coordinator {
             ramps: Vec::new(),
             estimator,
             produced: None,
+            flown: Estimate::default(),
         };
         c.land_unless_full();
         Ok(c)
@@ -258,6 +262,7 @@ impl Coordinator {
         }
         self.produced = None; // about the old reference point
         self.model = model;
+        self.refresh_flown();
         self.allocator = allocator;
         self.health = health;
         self.controllability = controllability;
@@ -395,7 +400,13 @@ impl Coordinator {
 
     /// The payload estimate in use (None: `[control.estimator]` is off).
     pub fn payload_estimate(&self) -> Option<Estimate> {
-        self.estimator.as_ref().map(|e| self.bounded(e.estimate(self.model.params.gravity_m_s2)))
+        self.estimator.is_some().then_some(self.flown)
+    }
+
+    fn refresh_flown(&mut self) {
+        if let Some(e) = &self.estimator {
+            self.flown = self.bounded(e.estimate(self.model.params.gravity_m_s2));
+        }
     }
 
     /// The payload estimate as the wire carries it: extra mass [kg] and its first moment about
@@ -417,6 +428,7 @@ impl Coordinator {
         if let Some(e) = self.estimator.as_mut() {
             e.seed(&Estimate { delta_mass_kg: dm, delta_moment_kg_m: [sx - dm * p.x, sy - dm * p.y] }, SEED_WEIGHT_S, g);
         }
+        self.refresh_flown();
     }
 
     /// The payload estimator (None: `[control.estimator]` is off).
@@ -451,7 +463,8 @@ impl Coordinator {
         if let Some(e) = self.estimator.as_mut() {
             e.update(&input, &nominal, &applied);
         }
-        self.payload_estimate().unwrap_or_default()
+        self.refresh_flown();
+        self.flown
     }
 
     /// An estimate the model may use: the total mass within [½, 2] × nominal and the total
