@@ -345,7 +345,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow!("--name {e}"))?;
     let iox = opts.transport.transport == TransportKind::Iceoryx2;
     if iox {
-        if !iceoryx::live_nodes(&instance)?.is_empty() {
+        if !iceoryx::running_nodes(&instance, Duration::from_secs(3))?.is_empty() {
             bail!("array instance {instance:?} is already running (see `mrfa status {instance}`); pick another --name");
         }
         // A run after a SIGKILLed run starts clean (TRANSPORT.md pitfall 7).

@@ -112,6 +112,28 @@ fn namespace_prefix(array: &str) -> String {
     format!("mrfa{:08x}_", name_hash(array))
 }
 
+/// The live nodes of this namespace when a process of theirs still runs; empty when none does.
+/// A SIGKILLed process keeps its node's file lock, so the node reads alive, until the kernel has
+/// torn its address space down: on a loaded machine that ends milliseconds after the process
+/// has left `ps` (its /proc/<pid>/cmdline already empty). Nodes of such exiting processes are
+/// waited out for up to `settle`; a run started right after `kill -9` was refused as "already
+/// running" (CI, 1 run).
+pub fn running_nodes(array: &str, settle: Duration) -> Result<Vec<(String, u32)>, TransportError> {
+    let deadline = std::time::Instant::now() + settle;
+    loop {
+        let live = live_nodes(array)?;
+        if live.is_empty() || live.iter().any(|(_, pid)| process_runs(*pid)) || std::time::Instant::now() >= deadline {
+            return Ok(live);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Whether `pid` is a process that has not begun to exit (an unknown pid, 0, counts as running).
+fn process_runs(pid: u32) -> bool {
+    pid == 0 || std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| !c.is_empty())
+}
+
 /// Names of the live nodes of this namespace, with their process ids.
 pub fn live_nodes(array: &str) -> Result<Vec<(String, u32)>, TransportError> {
     let config = namespace_config(array)?;
