@@ -197,7 +197,19 @@ enum Landing {
     /// Requested: starts from the state of the next tick.
     Requested,
     /// Flying the landing profile.
-    Since(f64),
+    Since(LandingPlan),
+}
+
+/// An emergency landing in progress: what a new leader needs to fly the same descent (it
+/// travels in every command, so a leader lost while landing is succeeded without a bump).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandingPlan {
+    /// Mission time the descent began [s].
+    pub since_s: f64,
+    /// Height it began at [m] (the reference's start).
+    pub from_z_m: f64,
+    /// Yaw held all the way down [rad].
+    pub yaw_rad: f64,
 }
 
 /// ZYX Euler-angle rates from body rates.
@@ -281,6 +293,30 @@ impl Coordinator {
     /// True once a landing was requested.
     pub fn landing(&self) -> bool {
         self.landing != Landing::No
+    }
+
+    /// The landing being flown, once its descent has begun.
+    pub fn landing_plan(&self) -> Option<LandingPlan> {
+        match self.landing {
+            Landing::Since(plan) => Some(plan),
+            _ => None,
+        }
+    }
+
+    /// Flies `plan`, begun by an earlier leader, from now on: the same reference as the leader
+    /// that began it, so a takeover mid-descent neither climbs back to the mission profile nor
+    /// restarts the descent from rest.
+    pub fn resume_landing(&mut self, plan: LandingPlan) {
+        let duration = (LANDING_S_PER_M * plan.from_z_m).max(2.0);
+        self.profile = Profile {
+            z_m: Channel { knots: vec![(plan.since_s, plan.from_z_m), (plan.since_s + duration, 0.0)] },
+            roll_rad: Channel::constant(0.0),
+            pitch_rad: Channel::constant(0.0),
+            yaw_rad: Channel::constant(plan.yaw_rad),
+        };
+        let land_after = self.options.land_after_s.map_or(plan.since_s, |t| t.min(plan.since_s));
+        self.options.land_after_s = Some(land_after);
+        self.landing = Landing::Since(plan);
     }
 
     /// Reclassifies with `long_term` health instead of the allocation's: a lost module's
@@ -511,17 +547,7 @@ impl Coordinator {
     }
 
     fn begin_landing(&mut self, t_s: f64, state: &ControlState) {
-        let z0 = state.z_m.max(0.0);
-        let duration = (LANDING_S_PER_M * z0).max(2.0);
-        self.profile = Profile {
-            z_m: Channel { knots: vec![(t_s, z0), (t_s + duration, 0.0)] },
-            roll_rad: Channel::constant(0.0),
-            pitch_rad: Channel::constant(0.0),
-            yaw_rad: Channel::constant(state.euler_rad[2]),
-        };
-        let land_after = self.options.land_after_s.map_or(t_s, |t| t.min(t_s));
-        self.options.land_after_s = Some(land_after);
-        self.landing = Landing::Since(t_s);
+        self.resume_landing(LandingPlan { since_s: t_s, from_z_m: state.z_m.max(0.0), yaw_rad: state.euler_rad[2] });
     }
 }
 

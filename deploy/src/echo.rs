@@ -49,7 +49,9 @@ pub fn presence_json(p: &Presence) -> Value {
 pub fn command_json(c: &ArrayCommand) -> Value {
     let n = c.members().len();
     json!({ "header": header(&c.header), "epoch": c.epoch, "membership_version": c.membership_version, "tick": c.tick, "t_s": c.t_s,
-            "leader_id": c.leader_id, "count": c.count, "ids": c.members(), "u": &c.u[..n] })
+            "leader_id": c.leader_id, "count": c.count, "ids": c.members(), "u": &c.u[..n], "payload": c.payload,
+            "landing": c.landing, "landing_plan": c.landing_plan,
+            "ramps": c.ramps.iter().filter(|r| r.id != 0).map(|r| json!({ "id": r.id, "out": r.out, "since_s": r.since_s })).collect::<Vec<_>>() })
 }
 
 /// A motor setpoint as JSON.
@@ -110,7 +112,7 @@ pub fn echo(array: &str, channel: &str, count: Option<usize>, duration_s: f64, t
     let mut printed = 0;
     macro_rules! run {
         ($ty:ty, $f:expr) => {{
-            let mut sub = t.subscriber::<$ty>(ch)?;
+            let mut sub = t.observer::<$ty>(ch)?;
             while Instant::now() < until && count.is_none_or(|c| printed < c) {
                 printed += drain(&mut *sub, hash, $f, &mut out, count.map_or(usize::MAX, |c| c - printed))?;
                 out.flush()?;

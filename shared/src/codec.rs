@@ -11,7 +11,7 @@ use crate::wire::{
     Frame, Header, MAX_MODULES,
     agent_to_all::{Event, Presence},
     agent_to_plant::MotorSetpoint,
-    coordinator_to_agent::ArrayCommand,
+    coordinator_to_agent::{ArrayCommand, MAX_RAMPS, RampEntry},
     plant_to_agent::{ModuleReading, SensorFrame},
     world::{WorldRequest, WorldResponse},
 };
@@ -123,6 +123,10 @@ struct CommandMsg {
     leader_id: u16,
     members: Vec<(u16, f64)>,
     payload: [f64; 3],
+    landing: u16,
+    landing_plan: [f64; 3],
+    /// The used ramp entries: (id, out, since_s).
+    ramps: Vec<(u16, u8, f64)>,
 }
 
 impl Codec for ArrayCommand {
@@ -138,6 +142,9 @@ impl Codec for ArrayCommand {
             leader_id: self.leader_id,
             members,
             payload: self.payload,
+            landing: self.landing,
+            landing_plan: self.landing_plan,
+            ramps: self.ramps.iter().filter(|r| r.id != 0).map(|r| (r.id, r.out, r.since_s)).collect(),
         })
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
@@ -152,11 +159,19 @@ impl Codec for ArrayCommand {
             leader_id: m.leader_id,
             count: m.members.len() as u32,
             payload: m.payload,
+            landing: m.landing,
+            landing_plan: m.landing_plan,
             ..Default::default()
         };
         for (i, (id, u)) in m.members.into_iter().enumerate() {
             c.ids[i] = id;
             c.u[i] = u;
+        }
+        if m.ramps.len() > MAX_RAMPS {
+            return Err(CodecError::TooLong { frame: Self::NAME, len: m.ramps.len(), max: MAX_RAMPS });
+        }
+        for (slot, (id, out, since_s)) in c.ramps.iter_mut().zip(m.ramps) {
+            *slot = RampEntry { since_s, id, out, _pad: [0; 5] };
         }
         Ok(c)
     }
@@ -280,6 +295,9 @@ mod tests {
         };
         command.ids[..2].copy_from_slice(&[1, 4]);
         command.u[..2].copy_from_slice(&[0.25, 0.5]);
+        command.landing = 1;
+        command.landing_plan = [4.5, 2.0, 0.25];
+        command.ramps[0] = RampEntry { since_s: 4.75, id: 1, out: 1, _pad: [0; 5] };
         round_trip(command, GOLDEN[2]);
         let setpoint = MotorSetpoint {
             header: header(),
@@ -331,6 +349,9 @@ mod tests {
             leader_id: 1,
             members: vec![(1, 0.5); MAX_MODULES + 1],
             payload: [0.0; 3],
+            landing: 0,
+            landing_plan: [0.0; 3],
+            ramps: Vec::new(),
         };
         let e = ArrayCommand::decode(&to_vec(&msg)).unwrap_err();
         assert_eq!(e.to_string(), format!("ArrayCommand: {} entries > {MAX_MODULES}", MAX_MODULES + 1));
@@ -338,12 +359,12 @@ mod tests {
 
     /// postcard bytes of the frames above (hex), in that order.
     const GOLDEN: [&str; 7] = [
-        "050499eb93d8090788270000000000001440010104000000000000000040000000000000e0bf9a9999999999b93f9a9999999999c9bf333333333333d33f000000000000000000000000000000000000000000000000000000000000d03f333333333333d33f",
-        "050499eb93d8090704020300010401000000000000e03f14ae47e17a14ce3ffbff070000000000001440",
-        "050499eb93d80907fbff070288270000000000001440040201000000000000d03f04000000000000e03f000000000000000000000000000000000000000000000000",
-        "050499eb93d80907fbff078827882702000000000000d03f040400",
-        "050499eb93d809070000000000001440010404fbff07000000000000f03f0e6d6f64756c652034206c65616473",
-        "050499eb93d8090709666666666666d63f07000600000200000000000000000000000000000000",
-        "050499eb93d809070901026f6b",
+        "060499eb93d8090788270000000000001440010104000000000000000040000000000000e0bf9a9999999999b93f9a9999999999c9bf333333333333d33f000000000000000000000000000000000000000000000000000000000000d03f333333333333d33f",
+        "060499eb93d8090704020300010401000000000000e03f14ae47e17a14ce3ffbff070000000000001440",
+        "060499eb93d80907fbff070288270000000000001440040201000000000000d03f04000000000000e03f0000000000000000000000000000000000000000000000000100000000000012400000000000000040000000000000d03f0101010000000000001340",
+        "060499eb93d80907fbff078827882702000000000000d03f040400",
+        "060499eb93d809070000000000001440010404fbff07000000000000f03f0e6d6f64756c652034206c65616473",
+        "060499eb93d8090709666666666666d63f07000600000200000000000000000000000000000000",
+        "060499eb93d809070901026f6b",
     ];
 }

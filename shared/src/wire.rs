@@ -9,7 +9,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Wire version of every frame in this module.
-pub const WIRE_VERSION: u16 = 5;
+pub const WIRE_VERSION: u16 = 6;
 
 /// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
 pub const MAX_MODULES: usize = 64;
@@ -412,8 +412,8 @@ pub mod coordinator_to_agent {
         pub t_s: f64,
         /// Leader id.
         pub leader_id: u16,
-        /// Padding.
-        pub _pad: u16,
+        /// 1 while the array flies an emergency landing ([`Self::landing_plan`] holds it), else 0.
+        pub landing: u16,
         /// Number of valid entries.
         pub count: u32,
         /// Module ids of the membership, ascending.
@@ -424,6 +424,32 @@ pub mod coordinator_to_agent {
         /// the lattice origin [kg m] (x, y); zeros without the estimator. Every agent keeps the
         /// last it accepted, so that a new leader starts its estimator where the old one was.
         pub payload: [f64; 3],
+        /// The emergency landing being flown (issue 16), zeros unless `landing` is 1: mission
+        /// time the descent began [s], its start height [m], the yaw held [rad]. A new leader
+        /// flies the same descent.
+        pub landing_plan: [f64; 3],
+        /// Columns ramping into or out of the allocation (issue 16), so that a new leader goes
+        /// on with them; entries with `id` 0 are empty. More ramps at once than fit are not
+        /// handed over (those columns take their full share at a takeover).
+        pub ramps: [RampEntry; MAX_RAMPS],
+    }
+
+    /// How many column ramps a command hands over.
+    pub const MAX_RAMPS: usize = 4;
+
+    /// One column ramp of [`ArrayCommand::ramps`].
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+    #[type_name("mrfa::RampEntry")]
+    pub struct RampEntry {
+        /// Mission time the ramp began [s].
+        pub since_s: f64,
+        /// Module ramping (0: no entry).
+        pub id: u16,
+        /// 0 ramping in (0 → its share), 1 ramping out (its share → its own weight).
+        pub out: u8,
+        /// Padding.
+        pub _pad: [u8; 5],
     }
 
     impl Default for ArrayCommand {
@@ -435,11 +461,13 @@ pub mod coordinator_to_agent {
                 tick: 0,
                 t_s: 0.0,
                 leader_id: 0,
-                _pad: 0,
+                landing: 0,
                 count: 0,
                 ids: [0; MAX_MODULES],
                 u: [0.0; MAX_MODULES],
                 payload: [0.0; 3],
+                landing_plan: [0.0; 3],
+                ramps: [RampEntry::default(); MAX_RAMPS],
             }
         }
     }
@@ -461,7 +489,15 @@ pub mod coordinator_to_agent {
             &self.header
         }
         fn content_valid(&self) -> bool {
-            self.count as usize <= MAX_MODULES && self.t_s.is_finite() && finite(&self.u[..self.count as usize]) && finite(&self.payload)
+            self.count as usize <= MAX_MODULES
+                && self.t_s.is_finite()
+                && finite(&self.u[..self.count as usize])
+                && finite(&self.payload)
+                && finite(&self.landing_plan)
+                && self.ramps.iter().all(|r| r.since_s.is_finite())
+        }
+        fn codes_valid(&self) -> bool {
+            self.landing <= 1 && self.ramps.iter().all(|r| r.out <= 1)
         }
     }
 }
@@ -714,7 +750,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<Header>(), 16);
         assert_eq!(core::mem::size_of::<agent_to_all::Presence>(), 64);
         assert_eq!(core::mem::size_of::<agent_to_all::Event>(), 144);
-        assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 720);
+        assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 720 + 24 + 4 * 16);
         assert_eq!(core::mem::size_of::<world::WorldRequest>(), 64);
         assert_eq!(core::mem::size_of::<world::WorldResponse>(), 152);
     }

@@ -10,7 +10,7 @@ use mrfa_shared::{
         Frame, Header, MAX_MODULES, Reject,
         agent_to_all::{Event, Presence},
         agent_to_plant::MotorSetpoint,
-        coordinator_to_agent::ArrayCommand,
+        coordinator_to_agent::{ArrayCommand, MAX_RAMPS, RampEntry},
         plant_to_agent::{ModuleReading, SensorFrame},
         world::{WorldRequest, WorldResponse},
     },
@@ -53,8 +53,9 @@ fn command() -> impl Strategy<Value = ArrayCommand> {
         any::<u16>(),
         prop::collection::vec((any::<u16>(), any::<f64>()), 0..=MAX_MODULES),
         any::<[f64; 3]>(),
+        (0u16..=1, any::<[f64; 3]>(), prop::collection::vec((1u16..=64, 0u8..=1, any::<f64>()), 0..=MAX_RAMPS)),
     )
-        .prop_map(|(h, n, t_s, leader, members, payload)| {
+        .prop_map(|(h, n, t_s, leader, members, payload, (landing, landing_plan, ramps))| {
             let mut c = ArrayCommand {
                 header: h,
                 epoch: n[0],
@@ -64,11 +65,16 @@ fn command() -> impl Strategy<Value = ArrayCommand> {
                 leader_id: leader,
                 count: members.len() as u32,
                 payload,
+                landing,
+                landing_plan,
                 ..Default::default()
             };
             for (i, (id, u)) in members.into_iter().enumerate() {
                 c.ids[i] = id;
                 c.u[i] = u;
+            }
+            for (slot, (id, out, since_s)) in c.ramps.iter_mut().zip(ramps) {
+                *slot = RampEntry { since_s, id, out, _pad: [0; 5] };
             }
             c
         })
@@ -188,14 +194,18 @@ proptest! {
     }
 
     #[test]
-    fn a_checked_frame_never_carries_an_out_of_range_code(m in setpoint(), p in presence(), q in request(), r in response(), ok in any::<u8>()) {
+    fn a_checked_frame_never_carries_an_out_of_range_code(
+        m in setpoint(), p in presence(), q in request(), r in response(), ok in any::<u8>(), c in command(), landing in 0u16..4
+    ) {
         // Decoded from the wire, then checked by a receiver of the sender's array.
         fn checked<T: Codec + Frame>(f: &T) -> Result<(), Reject> {
             let g = T::decode(&f.encode()).expect("a valid frame decodes");
             g.check(g.header().array_hash)
         }
         let r = WorldResponse { ok, ..r };
-        let cases: [(bool, bool, Result<(), Reject>); 4] = [
+        let c = ArrayCommand { landing, ..c };
+        let cases: [(bool, bool, Result<(), Reject>); 5] = [
+            (c.landing <= 1 && c.ramps.iter().all(|e| e.out <= 1), c.content_valid(), checked(&c)),
             (m.hold <= 3, m.content_valid(), checked(&m)),
             (matches!(p.kappa, 1 | 2) && p.motor_health <= 3, p.content_valid(), checked(&p)),
             (q.fault <= 3 && (q.kind != 5 || matches!(q.kappa, 1 | 2)), q.content_valid(), checked(&q)),

@@ -183,6 +183,39 @@ on_each_transport! {
     }
 }
 
+/// iceoryx2 only: hex-19 over Zenoh is about 12 ms a lockstep tick on 2 vCPUs (12 s of mission
+/// would take 2.5 min); the handover itself is transport-independent (the command's fields).
+#[test]
+fn a_leader_lost_mid_landing_is_succeeded_down_the_same_descent() {
+    let (_g, t) = (serial(), "iceoryx2");
+    let name = unique("lf");
+    let out = RunDir::new(&name);
+    let s = fly_in(t, "land-failover", &name, &[], &out);
+    assert_eq!(elections(&s).iter().map(|e| e.0).collect::<Vec<_>>(), [10, 5], "{}", s["elections"]);
+    let kill = events(&s).iter().find(|e| e["kind"] == "kill").expect("the kill");
+    assert_eq!(kill["control"].as_str().map(|c| c.starts_with("yaw lost, landing")), Some(true), "{kill}");
+    // The new leader lands on the CoM-aware model from its first tick: no second switch
+    // (before the handover: a switch 100 ms later and a 4° tilt).
+    let text = std::fs::read_to_string(out.0.join("events.jsonl")).unwrap();
+    let switches = text.lines().filter(|l| l.contains("landing on the CoM-aware model")).count();
+    assert_eq!(switches, 1, "one switch, by the leader that began the landing");
+    assert!(f(&kill["max_tilt_excursion_deg"]) <= 1.0, "{kill}");
+    // And the descent never stops: before the handover the new leader flew the mission
+    // profile for 100 ms and began a second descent from rest (vertical speed back to 0).
+    let truth = std::fs::read_to_string(out.0.join("truth.csv")).unwrap();
+    let mut rows = truth.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (ti, zi) = (col("t_s"), col("z_m"));
+    let tz: Vec<(f64, f64)> = rows
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .map(|r| (r[ti].parse().unwrap(), r[zi].parse().unwrap()))
+        .filter(|(t, _)| (6.5..=8.0).contains(t))
+        .collect();
+    let fastest_up = tz.windows(11).map(|w| (w[10].1 - w[0].1) / (w[10].0 - w[0].0)).fold(f64::MIN, f64::max);
+    assert!(fastest_up < -0.3, "the descent slowed to {fastest_up:.2} m/s after the takeover");
+}
+
 on_each_transport! {
     fn the_corner_double_loss_is_reported_as_yaw_lost_and_lands(t) {
         let _g = serial();

@@ -75,14 +75,15 @@ impl Tap {
         Ok(Self {
             hash: name_hash(array),
             side_m,
-            sensors: t.subscriber(Channel::Sensors)?,
-            commands: t.subscriber(Channel::Command)?,
-            setpoints: t.subscriber(Channel::Motor)?,
-            presence: t.subscriber(Channel::Presence)?,
-            events: t.subscriber(Channel::Events)?,
+            // Observers: every frame is recorded, so the transport buffers what it can.
+            sensors: t.observer(Channel::Sensors)?,
+            commands: t.observer(Channel::Command)?,
+            setpoints: t.observer(Channel::Motor)?,
+            presence: t.observer(Channel::Presence)?,
+            events: t.observer(Channel::Events)?,
             // Not woken with the agents (one more listener per tick costs the plant's notify
             // on the control path: flagship p99 +200 µs, 2-3× the deadline misses, measured):
-            // it polls every millisecond, inside the 4-frame sensor buffer.
+            // it polls every millisecond (iceoryx2 keeps 4 sensor frames for it, Zenoh a second).
             wake: t.listener(Inbox::Monitor)?,
             modules: BTreeMap::new(),
             leader: 0,

@@ -266,7 +266,7 @@ impl AgentCore {
         let Some(u) = c.slot(me) else { return }; // S3: never act on a membership without me
         self.election.accept(c.epoch, c.leader_id);
         self.accepted_membership_version = c.membership_version;
-        self.leader_role.inherit(c.payload);
+        self.leader_role.inherit(c);
         self.hold.on_command(c.tick, c.t_s, u, self.cfg.tuning.hold_window_s);
         if let Some((ms, text)) = self.hold_log.on_command(self.now_s) {
             let e = self.event(event_kind::HOLDING, ms, &text);

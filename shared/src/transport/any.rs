@@ -134,6 +134,12 @@ impl Transport for AnyTransport {
             AnyTransport::Zenoh(t) => t.subscriber(channel),
         }
     }
+    fn observer<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.observer(channel),
+            AnyTransport::Zenoh(t) => t.observer(channel),
+        }
+    }
     fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError> {
         match self {
             AnyTransport::Iceoryx(t) => t.notifier(inbox),

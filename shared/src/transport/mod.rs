@@ -80,6 +80,13 @@ pub trait Transport {
     fn publisher<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Publisher<T>>, TransportError>;
     /// Subscriber of `channel`.
     fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError>;
+    /// Subscriber of `channel` for an observer that records every frame (a recorder, a ground
+    /// station): where the transport can, it buffers about a second of the channel, so that an
+    /// observer descheduled for a few ticks loses nothing. A control process wants
+    /// [`Self::subscriber`] (the newest frames only).
+    fn observer<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        self.subscriber(channel)
+    }
     /// Notifier of `inbox`.
     fn notifier(&self, inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError>;
     /// Listener of `inbox`.

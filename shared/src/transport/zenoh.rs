@@ -212,6 +212,43 @@ fn alive_key(array: &str, node: &str) -> String {
 }
 
 impl Zenoh {
+    /// A subscriber of `channel` whose queue keeps the newest `capacity` frames.
+    fn subscribe<T: Codec>(&self, channel: Channel, capacity: usize) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        let key = if per_module(channel) { format!("{}/*", channel.name(&self.array)) } else { channel.name(&self.array) };
+        let queue = Arc::new(Mutex::new(VecDeque::new()));
+        let (q, wakes, bit, drops) = (queue.clone(), self.wakes.clone(), inbox_of(channel).map(inbox_bit), self.drops.clone());
+        let per_module = per_module(channel);
+        let port = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(move |s| {
+                let Ok(frame) = T::decode(&s.payload().to_bytes()) else {
+                    drops.decode_failures.fetch_add(1, Ordering::Relaxed);
+                    return;
+                };
+                // A per-module key must carry that module's frames: access control binds the
+                // key to the module's certificate, this binds the frame to the key.
+                if per_module && s.key_expr().as_str().rsplit('/').next().and_then(|k| k.parse::<u16>().ok()) != frame.source_module() {
+                    drops.key_mismatches.fetch_add(1, Ordering::Relaxed);
+                    return;
+                }
+                {
+                    let mut q = q.lock().expect("queue lock");
+                    if q.len() >= capacity {
+                        q.pop_front();
+                        drops.queue_overflows.fetch_add(1, Ordering::Relaxed);
+                    }
+                    q.push_back(frame);
+                }
+                if let Some(bit) = bit {
+                    wakes.raise(bit);
+                }
+            })
+            .wait()
+            .map_err(|e| open_err(format!("subscriber on {key}"), e))?;
+        Ok(Box::new(ZSubscriber { queue, _port: port }))
+    }
+
     /// Opens a session with `config`, declares this node's liveliness token and follows the
     /// tokens of the array's agents.
     pub fn open(array: &str, node_name: &str, config: zenoh::Config) -> Result<Self, TransportError> {
@@ -377,6 +414,9 @@ impl Listener for ZListener {
 /// Capacity of a subscriber queue (the newest frames are kept), as the iceoryx2 buffers. An
 /// iceoryx2 buffer is per publisher; a Zenoh subscription has one queue for every sender, so a
 /// per-module stream gets one buffer per module (16 was one tick of hex-19's setpoints).
+/// Frames an observer's subscriber queues: a second of sensor frames at 1 kHz.
+const OBSERVER_QUEUE: usize = 1024;
+
 fn queue_of(channel: Channel) -> usize {
     let per_sender = super::iceoryx::buffer_of(channel);
     if per_module(channel) { per_sender * crate::wire::MAX_MODULES } else { per_sender }
@@ -403,40 +443,14 @@ impl Transport for Zenoh {
     }
 
     fn subscriber<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
-        let key = if per_module(channel) { format!("{}/*", channel.name(&self.array)) } else { channel.name(&self.array) };
-        let queue = Arc::new(Mutex::new(VecDeque::new()));
-        let capacity = queue_of(channel);
-        let (q, wakes, bit, drops) = (queue.clone(), self.wakes.clone(), inbox_of(channel).map(inbox_bit), self.drops.clone());
-        let per_module = per_module(channel);
-        let port = self
-            .session
-            .declare_subscriber(key.clone())
-            .callback(move |s| {
-                let Ok(frame) = T::decode(&s.payload().to_bytes()) else {
-                    drops.decode_failures.fetch_add(1, Ordering::Relaxed);
-                    return;
-                };
-                // A per-module key must carry that module's frames: access control binds the
-                // key to the module's certificate, this binds the frame to the key.
-                if per_module && s.key_expr().as_str().rsplit('/').next().and_then(|k| k.parse::<u16>().ok()) != frame.source_module() {
-                    drops.key_mismatches.fetch_add(1, Ordering::Relaxed);
-                    return;
-                }
-                {
-                    let mut q = q.lock().expect("queue lock");
-                    if q.len() >= capacity {
-                        q.pop_front();
-                        drops.queue_overflows.fetch_add(1, Ordering::Relaxed);
-                    }
-                    q.push_back(frame);
-                }
-                if let Some(bit) = bit {
-                    wakes.raise(bit);
-                }
-            })
-            .wait()
-            .map_err(|e| open_err(format!("subscriber on {key}"), e))?;
-        Ok(Box::new(ZSubscriber { queue, _port: port }))
+        self.subscribe(channel, queue_of(channel))
+    }
+
+    fn observer<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        // Frames are queued in this process (by Zenoh's receiving thread): a deep queue costs
+        // the publishers nothing. A recorder descheduled for more than 4 ms on 2 loaded vCPUs
+        // lost up to 30 % of the sensor frames from the 4-frame control queue (CI, 1 run in 4).
+        self.subscribe(channel, queue_of(channel).max(OBSERVER_QUEUE))
     }
 
     fn notifier(&self, _inbox: Inbox) -> Result<Box<dyn Notifier>, TransportError> {
