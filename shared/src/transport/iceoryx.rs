@@ -37,6 +37,18 @@ pub(crate) fn buffer_of(channel: Channel) -> usize {
     }
 }
 
+/// Samples an observer's subscriber keeps per publisher ([`Transport::observer`]): the
+/// service's limit, of which control subscribers use [`buffer_of`]. Sensor frames: 64 ms at
+/// 1 kHz (a recorder descheduled for more than 4 ms on 2 loaded vCPUs lost half of them from
+/// the 4-frame control buffer: CI, 1 run). The publisher's segment grows with it: 72 ports ×
+/// 66 samples × 5.7 kB ≈ 27 MB of shared memory for the plant's sensor publisher (was 2.5 MB).
+pub(crate) fn observer_buffer_of(channel: Channel) -> usize {
+    match channel {
+        Channel::Sensors => 64,
+        _ => buffer_of(channel),
+    }
+}
+
 /// An iceoryx2 node of one process in one array namespace.
 pub struct Iceoryx {
     node: Node<ipc::Service>,
@@ -177,7 +189,7 @@ impl Iceoryx {
         channel: Channel,
     ) -> Result<(String, iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>), TransportError> {
         let name = channel.name(&self.array);
-        let buffer = buffer_of(channel);
+        let buffer = observer_buffer_of(channel);
         let svc = self
             .node
             .service_builder(&self.service_name(&name)?)
@@ -315,6 +327,13 @@ impl Transport for Iceoryx {
         let (name, svc) = self.pubsub::<T>(channel)?;
         let buffer = buffer_of(channel);
         let port = svc.subscriber_builder().buffer_size(buffer).create().map_err(|e| open_err(format!("subscriber on {name}"), e))?;
+        Ok(Box::new(IoxSubscriber { name, port }))
+    }
+
+    fn observer<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
+        let (name, svc) = self.pubsub::<T>(channel)?;
+        let buffer = observer_buffer_of(channel);
+        let port = svc.subscriber_builder().buffer_size(buffer).create().map_err(|e| open_err(format!("observer on {name}"), e))?;
         Ok(Box::new(IoxSubscriber { name, port }))
     }
 
