@@ -43,9 +43,13 @@ fn live(w: &World, ids: &[ModuleId]) -> Vec<Member> {
 
 /// One tick at `t_s` with these live members; the command and the notes' kinds.
 fn tick(role: &mut LeaderRole, w: &World, live_ids: &[ModuleId], t_s: f64) -> (Option<ArrayCommand>, Vec<Note>) {
-    let members = live(w, live_ids);
+    tick_with(role, w, &live(w, live_ids), t_s)
+}
+
+/// The same with these members as they are (their motor health, say).
+fn tick_with(role: &mut LeaderRole, w: &World, members: &[Member], t_s: f64) -> (Option<ArrayCommand>, Vec<Note>) {
     let setup = RoleSetup { me: 4, params: &w.array.params, scenario: &w.scenario, gains: &w.gains };
-    let roster = Roster { now_s: t_s, docked: &w.docked, live: &members, leaving: &w.leaving, last_u: &w.last_u };
+    let roster = Roster { now_s: t_s, docked: &w.docked, live: members, leaving: &w.leaving, last_u: &w.last_u };
     // On the reference, at rest: the command is the hover allocation.
     let z = w.scenario.profile.at(t_s)[0];
     let reading = ModuleReading { id: 4, z_m: z.value, vz_m_s: z.d1, ..Default::default() };
@@ -130,16 +134,9 @@ fn a_leaving_member_keeps_its_mass_and_is_ramped_out_to_its_own_weight() {
     let (mut w, mut role) = (world(), LeaderRole::default());
     let mut members = live(&w, &[1, 2, 3, 4, 5, 6]);
     members[5].health = MotorHealth::Degraded(0.8);
-    let degraded = |w: &World, role: &mut LeaderRole, members: &[Member], t_s: f64| {
-        let setup = RoleSetup { me: 4, params: &w.array.params, scenario: &w.scenario, gains: &w.gains };
-        let roster = Roster { now_s: t_s, docked: &w.docked, live: members, leaving: &w.leaving, last_u: &w.last_u };
-        let z = w.scenario.profile.at(t_s)[0];
-        let reading = ModuleReading { id: 4, z_m: z.value, vz_m_s: z.d1, ..Default::default() };
-        role.tick(&setup, &roster, &w.dead, 7, ((t_s * 1000.0) as u64, t_s, Some(&reading)), &mut Vec::new()).unwrap()
-    };
-    degraded(&w, &mut role, &members, 1.2);
+    tick_with(&mut role, &w, &members, 1.2);
     w.leaving.insert(6);
-    let last = (1..=400).map(|k| degraded(&w, &mut role, &members, 1.2 + k as f64 * 0.001)).last().unwrap();
+    let last = (1..=400).map(|k| tick_with(&mut role, &w, &members, 1.2 + k as f64 * 0.001).0.unwrap()).last().unwrap();
     approx::assert_abs_diff_eq!(last.u[5], own / 0.8, epsilon = 1e-9);
 }
 

@@ -41,7 +41,8 @@ pub(crate) fn buffer_of(channel: Channel) -> usize {
 /// service's limit, of which control subscribers use [`buffer_of`]. Sensor frames: 64 ms at
 /// 1 kHz (a recorder descheduled for more than 4 ms on 2 loaded vCPUs lost half of them from
 /// the 4-frame control buffer: CI, 1 run). The publisher's segment grows with it: 72 ports ×
-/// 66 samples × 5.7 kB ≈ 27 MB of shared memory for the plant's sensor publisher (was 2.5 MB).
+/// 66 samples × 5.7 kB ≈ 27 MB of shared memory for the plant's sensor publisher (measured:
+/// the largest /dev/shm segment of `mrfa fly hover --lockstep` is 27.2 MB; ≈ 2.5 MB by the same formula before).
 pub(crate) fn observer_buffer_of(channel: Channel) -> usize {
     match channel {
         Channel::Sensors => 64,

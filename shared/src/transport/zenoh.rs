@@ -449,7 +449,8 @@ impl Transport for Zenoh {
     fn observer<T: Codec>(&self, channel: Channel) -> Result<Box<dyn Subscriber<T>>, TransportError> {
         // Frames are queued in this process (by Zenoh's receiving thread): a deep queue costs
         // the publishers nothing. A recorder descheduled for more than 4 ms on 2 loaded vCPUs
-        // lost up to 30 % of the sensor frames from the 4-frame control queue (CI, 1 run in 4).
+        // lost up to 31 % of the sensor frames from the 4-frame control queue (CI once; 1 run in
+        // 4 under two `yes` hogs).
         self.subscribe(channel, queue_of(channel).max(OBSERVER_QUEUE))
     }
 
