@@ -205,6 +205,9 @@ pub fn bench_loop(
         hosts: None,
         realtime,
         record: false,
+        ground: false,
+        ground_listen: None,
+        view: None,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
     let cpu_run = children_cpu_s() - cpu0;

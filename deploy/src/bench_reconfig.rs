@@ -106,6 +106,9 @@ pub(crate) fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flig
         realtime: Default::default(),
         record: false,
         hosts: None,
+        ground: false,
+        ground_listen: None,
+        view: None,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false))).with_context(|| format!("flying {name}"))?;
     Ok((flight::summarize(&run, &sc, true)?, run.out.clone(), sc))

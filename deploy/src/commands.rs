@@ -50,6 +50,9 @@ pub fn default_flight() -> Result<()> {
         hosts: None,
         realtime: Default::default(),
         record: true,
+        ground: true,
+        ground_listen: None,
+        view: None,
     };
     fly(&opts, false)
 }

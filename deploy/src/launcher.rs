@@ -12,6 +12,7 @@ use mrfa_shared::{
     transport::{
         Transport,
         any::{TransportArgs, TransportKind},
+        ground::GroundRelay,
         iceoryx,
     },
     wire::{
@@ -62,6 +63,13 @@ pub struct FlyOptions {
     /// Tap the public channels into flight.mcap (`mrfa record`); off for `mrfa up` (hours of
     /// hovering) and the benchmarks (an observer costs CPU the measured processes would have).
     pub record: bool,
+    /// Serve the ground endpoint of a loopback Zenoh mesh (a read-only relay for sessions with
+    /// Zenoh's default settings, [`mrfa_shared::transport::ground`]); off for the benchmarks.
+    pub ground: bool,
+    /// Where the ground endpoint listens (default: a free loopback port).
+    pub ground_listen: Option<String>,
+    /// Serve the live view (Foxglove WebSocket) on this address (`mrfa view`).
+    pub view: Option<String>,
 }
 
 /// A process's place in a flight's Zenoh mesh.
@@ -337,6 +345,40 @@ fn write_config(out: &Path, opts: &FlyOptions) -> Result<(PathBuf, PathBuf, Path
     ))
 }
 
+/// The transport arguments of an observer of the flight (`mrfa record`, `mrfa view`).
+fn observer_args(mesh: &FlightTransport) -> Vec<std::ffi::OsString> {
+    match mesh {
+        FlightTransport::Mesh { .. } => {
+            let ep = mesh.tool_endpoint().unwrap_or_default();
+            vec!["--transport".into(), "zenoh".into(), "--zenoh-connect".into(), ep.into()]
+        }
+        FlightTransport::Same(a) => a.to_args(),
+    }
+}
+
+/// The ground endpoint of a loopback Zenoh mesh (`opts.ground`): a read-only relay of the public
+/// channels for sessions with Zenoh's default settings, written to `ground-endpoint.txt`.
+fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, instance: &str, out: &Path) -> Result<Option<GroundRelay>> {
+    let Some(array_ep) = mesh.tool_endpoint().filter(|_| opts.ground) else { return Ok(None) };
+    // Held until the ground session has bound the port.
+    let up_default = opts.duration_s == Some(f64::INFINITY) && opts.transport.zenoh_listen.is_empty();
+    let (listen, _reserved) = match &opts.ground_listen {
+        Some(ep) => (ep.clone(), None),
+        // `mrfa up` on 7447: its ground beside it, as deploy/zenoh/ground/relay.json5 says.
+        None if up_default => ("tcp/127.0.0.1:7446".to_string(), None),
+        None => {
+            let r = mrfa_shared::transport::ports::reserve_loopback_port()?;
+            (format!("tcp/127.0.0.1:{}", r.base), Some(r))
+        }
+    };
+    let relay = GroundRelay::open(instance, &array_ep, &listen).with_context(|| format!("--ground-listen {listen}"))?;
+    std::fs::write(out.join("ground-endpoint.txt"), format!("{listen}\n"))?;
+    if opts.progress {
+        eprintln!("  ground endpoint (read only, Zenoh's default settings, e.g. examples/python): {listen}");
+    }
+    Ok(Some(relay))
+}
+
 /// Flies: returns when the mission ends, or the plant stops, or on SIGINT/SIGTERM.
 pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     let sc = files::load_scenario(&opts.scenario)?;
@@ -376,6 +418,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     if matches!(mesh, FlightTransport::Same(_)) && !iox && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
         bail!("array instance {instance:?} is already running on this Zenoh network; pick another --name");
     }
+    let _ground = open_ground(opts, &mesh, &instance, &out)?;
     let hash = name_hash(&instance);
     let mut cli_requests = transport.subscriber::<WorldRequest>(Channel::Supervisor)?;
     let mut cli_replies = transport.publisher::<WorldResponse>(Channel::SupervisorReply)?;
@@ -440,15 +483,20 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             let mut rec = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
             rec.arg("record").arg(&instance).arg("--out").arg(out.join(crate::recording::record::WIRE_FILE));
             rec.arg("--report").arg(out.join(crate::recording::record::WIRE_REPORT));
-            rec.args(match &mesh {
-                FlightTransport::Mesh { .. } => {
-                    let ep = mesh.tool_endpoint().unwrap_or_default();
-                    vec!["--transport".into(), "zenoh".into(), "--zenoh-connect".into(), ep.into()]
-                }
-                FlightTransport::Same(a) => a.to_args(),
-            });
+            rec.args(observer_args(&mesh));
             sup.children.push(spawn(rec, "recorder", None, &out.join("logs/recorder.log"), sup.ready_sender())?);
             sup.wait_ready(1, Duration::from_secs(20))?;
+        }
+        if let Some(addr) = &opts.view {
+            let mut v = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
+            v.arg("view").arg(&instance).args(["--listen", addr]).arg("--endpoint-file").arg(out.join("view-endpoint.txt"));
+            v.args(observer_args(&mesh));
+            sup.children.push(spawn(v, "view", None, &out.join("logs/view.log"), sup.ready_sender())?);
+            sup.wait_ready(1, Duration::from_secs(20))?;
+            if opts.progress {
+                let url = std::fs::read_to_string(out.join("view-endpoint.txt")).unwrap_or_default();
+                eprintln!("  live view (Foxglove or Lichtblick: Open connection → Foxglove WebSocket): {}", url.trim());
+            }
         }
         // START is idempotent at the plant: sent again until answered (over Zenoh a request
         // sent before the plant's subscription has reached the launcher goes nowhere).

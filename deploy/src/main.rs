@@ -195,6 +195,14 @@ enum Command {
         hosts: Option<PathBuf>,
         #[command(flatten)]
         realtime: RealtimeArg,
+        /// Zenoh mesh only: where the read-only ground endpoint for sessions with Zenoh's default
+        /// settings listens (default: a free loopback port; written to ground-endpoint.txt).
+        #[arg(long, value_name = "ENDPOINT")]
+        ground_listen: Option<String>,
+        /// Serve the live view, a Foxglove WebSocket server (ws://ADDR; port 0: a free one,
+        /// written to view-endpoint.txt in the run folder).
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        view: Option<String>,
     },
     /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
     Up {
@@ -213,6 +221,14 @@ enum Command {
         out: Option<PathBuf>,
         #[command(flatten)]
         realtime: RealtimeArg,
+        /// Zenoh mesh only: where the read-only ground endpoint for sessions with Zenoh's default
+        /// settings listens (default: a free loopback port; written to ground-endpoint.txt).
+        #[arg(long, value_name = "ENDPOINT")]
+        ground_listen: Option<String>,
+        /// Serve the live view, a Foxglove WebSocket server (ws://ADDR; port 0: a free one,
+        /// written to view-endpoint.txt in the run folder).
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        view: Option<String>,
     },
     /// Signal a module's agent process of a running array (KILL: it dies; STOP: it hangs; CONT: it resumes).
     Kill {
@@ -287,6 +303,11 @@ enum Command {
         /// Stop after this many seconds.
         #[arg(long, default_value_t = 3600.0)]
         duration: f64,
+        /// Read the array's ground endpoint (Zenoh's default transport, read only; the run
+        /// folder's ground-endpoint.txt, tcp/127.0.0.1:7446 for `mrfa up`) as a third-party
+        /// ground station would, instead of --transport/--zenoh-connect.
+        #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["transport", "zenoh_connect", "zenoh_config"])]
+        ground: Option<String>,
         #[command(flatten)]
         transport: TransportArgs,
     },
@@ -303,6 +324,25 @@ enum Command {
         /// Write the summary as JSON to this file instead of stdout.
         #[arg(long)]
         report: Option<PathBuf>,
+        /// Read the array's ground endpoint (Zenoh's default transport, read only; the run
+        /// folder's ground-endpoint.txt, tcp/127.0.0.1:7446 for `mrfa up`) as a third-party
+        /// ground station would, instead of --transport/--zenoh-connect.
+        #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["transport", "zenoh_connect", "zenoh_config"])]
+        ground: Option<String>,
+        #[command(flatten)]
+        transport: TransportArgs,
+    },
+    /// Serve a running array's public channels live as a Foxglove WebSocket server
+    /// (foxglove.websocket.v1): Foxglove or Lichtblick, Open connection → ws://ADDR.
+    View {
+        /// Array instance name.
+        array: String,
+        /// Address to listen on (port 0: a free one, printed).
+        #[arg(long, default_value = "127.0.0.1:8765")]
+        listen: String,
+        /// Also write the bound ws:// address to this file.
+        #[arg(long)]
+        endpoint_file: Option<PathBuf>,
         #[command(flatten)]
         transport: TransportArgs,
     },
@@ -538,7 +578,21 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, no_record, hosts, realtime }) => {
+        Some(Command::Fly {
+            scenario,
+            array,
+            name,
+            transport,
+            lockstep,
+            seed,
+            out,
+            json,
+            no_record,
+            hosts,
+            realtime,
+            ground_listen,
+            view,
+        }) => {
             let progress = !json && std::io::stderr().is_terminal();
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
@@ -553,6 +607,9 @@ fn run(cli: Cli) -> Result<()> {
                 hosts,
                 realtime: realtime.mode,
                 record: !no_record,
+                ground: true,
+                ground_listen,
+                view,
             };
             let lab = opts.hosts.as_deref().and_then(|p| p.to_str()).and_then(|s| s.strip_prefix("netns:")).map(str::to_string);
             match lab {
@@ -563,7 +620,7 @@ fn run(cli: Cli) -> Result<()> {
                 None => mrfa::commands::fly(&opts, json),
             }
         }
-        Some(Command::Up { array, scenario, name, transport, out, realtime }) => {
+        Some(Command::Up { array, scenario, name, transport, out, realtime, ground_listen, view }) => {
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
                 array: Some(array),
@@ -577,14 +634,22 @@ fn run(cli: Cli) -> Result<()> {
                 hosts: None,
                 realtime: realtime.mode,
                 record: false,
+                ground: true,
+                ground_listen,
+                view,
             };
             mrfa::commands::fly(&opts, false)
         }
         Some(Command::Status { array, json, transport }) => mrfa::commands::status(&array, json, &transport),
-        Some(Command::Echo { array, channel, count, duration, transport }) => {
+        Some(Command::Echo { array, channel, count, duration, ground, transport }) => {
+            let transport = ground.as_deref().map_or(transport, TransportArgs::ground);
             mrfa::echo::echo(&array, &channel, count, duration, &transport)
         }
-        Some(Command::Record { array, out, duration, report, transport }) => {
+        Some(Command::View { array, listen, endpoint_file, transport }) => {
+            mrfa::recording::view::view(&array, &listen, &transport, endpoint_file.as_deref())
+        }
+        Some(Command::Record { array, out, duration, report, ground, transport }) => {
+            let transport = ground.as_deref().map_or(transport, TransportArgs::ground);
             mrfa::recording::record::record(&array, &out, duration, &transport, report.as_deref()).map(|_| ())
         }
         Some(Command::Kill { array, id, signal, transport }) => {

@@ -42,6 +42,12 @@ fn every_shipped_config_turns_scouting_off_uses_explicit_endpoints_and_one_lease
         assert_eq!(json(&c, "scouting/gossip/enabled"), serde_json::Value::Bool(false), "{}", p.display());
         let text = std::fs::read_to_string(p).unwrap();
         assert!(!text.contains("0.0.0.0") && !text.contains("[::]"), "{}: a wildcard address", p.display());
+        if p.parent().unwrap().ends_with("ground") {
+            // A ground station's session keeps Zenoh's defaults (it is what a third party runs).
+            assert_eq!(json(&c, "transport/unicast/qos/enabled"), serde_json::Value::Bool(true), "{}", p.display());
+            assert!(!text.contains("transport:"), "{}: the ground configs keep Zenoh's default transport", p.display());
+            continue;
+        }
         leases.push((p.file_name().unwrap().to_string_lossy().to_string(), lease_ms(&c), json(&c, "transport/link/tx/keep_alive")));
     }
     let first = (leases[0].1, leases[0].2.clone());
@@ -53,7 +59,8 @@ fn every_shipped_config_turns_scouting_off_uses_explicit_endpoints_and_one_lease
 fn the_configs_of_one_deployment_speak_one_transport() {
     // Lowlatency is negotiated per link: a QoS client of a lowlatency peer got a mixed link that
     // stopped delivering after seconds (issue 15). Loopback configs are all lowlatency without
-    // QoS; the multi-host ones all keep the default (QoS priorities across the network).
+    // QoS; the multi-host ones all keep the default (QoS priorities across the network), and so
+    // do the ground endpoint's (deploy/zenoh/ground: sessions with Zenoh's default settings).
     let mut flavours: std::collections::BTreeMap<PathBuf, Vec<(String, serde_json::Value, serde_json::Value)>> = Default::default();
     for p in shipped() {
         let c = load(&p);
@@ -67,7 +74,7 @@ fn the_configs_of_one_deployment_speak_one_transport() {
     for (dir, fs) in &flavours {
         assert!(fs.iter().all(|f| (&f.1, &f.2) == (&fs[0].1, &fs[0].2)), "{}: {fs:?}", dir.display());
         let lowlatency = fs[0].1 == serde_json::Value::Bool(true);
-        assert_eq!(lowlatency, !dir.ends_with("multihost"), "{}: {fs:?}", dir.display());
+        assert_eq!(lowlatency, !dir.ends_with("multihost") && !dir.ends_with("ground"), "{}: {fs:?}", dir.display());
     }
 }
 

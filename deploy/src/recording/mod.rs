@@ -7,6 +7,7 @@ pub mod foxglove;
 pub mod record;
 pub mod tap;
 pub mod truth;
+pub mod view;
 
 use anyhow::{Context, Result};
 use serde_json::Value;
@@ -62,6 +63,18 @@ pub const TOPICS: &[Topic] = &[TF, ESTIMATE, SCENE, LOG, SENSORS, COMMANDS, SETP
 /// Mission seconds as nanoseconds (negative or non-finite: 0).
 pub fn nanos(t_s: f64) -> u64 {
     if t_s.is_finite() && t_s > 0.0 { (t_s * 1e9).round() as u64 } else { 0 }
+}
+
+/// Where the tap's messages go: an MCAP file ([`Recorder`]) or the live view ([`view`]).
+pub trait Sink {
+    /// Takes `msg` on `topic` at mission time `t_s`.
+    fn log(&mut self, topic: &Topic, t_s: f64, msg: &Value) -> Result<()>;
+}
+
+impl Sink for Recorder {
+    fn log(&mut self, topic: &Topic, t_s: f64, msg: &Value) -> Result<()> {
+        Recorder::log(self, topic, t_s, msg)
+    }
 }
 
 /// An MCAP file being written.

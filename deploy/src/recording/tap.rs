@@ -3,7 +3,7 @@
 //! at its own mission time; the scene (modules coloured by health, the leader, thrust arrows),
 //! the leader's sensed attitude and the motors' ESC values are derived from them.
 
-use super::{Recorder, foxglove};
+use super::{Sink, foxglove};
 use crate::echo;
 use anyhow::Result;
 use mrfa_shared::{
@@ -99,8 +99,8 @@ impl Tap {
         Ok(())
     }
 
-    /// Records everything pending; returns how many frames.
-    pub fn drain(&mut self, rec: &mut Recorder) -> Result<usize> {
+    /// Hands everything pending to `rec` (a recording, the live view); returns how many frames.
+    pub fn drain(&mut self, rec: &mut impl Sink) -> Result<usize> {
         let mut n = 0;
         while let Some(p) = self.presence.try_recv()? {
             if p.header.array_hash == self.hash {
@@ -147,7 +147,7 @@ impl Tap {
         Ok(n)
     }
 
-    fn sensor_frame(&mut self, f: &SensorFrame, rec: &mut Recorder) -> Result<()> {
+    fn sensor_frame(&mut self, f: &SensorFrame, rec: &mut impl Sink) -> Result<()> {
         if f.tick > 0 && f.t_s > 0.0 {
             self.dt_s = f.t_s / f.tick as f64;
         }

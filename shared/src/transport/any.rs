@@ -2,6 +2,7 @@
 
 use super::{
     Listener, Notifier, Publisher, Subscriber, Transport, TransportError,
+    ground::GROUND_CLIENT_CONFIG,
     iceoryx::{self, Iceoryx},
     zenoh::{CLIENT_CONFIG, PEER_CONFIG, Zenoh, ZenohOptions, load_config},
 };
@@ -31,6 +32,10 @@ pub struct TransportArgs {
     /// 'transport/link/tls/connect_certificate="/etc/mrfa/tls/module-3.pem"'.
     #[arg(long, value_name = "KEY=JSON5")]
     pub zenoh_set: Vec<String>,
+    /// Zenoh tools: open with a ground station's config (Zenoh's default transport,
+    /// deploy/zenoh/ground/client.json5) instead of the array's; set by `--ground ENDPOINT`.
+    #[arg(skip)]
+    pub ground: bool,
 }
 
 /// A transport backend.
@@ -91,7 +96,13 @@ impl TransportArgs {
     /// Opens the transport of a tool (`mrfa echo | status | kill …`; Zenoh default: a client of
     /// the launcher of `mrfa up` on tcp/127.0.0.1:7447, deploy/zenoh/client.json5).
     pub fn open_tool(&self, array: &str, node_name: &str) -> Result<AnyTransport, TransportError> {
-        self.open_with(array, node_name, CLIENT_CONFIG)
+        self.open_with(array, node_name, if self.ground { GROUND_CLIENT_CONFIG } else { CLIENT_CONFIG })
+    }
+
+    /// A read-only tool on the ground endpoint `endpoint` of a Zenoh array
+    /// ([`super::ground`]): Zenoh's default transport, as a third-party ground station.
+    pub fn ground(endpoint: &str) -> Self {
+        Self { transport: TransportKind::Zenoh, zenoh_connect: vec![endpoint.to_string()], ground: true, ..Default::default() }
     }
 
     fn open_with(&self, array: &str, node_name: &str, default: &str) -> Result<AnyTransport, TransportError> {

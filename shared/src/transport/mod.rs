@@ -6,6 +6,7 @@
 
 pub mod acl;
 pub mod any;
+pub mod ground;
 pub mod iceoryx;
 pub mod ports;
 pub mod zenoh;

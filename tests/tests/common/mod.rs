@@ -98,9 +98,9 @@ impl Drop for RunDir {
 }
 
 /// Processes whose command line names this instance (roles: `--instance NAME`; the flight
-/// recorder: `record NAME`).
+/// recorder: `record NAME`; the live view: `view NAME`).
 pub fn processes_of(instance: &str) -> Vec<u32> {
-    let needles = [format!("--instance\0{instance}\0"), format!("\0record\0{instance}\0")];
+    let needles = [format!("--instance\0{instance}\0"), format!("\0record\0{instance}\0"), format!("\0view\0{instance}\0")];
     let mut pids = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
