@@ -20,6 +20,7 @@ use mrfa_shared::{
 use nix::sys::resource::{UsageWho, getrusage};
 use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::{
     path::{Path, PathBuf},
     sync::{Arc, atomic::AtomicBool, mpsc},
@@ -76,6 +77,21 @@ pub struct LoopReport {
     pub floor_cpu_cores: f64,
     /// The real-time scheduling the runtime's processes were granted (distinct answers).
     pub realtime: Vec<String>,
+    /// Heap allocations per tick and process after a warm-up, by role: `plant`, `leader` (the
+    /// agent while it leads), `follower` (an agent while it follows, averaged over them). The
+    /// whole process's allocations, transport threads included ([`mrfa_shared::alloc_count`]).
+    pub allocations_per_tick: BTreeMap<String, f64>,
+}
+
+/// Allocations per tick by role, from the processes' reports (their sums over processes).
+pub fn allocations_per_tick(reports: &[mrfa_shared::transport::DropReport]) -> BTreeMap<String, f64> {
+    let mut sums: BTreeMap<String, mrfa_shared::alloc_count::TickAllocations> = BTreeMap::new();
+    for (role, a) in reports.iter().flat_map(|r| r.allocations.iter()) {
+        let s = sums.entry(role.clone()).or_default();
+        s.ticks += a.ticks;
+        s.allocations += a.allocations;
+    }
+    sums.into_iter().filter_map(|(role, a)| a.per_tick().map(|v| (role, v))).collect()
 }
 
 fn children_cpu_s() -> f64 {
@@ -242,6 +258,7 @@ pub fn bench_loop(
             g.dedup();
             g
         },
+        allocations_per_tick: allocations_per_tick(&crate::drops::gather(&run.out, &plant)?),
     };
     std::fs::write(dir.join("bench.json"), serde_json::to_string_pretty(&report)?)?;
     if json {
@@ -275,6 +292,37 @@ pub fn bench_loop(
             r.realtime.join(" / "),
             dir.display()
         );
+        let allocs: Vec<String> = r.allocations_per_tick.iter().map(|(role, v)| format!("{role} {v:.2}")).collect();
+        println!("heap allocations per tick and process after 500 ticks (transport threads included): {}", allocs.join(", "));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrfa_shared::{alloc_count::TickAllocations, transport::DropReport};
+
+    #[test]
+    fn allocations_per_tick_sum_the_processes_of_each_role() {
+        let with = |role: &str, ticks, allocations| DropReport {
+            allocations: [(role.to_string(), TickAllocations { ticks, allocations })].into(),
+            ..Default::default()
+        };
+        // Two followers (100 and 300 ticks), a leader, and a process that counted nothing.
+        let reports = [with("follower", 100, 200), with("follower", 300, 1000), with("leader", 50, 500), DropReport::default()];
+        let per = allocations_per_tick(&reports);
+        assert_eq!(per.len(), 2);
+        approx::assert_abs_diff_eq!(per["follower"], 3.0);
+        approx::assert_abs_diff_eq!(per["leader"], 10.0);
+    }
+
+    #[test]
+    fn the_counting_allocator_counts_this_process_only_when_installed() {
+        // The test binary keeps the system allocator: nothing counted, so no figure is made up.
+        let before = mrfa_shared::alloc_count::allocations();
+        let v: Vec<u64> = (0..1000).collect();
+        assert_eq!(v.len(), 1000);
+        assert_eq!(mrfa_shared::alloc_count::allocations(), before);
+    }
 }

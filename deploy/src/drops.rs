@@ -13,6 +13,10 @@ pub fn gather(out: &Path, plant: &serde_json::Value) -> Result<Vec<DropReport>> 
         rejects: serde_json::from_value(plant["rejects"].clone()).context("plant.json: field rejects")?,
         stale_commands: 0,
         transport: serde_json::from_value(plant["transport_drops"].clone()).context("plant.json: field transport_drops")?,
+        allocations: match plant.get("allocations") {
+            Some(a) => [("plant".to_string(), serde_json::from_value(a.clone()).context("plant.json: field allocations")?)].into(),
+            None => Default::default(),
+        },
     };
     let mut files: Vec<_> = std::fs::read_dir(out.join("logs"))
         .with_context(|| format!("failed to read {}", out.join("logs").display()))?

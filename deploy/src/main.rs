@@ -568,6 +568,10 @@ struct RealtimeArg {
     mode: mrfa_shared::realtime::RealtimeMode,
 }
 
+/// Counts heap allocations (`mrfa bench loop` reports them per tick; the hidden plant and agent roles run in this binary).
+#[global_allocator]
+static ALLOC: mrfa_shared::alloc_count::CountingAlloc = mrfa_shared::alloc_count::CountingAlloc;
+
 fn main() {
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");

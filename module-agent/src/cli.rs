@@ -89,7 +89,7 @@ pub fn run(args: Args) -> Result<()> {
         return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);
     }
     let cfg = AgentConfig { array, instance, me, scenario, gains, tuning };
-    let core = crate::run::run(cfg, &transport, args.lockstep, &shutdown)?;
+    let (core, allocs) = crate::run::run(cfg, &transport, args.lockstep, &shutdown)?;
     if core.rejects.total() > 0 {
         eprintln!("module-agent {}: dropped frames {:?}", me.id, core.rejects);
     }
@@ -100,6 +100,11 @@ pub fn run(args: Args) -> Result<()> {
             rejects: core.rejects,
             stale_commands: core.stale_commands,
             transport: mrfa_shared::transport::Transport::drops(&transport),
+            allocations: [("leader", allocs.leader), ("follower", allocs.follower)]
+                .into_iter()
+                .filter(|(_, a)| a.ticks > 0)
+                .map(|(k, a)| (k.to_string(), a))
+                .collect(),
         };
         // A report that cannot be written (a host without the run folder) costs the count only.
         if let Err(e) = std::fs::write(path, serde_json::to_string_pretty(&report).expect("plain data serializes")) {

@@ -8,6 +8,7 @@ use crate::{
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
+    alloc_count::{TickAllocations, allocations},
     channels::{Channel, Inbox},
     transport::{Subscriber, Transport},
     wire::{
@@ -42,7 +43,20 @@ const LONG_STALL: Duration = Duration::from_millis(50);
 /// Runs an agent until `shutdown` is set. Prints `ready` on stdout once its ports are open.
 /// `lockstep`: the plant runs in lockstep (over a non-causal transport the agent then follows
 /// its peers' presences, [`crate::barrier`]).
-pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdown: &AtomicBool) -> Result<AgentCore> {
+/// Ticks before the allocation count starts (start-up, election and first model built).
+const ALLOC_WARMUP_TICKS: u64 = 500;
+
+/// Allocations of the process per handled tick, after the warm-up, by the role it had.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RoleAllocations {
+    /// Ticks it led.
+    pub leader: TickAllocations,
+    /// Ticks it followed.
+    pub follower: TickAllocations,
+}
+
+/// Runs the agent until shutdown or a committed detach; returns its core and its allocations.
+pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdown: &AtomicBool) -> Result<(AgentCore, RoleAllocations)> {
     let mut presence_pub = transport.publisher::<Presence>(Channel::Presence).context("failed to open presence")?;
     let mut presence_sub = transport.subscriber::<Presence>(Channel::Presence)?;
     let mut command_pub = transport.publisher::<ArrayCommand>(Channel::Command)?;
@@ -71,10 +85,13 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     let mut mission_running = false;
     // Reused every wake-up (no allocation per tick on the hot path).
     let mut presences: Vec<Presence> = Vec::new();
+    let mut allocs = RoleAllocations::default();
     while !shutdown.load(Ordering::Relaxed) {
         let asked = Instant::now();
         inbox.wait(IDLE_PERIOD)?;
         let woke = Instant::now();
+        let allocs_before = allocations();
+        let mut handled = None;
         // How much longer than asked this agent was away: not running (stopped, starved).
         let mut overslept = (woke - asked).saturating_sub(IDLE_PERIOD);
         if overslept > LONG_STALL {
@@ -119,6 +136,7 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
         }
         if let Some(frame) = frame {
             mission_running = true;
+            handled = Some(frame.tick);
             let acting = Instant::now();
             core.on_sensors(&frame, &mut out);
             let took = acting.elapsed();
@@ -154,11 +172,15 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
             wake_monitor.notify()?;
         }
         flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
+        if handled.is_some_and(|k| k >= ALLOC_WARMUP_TICKS) {
+            let role = if core.leader() == core.id() { &mut allocs.leader } else { &mut allocs.follower };
+            role.add(allocs_before);
+        }
         if core.has_left() {
             break; // detach committed: the plant has released this module
         }
     }
-    Ok(core)
+    Ok((core, allocs))
 }
 
 /// Back from a stall on a non-causal transport ([`crate::settle`]): polls the links, handing

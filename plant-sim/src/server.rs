@@ -13,6 +13,7 @@ use crate::{
     tick_latency::{LatencyStats, TickLatency},
 };
 use anyhow::{Context, Result};
+use mrfa_shared::alloc_count::{TickAllocations, allocations};
 use mrfa_shared::{
     Cell, Hand, ModuleSpec,
     array::ArrayConfig,
@@ -100,7 +101,13 @@ pub struct ServerReport {
     pub transport_drops: mrfa_shared::transport::Drops,
     /// First crash: "t = … s: why".
     pub crash: Option<String>,
+    /// Heap allocations of the process over its ticks after the first
+    /// [`ALLOC_WARMUP_TICKS`] (frame, setpoints, step, logs; [`mrfa_shared::alloc_count`]).
+    pub allocations: TickAllocations,
 }
+
+/// Ticks before the allocation count starts.
+pub const ALLOC_WARMUP_TICKS: u64 = 500;
 
 /// The run folder's CSV logs ([`mrfa_shared::logs`]), with the rows reused every tick.
 struct Logs {
@@ -231,9 +238,13 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
             continue; // paused until the launcher has executed it
         }
         s.pace();
+        let allocs_before = allocations();
         let deadline = s.publish_frame()?;
         s.await_setpoints(deadline)?;
         s.step()?;
+        if s.k > ALLOC_WARMUP_TICKS {
+            s.report.allocations.add(allocs_before);
+        }
     }
     s.report.transport_drops = transport.drops();
     s.finish()

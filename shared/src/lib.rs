@@ -14,6 +14,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod alloc_count;
 pub mod array;
 pub mod channels;
 pub mod codec;

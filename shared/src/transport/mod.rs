@@ -121,6 +121,10 @@ pub struct DropReport {
     pub stale_commands: u64,
     /// Frames its transport dropped before any check.
     pub transport: Drops,
+    /// Heap allocations of the process per tick after a warm-up, by role (`plant`, `leader`,
+    /// `follower`; [`crate::alloc_count`]); empty when not counted.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub allocations: std::collections::BTreeMap<String, crate::alloc_count::TickAllocations>,
 }
 
 /// Frames a transport dropped on receipt, by reason (summary.json `drops`). iceoryx2 checks

@@ -1,0 +1,80 @@
+//! Heap allocations counted, for the tick-path allocation figures (`mrfa bench loop`'s
+//! `allocations_per_tick`). Each binary that reports them installs [`CountingAlloc`] as its
+//! global allocator: the system allocator plus one relaxed atomic increment per allocation.
+//! The count is the whole process's (transport threads included): what a tick costs the
+//! machine, not only the tick function.
+
+use std::{
+    alloc::{GlobalAlloc, Layout, System},
+    sync::atomic::{AtomicU64, Ordering},
+};
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+/// The system allocator, counting allocations (`alloc`, `alloc_zeroed`, `realloc`).
+pub struct CountingAlloc;
+
+// SAFETY: every call is forwarded unchanged to `System`, which upholds GlobalAlloc's contract;
+// the counter has no effect on the memory handed out.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's pointer, layout and size.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded with the caller's pointer and layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+/// Allocations of this process so far (0 unless [`CountingAlloc`] is its global allocator).
+pub fn allocations() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// Allocations over the ticks of one role after a warm-up.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TickAllocations {
+    /// Ticks counted (after the warm-up).
+    pub ticks: u64,
+    /// Allocations of the process during those ticks.
+    pub allocations: u64,
+}
+
+impl TickAllocations {
+    /// Adds one tick that began when the process had made `before` allocations.
+    pub fn add(&mut self, before: u64) {
+        self.ticks += 1;
+        self.allocations += allocations().saturating_sub(before);
+    }
+
+    /// Allocations per tick (None before any tick).
+    pub fn per_tick(&self) -> Option<f64> {
+        (self.ticks > 0).then(|| self.allocations as f64 / self.ticks as f64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn per_tick_is_allocations_over_ticks() {
+        let mut t = TickAllocations::default();
+        assert_eq!(t.per_tick(), None);
+        t.ticks = 4;
+        t.allocations = 2;
+        assert_eq!(t.per_tick(), Some(0.5));
+    }
+}
