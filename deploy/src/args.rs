@@ -190,14 +190,8 @@ pub enum Command {
         hosts: Option<PathBuf>,
         #[command(flatten)]
         realtime: RealtimeArg,
-        /// Zenoh mesh only: where the read-only ground endpoint for sessions with Zenoh's default
-        /// settings listens (default: a free loopback port; written to ground-endpoint.txt).
-        #[arg(long, value_name = "ENDPOINT")]
-        ground_listen: Option<String>,
-        /// Serve the live view, a Foxglove WebSocket server (ws://ADDR; port 0: a free one,
-        /// written to view-endpoint.txt in the run folder).
-        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
-        view: Option<String>,
+        #[command(flatten)]
+        observe: ObserveArgs,
     },
     /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
     Up {
@@ -216,14 +210,8 @@ pub enum Command {
         out: Option<PathBuf>,
         #[command(flatten)]
         realtime: RealtimeArg,
-        /// Zenoh mesh only: where the read-only ground endpoint for sessions with Zenoh's default
-        /// settings listens (default: a free loopback port; written to ground-endpoint.txt).
-        #[arg(long, value_name = "ENDPOINT")]
-        ground_listen: Option<String>,
-        /// Serve the live view, a Foxglove WebSocket server (ws://ADDR; port 0: a free one,
-        /// written to view-endpoint.txt in the run folder).
-        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
-        view: Option<String>,
+        #[command(flatten)]
+        observe: ObserveArgs,
     },
     /// Signal a module's agent process of a running array (KILL: it dies; STOP: it hangs; CONT: it resumes).
     Kill {
@@ -298,11 +286,8 @@ pub enum Command {
         /// Stop after this many seconds.
         #[arg(long, default_value_t = 3600.0)]
         duration: f64,
-        /// Read the array's ground endpoint (Zenoh's default transport, read only; the run
-        /// folder's ground-endpoint.txt, tcp/127.0.0.1:7446 for `mrfa up`) as a third-party
-        /// ground station would, instead of --transport/--zenoh-connect.
-        #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["transport", "zenoh_connect", "zenoh_config"])]
-        ground: Option<String>,
+        #[command(flatten)]
+        ground: GroundArg,
         #[command(flatten)]
         transport: TransportArgs,
     },
@@ -319,11 +304,8 @@ pub enum Command {
         /// Write the summary as JSON to this file instead of stdout.
         #[arg(long)]
         report: Option<PathBuf>,
-        /// Read the array's ground endpoint (Zenoh's default transport, read only; the run
-        /// folder's ground-endpoint.txt, tcp/127.0.0.1:7446 for `mrfa up`) as a third-party
-        /// ground station would, instead of --transport/--zenoh-connect.
-        #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["transport", "zenoh_connect", "zenoh_config"])]
-        ground: Option<String>,
+        #[command(flatten)]
+        ground: GroundArg,
         #[command(flatten)]
         transport: TransportArgs,
     },
@@ -338,6 +320,8 @@ pub enum Command {
         /// Also write the bound ws:// address to this file.
         #[arg(long)]
         endpoint_file: Option<PathBuf>,
+        #[command(flatten)]
+        ground: GroundArg,
         #[command(flatten)]
         transport: TransportArgs,
     },
@@ -533,6 +517,37 @@ pub struct BenchRun {
     pub json: bool,
     #[command(flatten)]
     pub realtime: RealtimeArg,
+}
+
+/// How a running array is watched from the ground (`fly`, `up`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ObserveArgs {
+    /// Zenoh mesh only: where the read-only ground endpoint for sessions with Zenoh's default
+    /// settings listens (default: a free loopback port; written to ground-endpoint.txt).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub ground_listen: Option<String>,
+    /// Serve the live view, a Foxglove WebSocket server (ws://ADDR; port 0: a free one,
+    /// written to view-endpoint.txt in the run folder).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub view: Option<String>,
+}
+
+/// `--ground` of the read-only tools (`echo`, `record`, `view`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct GroundArg {
+    /// Read the array's ground endpoint (Zenoh's default transport, read only; the run
+    /// folder's ground-endpoint.txt, tcp/127.0.0.1:7446 for `mrfa up`) as a third-party
+    /// ground station would, instead of --transport/--zenoh-connect. A tool that may fall
+    /// behind (a recorder, the live view) should: there it loses frames, never slows the array.
+    #[arg(long = "ground", value_name = "ENDPOINT", conflicts_with_all = ["transport", "zenoh_connect", "zenoh_config"])]
+    pub endpoint: Option<String>,
+}
+
+impl GroundArg {
+    /// The tool's transport: the ground endpoint's when given, else `transport`.
+    pub fn or(&self, transport: TransportArgs) -> TransportArgs {
+        self.endpoint.as_deref().map_or(transport, TransportArgs::ground)
+    }
 }
 
 /// `--realtime` of the commands that start the role processes.

@@ -11,7 +11,7 @@ use mrfa_shared::{
     channels::{Channel, Inbox, node_name},
     transport::{
         Transport,
-        any::{TransportArgs, TransportKind},
+        any::{AnyTransport, TransportArgs, TransportKind},
         ground::GroundRelay,
         iceoryx,
     },
@@ -345,21 +345,28 @@ fn write_config(out: &Path, opts: &FlyOptions) -> Result<(PathBuf, PathBuf, Path
     ))
 }
 
-/// The transport arguments of an observer of the flight (`mrfa record`, `mrfa view`).
-fn observer_args(mesh: &FlightTransport) -> Vec<std::ffi::OsString> {
-    match mesh {
-        FlightTransport::Mesh { .. } => {
+/// The transport arguments of an observer of the flight (`mrfa record`, `mrfa view`): the
+/// ground endpoint when the mesh has one. An observer on the array's own lowlatency links holds
+/// up the peer that forwards to it when it falls behind (writes block; a live view under load
+/// saw presences 14 s late, and the forwarding peer's senders block once the socket buffers
+/// fill); on the ground side a slow observer loses frames instead.
+fn observer_args(mesh: &FlightTransport, ground: Option<&GroundRelay>) -> Vec<std::ffi::OsString> {
+    match (mesh, ground) {
+        (_, Some(g)) => vec!["--ground".into(), g.endpoint.clone().into()],
+        (FlightTransport::Mesh { .. }, None) => {
             let ep = mesh.tool_endpoint().unwrap_or_default();
             vec!["--transport".into(), "zenoh".into(), "--zenoh-connect".into(), ep.into()]
         }
-        FlightTransport::Same(a) => a.to_args(),
+        (FlightTransport::Same(a), None) => a.to_args(),
     }
 }
 
-/// The ground endpoint of a loopback Zenoh mesh (`opts.ground`): a read-only relay of the public
-/// channels for sessions with Zenoh's default settings, written to `ground-endpoint.txt`.
-fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, instance: &str, out: &Path) -> Result<Option<GroundRelay>> {
-    let Some(array_ep) = mesh.tool_endpoint().filter(|_| opts.ground) else { return Ok(None) };
+/// The ground endpoint of a loopback Zenoh mesh (`opts.ground`, or an observer to serve): a
+/// read-only relay of the public channels for sessions with Zenoh's default settings, written
+/// to `ground-endpoint.txt`.
+fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, air: &AnyTransport, instance: &str, out: &Path) -> Result<Option<GroundRelay>> {
+    let wanted = opts.ground || opts.record || opts.view.is_some();
+    let (Some(_), Some(air)) = (mesh.tool_endpoint().filter(|_| wanted), air.zenoh_session()) else { return Ok(None) };
     // Held until the ground session has bound the port.
     let up_default = opts.duration_s == Some(f64::INFINITY) && opts.transport.zenoh_listen.is_empty();
     let (listen, _reserved) = match &opts.ground_listen {
@@ -371,7 +378,7 @@ fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, instance: &str, out: &
             (format!("tcp/127.0.0.1:{}", r.base), Some(r))
         }
     };
-    let relay = GroundRelay::open(instance, &array_ep, &listen).with_context(|| format!("--ground-listen {listen}"))?;
+    let relay = GroundRelay::open(air, instance, &listen).with_context(|| format!("--ground-listen {listen}"))?;
     std::fs::write(out.join("ground-endpoint.txt"), format!("{listen}\n"))?;
     if opts.progress {
         eprintln!("  ground endpoint (read only, Zenoh's default settings, e.g. examples/python): {listen}");
@@ -418,7 +425,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     if matches!(mesh, FlightTransport::Same(_)) && !iox && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
         bail!("array instance {instance:?} is already running on this Zenoh network; pick another --name");
     }
-    let _ground = open_ground(opts, &mesh, &instance, &out)?;
+    let ground = open_ground(opts, &mesh, &transport, &instance, &out)?;
     let hash = name_hash(&instance);
     let mut cli_requests = transport.subscriber::<WorldRequest>(Channel::Supervisor)?;
     let mut cli_replies = transport.publisher::<WorldResponse>(Channel::SupervisorReply)?;
@@ -483,14 +490,14 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             let mut rec = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
             rec.arg("record").arg(&instance).arg("--out").arg(out.join(crate::recording::record::WIRE_FILE));
             rec.arg("--report").arg(out.join(crate::recording::record::WIRE_REPORT));
-            rec.args(observer_args(&mesh));
+            rec.args(observer_args(&mesh, ground.as_ref()));
             sup.children.push(spawn(rec, "recorder", None, &out.join("logs/recorder.log"), sup.ready_sender())?);
             sup.wait_ready(1, Duration::from_secs(20))?;
         }
         if let Some(addr) = &opts.view {
             let mut v = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
             v.arg("view").arg(&instance).args(["--listen", addr]).arg("--endpoint-file").arg(out.join("view-endpoint.txt"));
-            v.args(observer_args(&mesh));
+            v.args(observer_args(&mesh, ground.as_ref()));
             sup.children.push(spawn(v, "view", None, &out.join("logs/view.log"), sup.ready_sender())?);
             sup.wait_ready(1, Duration::from_secs(20))?;
             if opts.progress {

@@ -47,21 +47,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly {
-            scenario,
-            array,
-            name,
-            transport,
-            lockstep,
-            seed,
-            out,
-            json,
-            no_record,
-            hosts,
-            realtime,
-            ground_listen,
-            view,
-        }) => {
+        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, no_record, hosts, realtime, observe }) => {
             let progress = !json && std::io::stderr().is_terminal();
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
@@ -77,8 +63,8 @@ fn run(cli: Cli) -> Result<()> {
                 realtime: realtime.mode,
                 record: !no_record,
                 ground: true,
-                ground_listen,
-                view,
+                ground_listen: observe.ground_listen,
+                view: observe.view,
             };
             let lab = opts.hosts.as_deref().and_then(|p| p.to_str()).and_then(|s| s.strip_prefix("netns:")).map(str::to_string);
             match lab {
@@ -89,7 +75,7 @@ fn run(cli: Cli) -> Result<()> {
                 None => mrfa::commands::fly(&opts, json),
             }
         }
-        Some(Command::Up { array, scenario, name, transport, out, realtime, ground_listen, view }) => {
+        Some(Command::Up { array, scenario, name, transport, out, realtime, observe }) => {
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
                 array: Some(array),
@@ -104,21 +90,21 @@ fn run(cli: Cli) -> Result<()> {
                 realtime: realtime.mode,
                 record: false,
                 ground: true,
-                ground_listen,
-                view,
+                ground_listen: observe.ground_listen,
+                view: observe.view,
             };
             mrfa::commands::fly(&opts, false)
         }
         Some(Command::Status { array, json, transport }) => mrfa::commands::status(&array, json, &transport),
         Some(Command::Echo { array, channel, count, duration, ground, transport }) => {
-            let transport = ground.as_deref().map_or(transport, TransportArgs::ground);
+            let transport = ground.or(transport);
             mrfa::echo::echo(&array, &channel, count, duration, &transport)
         }
-        Some(Command::View { array, listen, endpoint_file, transport }) => {
-            mrfa::recording::view::view(&array, &listen, &transport, endpoint_file.as_deref())
+        Some(Command::View { array, listen, endpoint_file, ground, transport }) => {
+            mrfa::recording::view::view(&array, &listen, &ground.or(transport), endpoint_file.as_deref())
         }
         Some(Command::Record { array, out, duration, report, ground, transport }) => {
-            let transport = ground.as_deref().map_or(transport, TransportArgs::ground);
+            let transport = ground.or(transport);
             mrfa::recording::record::record(&array, &out, duration, &transport, report.as_deref()).map(|_| ())
         }
         Some(Command::Kill { array, id, signal, transport }) => {

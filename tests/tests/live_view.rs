@@ -26,7 +26,6 @@ fn next_text(ws: &mut Ws) -> Value {
 }
 
 on_each_transport! {
-    ignore_zenoh = "BUG: over Zenoh the view's scene shows every module lost (no presence within 50 ms) for 0.2-20 s after a client connects: this check, which waits up to 20 s for a healthy module, failed 2 of 7 runs on 2026-12-20 (43-84 lost scenes in others); cause not found yet (issue 15)",
     fn a_websocket_client_subscribes_to_the_scene_and_sensors_and_decodes_them(t) {
         let _g = serial();
         let name = unique("view");
@@ -61,8 +60,8 @@ on_each_transport! {
 
         let mut got: HashMap<u32, (u64, Value)> = HashMap::new();
         let deadline = Instant::now() + Duration::from_secs(20);
-        // Until a scene shows a module healthy: over Zenoh the first scenes of a run may show
-        // every module lost (no presence heard by the view within 50 ms of mission time yet).
+        // Until a scene shows a module healthy (the first scenes of a run may show every module
+        // lost: no presence heard yet within 50 ms of the scene's mission time).
         let healthy = |got: &HashMap<u32, (u64, Value)>| {
             got.get(&10).is_some_and(|(_, v)| v["entities"].as_array().is_some_and(|es| es.iter().any(|e| e["metadata"][0]["value"] == "healthy")))
         };

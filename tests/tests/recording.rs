@@ -65,11 +65,24 @@ on_each_transport! {
             assert_eq!(*ns, (v["t_s"].as_f64().unwrap() * 1e9).round() as u64, "log time = mission time");
         }
         assert!(sensors.windows(2).filter(|w| w[1].1["tick"].as_u64() <= w[0].1["tick"].as_u64()).count() == 0, "{t}: ticks increase");
-        let scene = msgs.iter().rev().find(|(tp, _, _)| tp == "/scene").unwrap();
+        let at = msgs.iter().rposition(|(tp, _, _)| tp == "/scene").unwrap();
+        let scene = &msgs[at];
+        // The leader then: the last command's (or election's) before the scene, in the order
+        // the tap wrote them (a loaded machine may elect anew during the recording).
+        let mut leader_then = None;
+        for (tp, _, v) in &msgs[..at] {
+            match tp.as_str() {
+                "/commands" => leader_then = v["leader_id"].as_u64(),
+                "/events" if v["kind"].as_u64() == Some(u64::from(mrfa_shared::wire::agent_to_all::event_kind::ELECTED)) => leader_then = v["id"].as_u64(),
+                _ => {}
+            }
+        }
+        let leader_then = format!("module-{}", leader_then.expect("a command before the last scene"));
         let ids: Vec<&str> = scene.2["entities"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
         assert_eq!(ids, ["module-1", "module-2", "module-3", "module-4", "module-5", "module-6"], "{t}: every module drawn");
         let leader = scene.2["entities"].as_array().unwrap().iter().find(|e| !e["spheres"].as_array().unwrap().is_empty()).unwrap();
-        assert_eq!(leader["id"], "module-4", "{t}: the leader is marked");
+        assert_eq!(leader["id"], leader_then.as_str(), "{t}: the leader is marked");
+        assert_eq!(scene.2["entities"].as_array().unwrap().iter().filter(|e| !e["spheres"].as_array().unwrap().is_empty()).count(), 1, "{t}: one leader");
         assert_eq!(leader["triangles"][0]["points"].as_array().unwrap().len(), 72, "a hexagonal prism");
         drop(out);
         assert_nothing_left(&name);

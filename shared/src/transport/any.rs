@@ -122,6 +122,14 @@ pub enum AnyTransport {
 }
 
 impl AnyTransport {
+    /// The Zenoh session, for what needs more than channels (the ground relay).
+    pub fn zenoh_session(&self) -> Option<&zenoh::Session> {
+        match self {
+            AnyTransport::Iceoryx(_) => None,
+            AnyTransport::Zenoh(z) => Some(z.session()),
+        }
+    }
+
     /// Node names of the array's live processes, this one included (Zenoh: the liveliness
     /// tokens, waiting up to 1 s for a fresh session to see them).
     pub fn live_nodes(&self, array: &str) -> Result<Vec<String>, TransportError> {

@@ -2,17 +2,25 @@
 //! sessions with Zenoh's default transport settings (deploy/zenoh/ground/relay.json5 says why they
 //! cannot read the array's lowlatency peers directly).
 //!
-//! Two sessions: a client of the array (the tools' transport, [`super::zenoh::CLIENT_CONFIG`])
-//! and a peer with Zenoh's default transport listening on the ground endpoint. For each channel a
-//! publisher on the ground side tells (Zenoh's matching status) whether any ground subscriber
-//! wants it; only then does the relay subscribe on the array side and forward each frame's bytes
-//! unchanged (postcard, `docs/wire.md`). With nobody listening the relay costs the array nothing.
+//! Two sessions: the launcher's own session in the array's mesh (`air`) and a peer with Zenoh's
+//! default transport listening on the ground endpoint. For each channel a publisher on the
+//! ground side tells (Zenoh's matching status) whether any ground subscriber wants it; only then
+//! does the relay subscribe on the array side and forward each frame's bytes unchanged
+//! (postcard, `docs/wire.md`). With nobody listening the relay costs the array nothing.
+//!
+//! The relay subscribes in the air session itself, not as a client of it: the array's links are
+//! lowlatency, whose writes block (no queue, no drop), so a relay reached over one more link
+//! made the launcher write every relayed frame to a socket from the thread reading an agent's
+//! link; on 2 loaded vCPUs the launcher fell behind and the agents' frames queued in the socket
+//! buffers (a live view saw the leader's presences 4-17 s late, growing, until it left). Here a
+//! frame goes from the launcher's receiving thread into the ground session's queues, which drop
+//! (after 50 µs, deploy/zenoh/ground/relay.json5) rather than wait.
 //! The array's liveliness tokens (`mrfa/{array}/alive/{node}`) are mirrored on the ground side.
 //! Nothing flows from the ground into the array.
 
 use super::{
     TransportError,
-    zenoh::{CLIENT_CONFIG, ZenohOptions, init_logging, load_config},
+    zenoh::{ZenohOptions, init_logging, load_config},
 };
 use crate::channels::Channel;
 use std::{
@@ -56,13 +64,12 @@ pub struct GroundRelay {
 }
 
 impl GroundRelay {
-    /// Relays `array`, reached at `array_endpoint`, to a ground session listening on `listen`.
-    pub fn open(array: &str, array_endpoint: &str, listen: &str) -> Result<Self, TransportError> {
+    /// Relays `array`, as its session `air` in the mesh receives it, to a ground session
+    /// listening on `listen`.
+    pub fn open(air: &zenoh::Session, array: &str, listen: &str) -> Result<Self, TransportError> {
         init_logging();
-        let air_cfg = load_config(&ZenohOptions { connect: vec![array_endpoint.into()], ..Default::default() }, CLIENT_CONFIG)?;
+        let air = air.clone();
         let ground_cfg = load_config(&ZenohOptions { listen: vec![listen.into()], ..Default::default() }, GROUND_CONFIG)?;
-        let air =
-            zenoh::open(air_cfg).wait().map_err(|e| open_err(format!("ground relay's session of the array at {array_endpoint}"), e))?;
         let ground = zenoh::open(ground_cfg).wait().map_err(|e| open_err(format!("ground session on {listen}"), e))?;
         let mut lanes = Vec::new();
         for channel in Channel::ALL {
@@ -113,7 +120,7 @@ impl GroundRelay {
                 tokens.clear();
                 drop(alive);
                 let _ = ground.close().wait();
-                let _ = air.close().wait();
+                // `air` is the launcher's session: it outlives the relay.
             })
             .map_err(|e| open_err("ground relay thread", e))?;
         Ok(Self { endpoint: listen.to_string(), stop, worker: Some(worker) })
