@@ -17,9 +17,6 @@ use std::{
     time::{Duration, Instant},
 };
 
-/// No frame for this long after some: the array has stopped.
-const ARRAY_GONE: Duration = Duration::from_secs(5);
-
 /// What a recording holds.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct RecordingSummary {
@@ -45,27 +42,7 @@ pub fn record(array: &str, out: &Path, duration_s: Option<f64>, targs: &Transpor
     println!("ready");
     std::io::stdout().flush()?;
     let until = duration_s.map(|d| Instant::now() + Duration::from_secs_f64(d.max(0.0)));
-    let me = mrfa_shared::channels::node_name(&format!("record{}", std::process::id()), 0);
-    let iox = targs.transport == mrfa_shared::transport::any::TransportKind::Iceoryx2;
-    let (mut checked, mut heard) = (Instant::now(), Instant::now());
-    while !shutdown.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u) {
-        tap.wait(Duration::from_millis(1))?;
-        if tap.drain(&mut rec)? > 0 {
-            heard = Instant::now();
-        }
-        // The array's end ends the recording: no frame for ARRAY_GONE after some, or (iceoryx2,
-        // once a second) no process of it left.
-        if tap.stats.sensor_frames > 0 && heard.elapsed() > ARRAY_GONE {
-            break;
-        }
-        if iox && checked.elapsed() > Duration::from_secs(1) {
-            checked = Instant::now();
-            if t.live_nodes(array)?.iter().all(|n| *n == me) {
-                break;
-            }
-        }
-    }
-    tap.drain(&mut rec)?;
+    tap.follow(&t, array, "record", &mut rec, || !shutdown.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u))?;
     let stats: TapStats = tap.stats.clone();
     let messages = rec.finish()?;
     let s = RecordingSummary {

@@ -9,7 +9,7 @@ use anyhow::Result;
 use mrfa_shared::{
     Cell, ModuleId,
     channels::{Channel, Inbox},
-    transport::{Listener, Subscriber, Transport},
+    transport::{Listener, Subscriber, Transport, any::AnyTransport},
     wire::{
         agent_to_all::{Event, Presence, event_kind, health},
         agent_to_plant::MotorSetpoint,
@@ -20,8 +20,13 @@ use mrfa_shared::{
 };
 use nalgebra::UnitQuaternion;
 use serde_json::json;
-use std::{collections::BTreeMap, time::Duration};
+use std::{
+    collections::BTreeMap,
+    time::{Duration, Instant},
+};
 
+/// No frame for this long after some: the array has stopped.
+pub const ARRAY_GONE: Duration = Duration::from_secs(5);
 /// A module is drawn as lost when its presence is older than this (mission time) [s].
 const LOST_AFTER_S: f64 = 0.05;
 /// Scene and estimate every this many ticks (20 Hz and 100 Hz at 1 kHz).
@@ -96,6 +101,32 @@ impl Tap {
     /// Waits `d` (or less, when the launcher or the plant wakes observers).
     pub fn wait(&mut self, d: Duration) -> Result<()> {
         self.wake.wait(d)?;
+        Ok(())
+    }
+
+    /// Feeds `sink` while `go()` holds and the array runs: it has ended when no frame came for
+    /// [`ARRAY_GONE`] after some, or (iceoryx2, checked once a second) no process of it is left
+    /// but this tap's (`role`, as [`crate::live::open_running`] named it).
+    pub fn follow(&mut self, t: &AnyTransport, array: &str, role: &str, sink: &mut impl Sink, mut go: impl FnMut() -> bool) -> Result<()> {
+        let me = mrfa_shared::channels::node_name(&format!("{role}{}", std::process::id()), 0);
+        let iox = matches!(t, AnyTransport::Iceoryx(_));
+        let (mut checked, mut heard) = (Instant::now(), Instant::now());
+        while go() {
+            self.wait(Duration::from_millis(1))?;
+            if self.drain(sink)? > 0 {
+                heard = Instant::now();
+            }
+            if self.stats.sensor_frames > 0 && heard.elapsed() > ARRAY_GONE {
+                break;
+            }
+            if iox && checked.elapsed() > Duration::from_secs(1) {
+                checked = Instant::now();
+                if t.live_nodes(array)?.iter().all(|n| *n == me) {
+                    break;
+                }
+            }
+        }
+        self.drain(sink)?;
         Ok(())
     }
 

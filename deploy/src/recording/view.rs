@@ -18,7 +18,6 @@ use std::{
     io::Write,
     path::Path,
     sync::{Arc, atomic::Ordering},
-    time::{Duration, Instant},
 };
 use tokio::sync::broadcast;
 use tokio_tungstenite::tungstenite::{
@@ -33,8 +32,6 @@ pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 pub const OP_MESSAGE_DATA: u8 = 0x01;
 /// Messages a slow client may be behind before it loses the oldest.
 const BACKLOG: usize = 4096;
-/// No frame for this long after some: the array has stopped.
-const ARRAY_GONE: Duration = Duration::from_secs(5);
 
 /// The channels the live view serves: the tap's (the true pose and the tracking need the
 /// plant's logs, which exist only after the flight).
@@ -58,8 +55,13 @@ struct Live {
 
 impl Sink for Live {
     fn log(&mut self, topic: &Topic, t_s: f64, msg: &Value) -> Result<()> {
+        // No client connected: nothing to serialize for (the view is one more process on the
+        // array's machine).
+        if self.tx.receiver_count() == 0 {
+            return Ok(());
+        }
         if let Some(&channel) = self.ids.get(topic.name) {
-            // No client connected: nothing to send to (not an error).
+            // A client gone meanwhile: nothing to send to (not an error).
             let _ = self.tx.send(Outgoing { channel, log_time_ns: nanos(t_s), data: Arc::new(serde_json::to_vec(msg)?) });
         }
         Ok(())
@@ -202,24 +204,7 @@ pub fn view(array: &str, listen: &str, targs: &TransportArgs, endpoint_file: Opt
     println!("realtime: normal scheduling (an observer, never raised)");
     println!("ready");
     std::io::stdout().flush()?;
-    let me = mrfa_shared::channels::node_name(&format!("view{}", std::process::id()), 0);
-    let iox = targs.transport == mrfa_shared::transport::any::TransportKind::Iceoryx2;
-    let (mut checked, mut heard) = (Instant::now(), Instant::now());
-    while !shutdown.load(Ordering::Relaxed) && !server.is_finished() {
-        tap.wait(Duration::from_millis(1))?;
-        if tap.drain(&mut live)? > 0 {
-            heard = Instant::now();
-        }
-        if tap.stats.sensor_frames > 0 && heard.elapsed() > ARRAY_GONE {
-            break;
-        }
-        if iox && checked.elapsed() > Duration::from_secs(1) {
-            checked = Instant::now();
-            if t.live_nodes(array)?.iter().all(|n| *n == me) {
-                break;
-            }
-        }
-    }
+    tap.follow(&t, array, "view", &mut live, || !shutdown.load(Ordering::Relaxed) && !server.is_finished())?;
     if server.is_finished() {
         return match server.join() {
             Ok(Err(e)) => Err(e.context(format!("the view server on {url} stopped"))),
