@@ -170,6 +170,8 @@ pub struct Election {
     candidate: ModuleId,
     /// The O(n²) centrality is recomputed only when the candidates change.
     cache: Option<(Vec<ModuleId>, Option<ModuleId>)>,
+    /// The last round's candidates (a buffer: its capacity is kept).
+    candidates: Vec<Member>,
     /// Since when (mission clock) this leader has seen less than a quorum.
     minority_since_s: Option<f64>,
     /// A new leader waiting out its predecessor's lease before it commands.
@@ -221,6 +223,7 @@ impl Default for Election {
             last_rival_command: (0, f64::NEG_INFINITY),
             candidate: 0,
             cache: None,
+            candidates: Vec::new(),
             minority_since_s: None,
             takeover: None,
             lease_s: 0.0,
@@ -319,17 +322,19 @@ impl Election {
     pub fn decide(&mut self, v: &View) -> Option<Transition> {
         self.lease_s = v.timeout_s;
         let followed = self.fencing.leader;
-        let candidates: Vec<Member> =
-            v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.suspect_s || m.spec.id != followed).copied().collect();
-        let ids: Vec<ModuleId> = candidates.iter().map(|m| m.spec.id).collect();
+        // The candidates in a buffer kept from round to round (the tick path allocates nothing).
+        let mut candidates = std::mem::take(&mut self.candidates);
+        candidates.clear();
+        candidates.extend(v.eligible.iter().filter(|m| v.now_s - m.last_seen_s <= v.suspect_s || m.spec.id != followed).copied());
         let central = match &self.cache {
-            Some((cached, best)) if *cached == ids => *best,
+            Some((cached, best)) if cached.iter().copied().eq(candidates.iter().map(|m| m.spec.id)) => *best,
             _ => {
                 let best = choose_leader(&candidates);
-                self.cache = Some((ids, best));
+                self.cache = Some((candidates.iter().map(|m| m.spec.id).collect(), best));
                 best
             }
         };
+        self.candidates = candidates;
         // A claim needs four live modules and, under the quorum rule, a strict majority of the
         // docked ones (exactly half is not enough: the other half may hold the leader in office).
         let may_claim = v.live_count >= MIN_LIVE_TO_CLAIM && has_quorum(v.rule, v.live_count, v.docked_count, false);

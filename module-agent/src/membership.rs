@@ -88,7 +88,12 @@ impl Membership {
 
     /// Members whose presence is fresher than `timeout_s` at `now_s`, ascending id.
     pub fn live(&self, now_s: f64, timeout_s: f64) -> Vec<Member> {
-        self.members.values().filter(|m| now_s - m.last_seen_s <= timeout_s).copied().collect()
+        self.live_iter(now_s, timeout_s).copied().collect()
+    }
+
+    /// [`Self::live`] without a vector (the tick path allocates nothing).
+    pub fn live_iter(&self, now_s: f64, timeout_s: f64) -> impl Iterator<Item = &Member> + '_ {
+        self.members.values().filter(move |m| now_s - m.last_seen_s <= timeout_s)
     }
 
     /// Everyone ever seen.

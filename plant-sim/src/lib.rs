@@ -108,6 +108,11 @@ pub trait World {
     }
     /// Ground truth now.
     fn truth(&self) -> Truth;
+    /// Ground truth now, into `out` (a world may reuse its vectors: the plant's tick path
+    /// allocates nothing in steady state).
+    fn truth_into(&self, out: &mut Truth) {
+        *out = self.truth();
+    }
     /// Applies a scenario action that only the world hears of (a gust, a payload picked up or
     /// dropped); the text says what happened, the error why not.
     fn apply(&mut self, action: &mrfa_shared::events::Action) -> Result<String, String> {

@@ -220,6 +220,16 @@ impl RigidPlant {
         self.motors.iter().map(|m| m.spec).collect()
     }
 
+    /// The docked modules' ids, ascending (without a vector).
+    pub fn module_ids(&self) -> impl Iterator<Item = ModuleId> + '_ {
+        self.motors.iter().map(|m| m.spec.id)
+    }
+
+    /// Motor output of module `id`, if docked.
+    pub fn motor_output_of(&self, id: ModuleId) -> Option<f64> {
+        self.motors.iter().find(|m| m.spec.id == id).map(|m| m.output)
+    }
+
     /// Mass [kg], CoM in the lattice frame, inertia about the CoM.
     pub fn mass_properties(&self) -> (f64, Vector3<f64>, Matrix3<f64>) {
         (self.mass_kg, self.com_lattice_m, self.inertia)
@@ -553,5 +563,24 @@ impl World for RigidPlant {
             grounded: self.grounded,
             crash: self.crash.clone(),
         }
+    }
+
+    fn truth_into(&self, out: &mut Truth) {
+        let motor_output = std::mem::take(&mut out.motor_output);
+        let crash = if out.crash == self.crash { out.crash.take() } else { self.crash.clone() };
+        *out = Truth {
+            t_s: self.t_s,
+            com_pos_m: self.pos_m,
+            com_vel_m_s: self.vel_m_s,
+            world_from_body: self.att,
+            body_rate_rad_s: self.rate_rad_s,
+            com_in_lattice_m: self.com_lattice_m,
+            mass_kg: self.mass_kg,
+            motor_output,
+            grounded: self.grounded,
+            crash,
+        };
+        out.motor_output.clear();
+        out.motor_output.extend(self.motors.iter().map(|m| m.output));
     }
 }

@@ -174,10 +174,37 @@ struct Clock {
 struct TickWait {
     docked: Vec<u16>,
     /// Lockstep: agents that acknowledged frame k, and the members named by commands of k.
-    acked: BTreeSet<u16>,
-    commanded: BTreeSet<u16>,
+    acked: IdSet,
+    commanded: IdSet,
     /// Modules whose setpoint computed from frame k (or newer) is held.
-    held: BTreeSet<u16>,
+    held: IdSet,
+}
+
+/// A few module ids, kept in a vector that is cleared, not freed, every tick (a `BTreeSet`
+/// allocated a node at the first insert of every tick).
+#[derive(Debug, Default)]
+struct IdSet(Vec<u16>);
+
+impl IdSet {
+    fn insert(&mut self, id: u16) {
+        if !self.0.contains(&id) {
+            self.0.push(id);
+        }
+    }
+    fn contains(&self, id: &u16) -> bool {
+        self.0.contains(id)
+    }
+    fn clear(&mut self) {
+        self.0.clear();
+    }
+    fn iter(&self) -> std::slice::Iter<'_, u16> {
+        self.0.iter()
+    }
+    fn extend(&mut self, ids: impl IntoIterator<Item = u16>) {
+        for id in ids {
+            self.insert(id);
+        }
+    }
 }
 
 /// The plant process: the rigid plant, its ports, logs and measurements.
@@ -210,6 +237,8 @@ struct Server<'a> {
     substeps: usize,
     frame: SensorFrame,
     wait: TickWait,
+    /// The truth after the last step (its vectors reused tick after tick).
+    truth: crate::Truth,
     audit: CommandAudit,
 }
 
@@ -283,6 +312,7 @@ impl<'a> Server<'a> {
             substeps,
             frame: SensorFrame::default(),
             wait: TickWait::default(),
+            truth: plant.truth(),
             audit: CommandAudit::default(),
             plant,
             cfg,
@@ -362,7 +392,7 @@ impl<'a> Server<'a> {
         let deadline = self.deadline(published);
         let w = &mut self.wait;
         w.docked.clear();
-        w.docked.extend(self.plant.modules().iter().map(|m| m.id));
+        w.docked.extend(self.plant.module_ids());
         w.acked.clear();
         w.commanded.clear();
         w.held.clear();
@@ -425,7 +455,7 @@ impl<'a> Server<'a> {
                     // Whoever stayed silent is not waited for again (until a setpoint of
                     // theirs arrives): a dead or hung agent costs one guard, not one per tick.
                     let w = &self.wait;
-                    let missing = |set: &BTreeSet<u16>, of: &[u16]| -> Vec<u16> {
+                    let missing = |set: &IdSet, of: &[u16]| -> Vec<u16> {
                         of.iter().copied().filter(|id| !set.contains(id) && !dead.contains(id)).collect()
                     };
                     let commanded: Vec<u16> = w.commanded.iter().copied().filter(|id| w.docked.contains(id)).collect();
@@ -514,7 +544,8 @@ impl<'a> Server<'a> {
             self.plant.step(physics_dt);
         }
         self.k += 1;
-        let t = self.plant.truth();
+        self.plant.truth_into(&mut self.truth);
+        let t = &self.truth;
         let q = t.world_from_body.quaternion();
         let row = &mut self.logs.truth_row;
         row.tick = self.k;
@@ -525,9 +556,8 @@ impl<'a> Server<'a> {
         (row.com_lx_m, row.com_ly_m) = (t.com_in_lattice_m.x, t.com_in_lattice_m.y);
         row.grounded = t.grounded;
         // Motor outputs of the modules docked at start (attached ones are not columns here).
-        let modules = self.plant.modules();
         for (w, id) in row.motor_output.iter_mut().zip(&self.ids) {
-            *w = modules.iter().position(|m| m.id == *id).map(|i| t.motor_output[i]);
+            *w = self.plant.motor_output_of(*id);
         }
         self.logs.truth.write(row)?;
         if self.report.crash.is_none()

@@ -180,3 +180,17 @@ fn a_payload_moves_the_mass_and_the_com_and_tilts_an_array_flown_for_the_nominal
     approx::assert_abs_diff_eq!(m, m0, epsilon = 1e-12);
     assert!((c - c0).norm() < 1e-12);
 }
+
+#[test]
+fn truth_into_reuses_the_buffer_and_says_what_truth_says() {
+    let a = mrfa1();
+    let mut p = RigidPlant::new(&a.modules, &a.params, ideal(), 0, 10.0, false);
+    let mut buf = p.truth();
+    run(&mut p, &[0.3, 0.2, 0.4, 0.3, 0.25, 0.35], 0.5);
+    p.truth_into(&mut buf);
+    assert_eq!(buf, p.truth());
+    assert_eq!(p.module_ids().collect::<Vec<_>>(), p.modules().iter().map(|m| m.id).collect::<Vec<_>>());
+    let id = p.modules()[2].id;
+    assert_eq!(p.motor_output_of(id), Some(p.truth().motor_output[2]));
+    assert_eq!(p.motor_output_of(999), None);
+}

@@ -59,9 +59,35 @@ mod flag {
 mod id_list {
     use crate::ModuleId;
     use serde::{Deserialize, Deserializer, Serializer, de::Error};
+    /// Written on the stack (a row per command per tick must not allocate): 64 ids of at most
+    /// five digits and their separators fit; a longer list falls back to a String.
     pub fn serialize<S: Serializer>(ids: &[ModuleId], s: S) -> Result<S::Ok, S::Error> {
-        let text: Vec<String> = ids.iter().map(ToString::to_string).collect();
-        s.serialize_str(&text.join(";"))
+        let mut buf = [0u8; 6 * crate::wire::MAX_MODULES];
+        let mut n = 0;
+        for (i, id) in ids.iter().enumerate() {
+            let mut digits = [0u8; 5];
+            let (mut v, mut d) = (*id, digits.len());
+            loop {
+                d -= 1;
+                digits[d] = b'0' + (v % 10) as u8;
+                v /= 10;
+                if v == 0 {
+                    break;
+                }
+            }
+            let need = usize::from(i > 0) + digits.len() - d;
+            if n + need > buf.len() {
+                let text: Vec<String> = ids.iter().map(ToString::to_string).collect();
+                return s.serialize_str(&text.join(";"));
+            }
+            if i > 0 {
+                buf[n] = b';';
+                n += 1;
+            }
+            buf[n..n + digits.len() - d].copy_from_slice(&digits[d..]);
+            n += digits.len() - d;
+        }
+        s.serialize_str(std::str::from_utf8(&buf[..n]).expect("ASCII digits"))
     }
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<ModuleId>, D::Error> {
         let text = String::deserialize(d)?;
@@ -496,6 +522,19 @@ mod tests {
         assert_eq!(String::from_utf8_lossy(&bytes), "tick,epoch,leader,membership_version,members\n5,131067,4,1,1;2;4\n5,131067,4,1,\n");
         let back = parse_commands(&bytes, "commands.csv").unwrap();
         assert_eq!(back, vec![CommandRecord { line: 2, ..c }, CommandRecord { line: 3, ..none }]);
+    }
+
+    #[test]
+    fn member_lists_of_every_length_and_width_round_trip() {
+        let wide: Vec<ModuleId> = (0..200).map(|i| 65535 - i).collect(); // past the stack buffer
+        for members in [vec![0], vec![7, 10, 65535], (1..=64).collect(), wide] {
+            let c = CommandRecord { line: 0, tick: 1, epoch: 2, leader: 3, version: 4, members };
+            let bytes = written(&COMMAND_COLUMNS.map(String::from), std::slice::from_ref(&c));
+            let text = String::from_utf8_lossy(&bytes).into_owned();
+            let want = c.members.iter().map(ToString::to_string).collect::<Vec<_>>().join(";");
+            assert!(text.ends_with(&format!(",{want}\n")), "{text}");
+            assert_eq!(parse_commands(&bytes, "commands.csv").unwrap(), vec![CommandRecord { line: 2, ..c }]);
+        }
     }
 
     #[test]

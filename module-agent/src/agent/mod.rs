@@ -120,6 +120,8 @@ pub struct AgentCore {
     cfg: AgentConfig,
     hash: u32,
     membership: Membership,
+    /// The election's eligible members, a buffer kept from tick to tick.
+    eligible_buf: Vec<crate::membership::Member>,
     /// Silences live peers came back from: how long a silent member is still believed.
     suspicion: Suspicion,
     election: Election,
@@ -170,6 +172,7 @@ impl AgentCore {
         docked.insert(cfg.me.id, cfg.me);
         let detector = FaultDetector::new(cfg.scenario.environment.motor_tau_s, cfg.scenario.control_dt_s());
         Self {
+            eligible_buf: Vec::new(),
             docked,
             departed: BTreeMap::new(),
             leaving: BTreeSet::new(),
@@ -228,7 +231,7 @@ impl AgentCore {
     /// The other docked modules whose presence is fresh (within the member timeout).
     pub fn fresh_peers(&self) -> Vec<ModuleId> {
         let me = self.cfg.me.id;
-        self.live_members().into_iter().map(|m| m.spec.id).filter(|&id| id != me).collect()
+        self.live_members().map(|m| m.spec.id).filter(|&id| id != me).collect()
     }
     /// Presence cadence [s].
     pub fn presence_period_s(&self) -> f64 {

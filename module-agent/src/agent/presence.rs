@@ -123,7 +123,6 @@ impl AgentCore {
         let followed = self.election.fencing().leader;
         let after = self.cfg.tuning.liveness_after_s;
         self.live_members()
-            .into_iter()
             .filter(move |m| m.spec.id != me && (leading || m.spec.id == followed) && self.now_s - m.last_seen_s >= after)
             .map(|m| m.spec.id)
     }
@@ -166,10 +165,10 @@ impl AgentCore {
     }
 
     /// Docked members whose presence is fresh and whom the transport does not report dead.
-    pub(super) fn live_members(&self) -> Vec<Member> {
-        let mut live = self.membership.live(self.now_s, self.cfg.tuning.member_timeout_s);
-        live.retain(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id));
-        live
+    pub(super) fn live_members(&self) -> impl Iterator<Item = &Member> + '_ {
+        self.membership
+            .live_iter(self.now_s, self.cfg.tuning.member_timeout_s)
+            .filter(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id))
     }
 
     /// Docked members believed alive: heard within the suspicion timeout, not reported dead

@@ -25,22 +25,25 @@ impl AgentCore {
         if !self.discovery_done {
             return;
         }
-        let live = self.live_members();
+        let live_count = self.live_members().count();
         let timeout = self.cfg.tuning.member_timeout_s;
         let suspect = self.suspect_s();
-        let eligible: Vec<Member> = self
-            .membership
-            .live(self.now_s, (2.0 * timeout).max(suspect))
-            .into_iter()
-            .filter(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id) && !self.is_leaving(m))
-            .collect();
+        // Reused round after round (the tick path allocates nothing).
+        let mut eligible = std::mem::take(&mut self.eligible_buf);
+        eligible.clear();
+        eligible.extend(
+            self.membership
+                .live_iter(self.now_s, (2.0 * timeout).max(suspect))
+                .filter(|m| self.docked.contains_key(&m.spec.id) && !self.transport_dead.contains(&m.spec.id) && !self.is_leaving(m))
+                .copied(),
+        );
         let followed = self.election.fencing().leader;
         let view = View {
             now_s: self.now_s,
             me: self.cfg.me.id,
             timeout_s: timeout,
             suspect_s: suspect,
-            live_count: live.len(),
+            live_count,
             docked_count: self.docked.len(),
             predecessor_dead: self.transport_dead.contains(&followed),
             predecessor_last_s: self.membership.get(followed).map_or(f64::NEG_INFINITY, |m| m.last_seen_s).max(self.hold.last_command_s()),
@@ -49,13 +52,14 @@ impl AgentCore {
             eligible: &eligible,
             followed_is_live: self.membership.get(followed).is_some_and(|m| self.believed(m, suspect) && !self.is_leaving(m)),
             last_command_s: self.hold.last_command_s(),
-            reported_leader: live
-                .iter()
+            reported_leader: self
+                .live_members()
                 .filter(|m| m.spec.id != self.cfg.me.id && m.leader_seen != 0)
                 .max_by_key(|m| m.epoch_seen)
                 .map_or(0, |m| m.leader_seen),
         };
         let transition = self.election.decide(&view);
+        self.eligible_buf = eligible;
         self.on_transition(transition, out);
     }
 
@@ -158,7 +162,7 @@ impl AgentCore {
         if !behind {
             self.elect(out);
             // The lease: live members are those whose presence was *sent* within a timeout.
-            let (supporters, docked) = (self.live_members().len(), self.docked.len());
+            let (supporters, docked) = (self.live_members().count(), self.docked.len());
             if self.election.may_command(self.now_s, supporters, docked, self.cfg.scenario.election.rule) {
                 self.lead(f, out);
             }
