@@ -43,9 +43,22 @@ fn every_shipped_config_turns_scouting_off_uses_explicit_endpoints_and_one_lease
         let text = std::fs::read_to_string(p).unwrap();
         assert!(!text.contains("0.0.0.0") && !text.contains("[::]"), "{}: a wildcard address", p.display());
         if p.parent().unwrap().ends_with("ground") {
-            // A ground station's session keeps Zenoh's defaults (it is what a third party runs).
+            // A ground station's session keeps Zenoh's default transport (it is what a third
+            // party runs): universal with QoS, the default lease. The relay's side may only
+            // shorten how long its own full queues wait before they drop.
             assert_eq!(json(&c, "transport/unicast/qos/enabled"), serde_json::Value::Bool(true), "{}", p.display());
-            assert!(!text.contains("transport:"), "{}: the ground configs keep Zenoh's default transport", p.display());
+            assert_eq!(json(&c, "transport/unicast/lowlatency"), serde_json::Value::Bool(false), "{}", p.display());
+            let settings: String = text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
+            for negotiated in ["lowlatency", "qos", "lease", "keep_alive", "batch_size"] {
+                assert!(
+                    !settings.contains(negotiated),
+                    "{}: the ground configs keep Zenoh's default transport ({negotiated})",
+                    p.display()
+                );
+            }
+            if p.file_name().unwrap() == "client.json5" {
+                assert!(!settings.contains("transport:"), "{}: a third party's config sets no transport", p.display());
+            }
             continue;
         }
         leases.push((p.file_name().unwrap().to_string_lossy().to_string(), lease_ms(&c), json(&c, "transport/link/tx/keep_alive")));
