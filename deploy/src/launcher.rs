@@ -366,7 +366,7 @@ fn observer_args(mesh: &FlightTransport, ground: Option<&GroundRelay>) -> Vec<st
 /// to `ground-endpoint.txt`.
 fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, air: &AnyTransport, instance: &str, out: &Path) -> Result<Option<GroundRelay>> {
     let wanted = opts.ground || opts.record || opts.view.is_some();
-    let (Some(_), Some(air)) = (mesh.tool_endpoint().filter(|_| wanted), air.zenoh_session()) else { return Ok(None) };
+    let (true, FlightTransport::Mesh { .. }, Some(air)) = (wanted, mesh, air.zenoh_session()) else { return Ok(None) };
     // Held until the ground session has bound the port.
     let up_default = opts.duration_s == Some(f64::INFINITY) && opts.transport.zenoh_listen.is_empty();
     let (listen, _reserved) = match &opts.ground_listen {

@@ -230,6 +230,24 @@ impl RigidPlant {
         self.motors.iter().find(|m| m.spec.id == id).map(|m| m.output)
     }
 
+    /// The truth now, its motor outputs written into `motor_output` (cleared first).
+    fn truth_with(&self, mut motor_output: Vec<f64>, crash: Option<(f64, String)>) -> Truth {
+        motor_output.clear();
+        motor_output.extend(self.motors.iter().map(|m| m.output));
+        Truth {
+            t_s: self.t_s,
+            com_pos_m: self.pos_m,
+            com_vel_m_s: self.vel_m_s,
+            world_from_body: self.att,
+            body_rate_rad_s: self.rate_rad_s,
+            com_in_lattice_m: self.com_lattice_m,
+            mass_kg: self.mass_kg,
+            motor_output,
+            grounded: self.grounded,
+            crash,
+        }
+    }
+
     /// Mass [kg], CoM in the lattice frame, inertia about the CoM.
     pub fn mass_properties(&self) -> (f64, Vector3<f64>, Matrix3<f64>) {
         (self.mass_kg, self.com_lattice_m, self.inertia)
@@ -551,36 +569,11 @@ impl World for RigidPlant {
     }
 
     fn truth(&self) -> Truth {
-        Truth {
-            t_s: self.t_s,
-            com_pos_m: self.pos_m,
-            com_vel_m_s: self.vel_m_s,
-            world_from_body: self.att,
-            body_rate_rad_s: self.rate_rad_s,
-            com_in_lattice_m: self.com_lattice_m,
-            mass_kg: self.mass_kg,
-            motor_output: self.motors.iter().map(|m| m.output).collect(),
-            grounded: self.grounded,
-            crash: self.crash.clone(),
-        }
+        self.truth_with(Vec::with_capacity(self.motors.len()), self.crash.clone())
     }
 
     fn truth_into(&self, out: &mut Truth) {
-        let motor_output = std::mem::take(&mut out.motor_output);
         let crash = if out.crash == self.crash { out.crash.take() } else { self.crash.clone() };
-        *out = Truth {
-            t_s: self.t_s,
-            com_pos_m: self.pos_m,
-            com_vel_m_s: self.vel_m_s,
-            world_from_body: self.att,
-            body_rate_rad_s: self.rate_rad_s,
-            com_in_lattice_m: self.com_lattice_m,
-            mass_kg: self.mass_kg,
-            motor_output,
-            grounded: self.grounded,
-            crash,
-        };
-        out.motor_output.clear();
-        out.motor_output.extend(self.motors.iter().map(|m| m.output));
+        *out = self.truth_with(std::mem::take(&mut out.motor_output), crash);
     }
 }

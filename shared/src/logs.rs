@@ -62,31 +62,17 @@ mod id_list {
     /// Written on the stack (a row per command per tick must not allocate): 64 ids of at most
     /// five digits and their separators fit; a longer list falls back to a String.
     pub fn serialize<S: Serializer>(ids: &[ModuleId], s: S) -> Result<S::Ok, S::Error> {
+        use std::io::Write;
         let mut buf = [0u8; 6 * crate::wire::MAX_MODULES];
-        let mut n = 0;
+        let cap = buf.len();
+        let mut rest = &mut buf[..];
         for (i, id) in ids.iter().enumerate() {
-            let mut digits = [0u8; 5];
-            let (mut v, mut d) = (*id, digits.len());
-            loop {
-                d -= 1;
-                digits[d] = b'0' + (v % 10) as u8;
-                v /= 10;
-                if v == 0 {
-                    break;
-                }
-            }
-            let need = usize::from(i > 0) + digits.len() - d;
-            if n + need > buf.len() {
+            if write!(rest, "{}{id}", if i > 0 { ";" } else { "" }).is_err() {
                 let text: Vec<String> = ids.iter().map(ToString::to_string).collect();
                 return s.serialize_str(&text.join(";"));
             }
-            if i > 0 {
-                buf[n] = b';';
-                n += 1;
-            }
-            buf[n..n + digits.len() - d].copy_from_slice(&digits[d..]);
-            n += digits.len() - d;
         }
+        let n = cap - rest.len();
         s.serialize_str(std::str::from_utf8(&buf[..n]).expect("ASCII digits"))
     }
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<ModuleId>, D::Error> {
