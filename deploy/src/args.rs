@@ -291,6 +291,23 @@ pub enum Command {
         #[command(flatten)]
         transport: TransportArgs,
     },
+    /// Run every leader's coordinator of a flight again from its agents' journals (the recorded
+    /// sensor readings, membership and health) and compare its commands with the recorded ones.
+    /// Unchanged, a run replays bit-identical (exit status 2 if it does not); with --gains or
+    /// --controller it says from which tick and by how much the commands differ.
+    Replay {
+        /// Run folder of `mrfa fly` (its logs/*.journal and commands.csv).
+        run_dir: PathBuf,
+        /// Gains file or shipped name in place of the recorded gains.
+        #[arg(long)]
+        gains: Option<String>,
+        /// Control law in place of the scenario's.
+        #[arg(long, value_enum)]
+        controller: Option<ControllerArg>,
+        /// Print the comparison as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Record a running array's public channels to an MCAP file (Foxglove, Lichtblick, PlotJuggler).
     Record {
         /// Array instance name.

@@ -221,6 +221,7 @@ pub fn bench_loop(
         hosts: None,
         realtime,
         record: false,
+        journal: false,
         ground: false,
         ground_listen: None,
         view: None,

@@ -105,6 +105,7 @@ pub(crate) fn fly(dir: &Path, name: &str, text: &str, seed: u64) -> Result<(flig
         transport: Default::default(),
         realtime: Default::default(),
         record: false,
+        journal: false,
         hosts: None,
         ground: false,
         ground_listen: None,

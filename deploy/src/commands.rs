@@ -50,6 +50,7 @@ pub fn default_flight() -> Result<()> {
         hosts: None,
         realtime: Default::default(),
         record: true,
+        journal: true,
         ground: true,
         ground_listen: None,
         view: None,

@@ -63,6 +63,9 @@ pub struct FlyOptions {
     /// Tap the public channels into flight.mcap (`mrfa record`); off for `mrfa up` (hours of
     /// hovering) and the benchmarks (an observer costs CPU the measured processes would have).
     pub record: bool,
+    /// Every agent keeps a coordinator journal in logs/ (`mrfa replay`); off for `mrfa up`
+    /// (≈ 280 kB a second of leading) and the benchmarks.
+    pub journal: bool,
     /// Serve the ground endpoint of a loopback Zenoh mesh (a read-only relay for sessions with
     /// Zenoh's default settings, [`mrfa_shared::transport::ground`]); off for the benchmarks.
     pub ground: bool,
@@ -440,6 +443,7 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
         transport: mesh.clone(),
         hosts: hosts.clone(),
         lockstep: opts.lockstep,
+        journal: opts.journal,
         realtime: opts.realtime,
         ramp_s: sc.control.ramp_s,
     };

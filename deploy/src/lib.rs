@@ -24,6 +24,7 @@ pub mod netns;
 pub mod plant_logs;
 pub mod plots;
 pub mod recording;
+pub mod replay;
 pub mod report;
 pub mod router;
 pub mod sim;

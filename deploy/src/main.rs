@@ -62,6 +62,7 @@ fn run(cli: Cli) -> Result<()> {
                 hosts,
                 realtime: realtime.mode,
                 record: !no_record,
+                journal: true,
                 ground: true,
                 ground_listen: observe.ground_listen,
                 view: observe.view,
@@ -89,6 +90,7 @@ fn run(cli: Cli) -> Result<()> {
                 hosts: None,
                 realtime: realtime.mode,
                 record: false,
+                journal: false,
                 ground: true,
                 ground_listen: observe.ground_listen,
                 view: observe.view,
@@ -102,6 +104,23 @@ fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::View { array, listen, endpoint_file, ground, transport }) => {
             mrfa::recording::view::view(&array, &listen, &ground.or(transport), endpoint_file.as_deref())
+        }
+        Some(Command::Replay { run_dir, gains, controller, json }) => {
+            let overrides = module_agent::replay::Overrides {
+                gains: gains.as_deref().map(files::load_gains).transpose()?,
+                controller: controller.map(Into::into),
+            };
+            let unchanged = overrides.gains.is_none() && overrides.controller.is_none();
+            let summary = mrfa::replay::replay(&run_dir, &overrides)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                mrfa::replay::print(&summary);
+            }
+            if unchanged && !summary.identical {
+                std::process::exit(2);
+            }
+            Ok(())
         }
         Some(Command::Record { array, out, duration, report, ground, transport }) => {
             let transport = ground.or(transport);

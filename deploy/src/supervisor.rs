@@ -117,6 +117,7 @@ pub struct Supervisor {
     transport: FlightTransport,
     hosts: crate::hosts::Hosts,
     lockstep: bool,
+    journal: bool,
     realtime: mrfa_shared::realtime::RealtimeMode,
     scenario_file: PathBuf,
     gains_file: PathBuf,
@@ -164,6 +165,9 @@ pub struct SupervisorSetup {
     pub hosts: crate::hosts::Hosts,
     /// The plant runs in lockstep (agents are told, see `module-agent --lockstep`).
     pub lockstep: bool,
+    /// Each agent keeps a coordinator journal next to its log (`agent-N[.K].journal`, for
+    /// `mrfa replay`).
+    pub journal: bool,
     /// Real-time scheduling asked of the agents.
     pub realtime: mrfa_shared::realtime::RealtimeMode,
     /// The scenario's column ramp [s] (`control.ramp_s`): a leaving module is ramped out to
@@ -186,6 +190,7 @@ impl Supervisor {
             transport: setup.transport,
             hosts: setup.hosts,
             lockstep: setup.lockstep,
+            journal: setup.journal,
             realtime: setup.realtime,
             ramp_s: setup.ramp_s,
             scenario_file: setup.scenario_file,
@@ -355,7 +360,7 @@ impl Supervisor {
 
     /// `initial`: started with the array (dials only the processes started before it, so no
     /// two peers dial each other at once); later (restart, attach): dials everyone.
-    /// It writes its drop report next to `log` (`agent-N[.K].json`).
+    /// It writes its drop report next to `log` (`agent-N[.K].json`), and its journal.
     fn agent_command(&self, array_file: &Path, id: ModuleId, initial: bool, log: &Path) -> std::process::Command {
         let mut agent = role_command(&self.agent_launch, "module-agent");
         agent
@@ -372,6 +377,9 @@ impl Supervisor {
             .arg(log.with_extension("json"));
         if self.lockstep {
             agent.arg("--lockstep");
+        }
+        if self.journal {
+            agent.arg("--journal").arg(log.with_extension("journal"));
         }
         // Peers: the launcher, the plant and the docked modules' agents.
         let mut peers = vec![Slot::Launcher, Slot::Plant];

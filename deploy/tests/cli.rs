@@ -206,7 +206,23 @@ fn help_explains_every_command() {
         .filter_map(|l| l.split_whitespace().next())
         .filter(|c| *c != "help")
         .collect();
-    for cmd in ["check", "alloc", "reaching-law", "sim", "plant", "report", "verify", "fly", "up", "bench", "kill", "status"] {
+    for cmd in [
+        "check",
+        "alloc",
+        "reaching-law",
+        "sim",
+        "plant",
+        "report",
+        "verify",
+        "fly",
+        "up",
+        "bench",
+        "kill",
+        "status",
+        "replay",
+        "record",
+        "view",
+    ] {
         assert!(listed.contains(&cmd), "--help lacks {cmd}: {listed:?}");
     }
     let bench = ["bench loop", "bench reconfig", "bench failover"];
@@ -220,4 +236,20 @@ fn help_explains_every_command() {
     for sub in ["loop", "reconfig", "failover"] {
         assert!(bench_help.contains(sub), "bench --help lacks {sub}");
     }
+}
+
+#[test]
+fn replay_of_a_folder_without_journals_names_what_is_missing() {
+    let d = Scratch::new("replay");
+    let (ok, _, err) = mrfa(&["replay", &d.path("nowhere")]);
+    assert!(!ok && err.contains("nowhere/logs") && err.contains("cannot list"), "{err}");
+    std::fs::create_dir_all(d.0.join("logs")).unwrap();
+    std::fs::write(d.0.join("logs/plant-sim.log"), "").unwrap();
+    let (ok, _, err) = mrfa(&["replay", &d.path("")]);
+    assert!(!ok && err.contains("no coordinator journal"), "{err}");
+    std::fs::write(d.0.join("logs/agent-4.journal"), [1, 0, 0, 0, 0x7f]).unwrap();
+    let (ok, _, err) = mrfa(&["replay", &d.path("")]);
+    assert!(!ok && err.contains("logs/agent-4.journal: byte 0:"), "{err}");
+    let (ok, _, err) = mrfa(&["replay", &d.path(""), "--gains", "no-such-gains"]);
+    assert!(!ok && err.contains("no-such-gains"), "{err}");
 }

@@ -41,6 +41,11 @@ pub struct Args {
     /// drops) to this JSON file (the launcher gathers them into summary.json `drops`).
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Keep a coordinator journal in this file: every tick this agent leads, its role's inputs
+    /// and command (`mrfa replay` runs the role again from it; `mrfa fly` keeps one per agent
+    /// process in logs/).
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
     /// Member timeout on the mission clock [ms].
     #[arg(long, default_value_t = 12.0)]
     pub member_timeout_ms: f64,
@@ -76,10 +81,13 @@ pub fn run(args: Args) -> Result<()> {
         mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::AGENT_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
     println!("realtime: {grant}");
     eprintln!("module-agent: realtime: {grant}");
-    let array = ArrayConfig::from_file(&args.array)?;
+    // Read once: what is parsed is what a journal records.
+    let read = |p: &PathBuf| std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()));
+    let (array_toml, scenario_toml, gains_toml) = (read(&args.array)?, read(&args.scenario)?, read(&args.gains)?);
+    let array = ArrayConfig::from_str(&array_toml, &args.array.display().to_string())?;
     let me = *array.module(args.id).with_context(|| format!("module {} is not in {}", args.id, args.array.display()))?;
-    let scenario = Scenario::from_file(&args.scenario)?;
-    let gains = array_coordinator::control::gains::GainSet::from_file(&args.gains)?;
+    let scenario = Scenario::from_str(&scenario_toml, &args.scenario.display().to_string())?;
+    let gains = array_coordinator::control::gains::GainSet::from_str(&gains_toml, &args.gains.display().to_string())?;
     let instance = args.instance.unwrap_or_else(|| array.name.clone());
     mrfa_shared::array::validate_name(&instance).map_err(|e| anyhow::anyhow!("--instance {e}"))?;
     let tuning = AgentTuning { member_timeout_s: args.member_timeout_ms / 1e3, ..AgentTuning::default() };
@@ -88,8 +96,31 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(leader) = args.floor_leader {
         return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);
     }
+    let journal = match &args.journal {
+        // A journal is a record, not a flight function: one that cannot be created costs the
+        // replay of this process, never its flight.
+        Some(path) => match std::fs::File::create(path) {
+            Err(e) => {
+                eprintln!("module-agent {}: --journal {}: cannot create ({e}); flying without a journal", me.id, path.display());
+                None
+            }
+            Ok(file) => {
+                let header = crate::journal::Header {
+                    format: crate::journal::FORMAT,
+                    module_id: me.id,
+                    instance: instance.clone(),
+                    build_id: BUILD_ID.to_string(),
+                    array_toml,
+                    scenario_toml,
+                    gains_toml,
+                };
+                Some((header, file))
+            }
+        },
+        None => None,
+    };
     let cfg = AgentConfig { array, instance, me, scenario, gains, tuning };
-    let (core, allocs) = crate::run::run(cfg, &transport, args.lockstep, &shutdown)?;
+    let (core, allocs) = crate::run::run(cfg, &transport, args.lockstep, journal, &shutdown)?;
     if core.rejects.total() > 0 {
         eprintln!("module-agent {}: dropped frames {:?}", me.id, core.rejects);
     }

@@ -227,6 +227,20 @@ impl LeaderRole {
         };
     }
 
+    /// While no model is built (the first tick of a term): the flight state the role would
+    /// take over ([`Self::inherit`]); None once built. The coordinator journal records it.
+    pub fn pending_inheritance(&self) -> Option<crate::journal::Inheritance> {
+        if self.built.is_some() {
+            return None;
+        }
+        let i = &self.inherited;
+        let (landing, landing_plan) = match i.landing {
+            Some(p) => (1, [p.since_s, p.from_z_m, p.yaw_rad]),
+            None => (0, [0.0; 3]),
+        };
+        Some(crate::journal::Inheritance { payload: i.payload, landing, landing_plan, ramps: i.ramps })
+    }
+
     /// The current membership version.
     pub fn membership_version(&self) -> u64 {
         self.membership_version

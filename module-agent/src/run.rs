@@ -56,7 +56,15 @@ pub struct RoleAllocations {
 }
 
 /// Runs the agent until shutdown or a committed detach; returns its core and its allocations.
-pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdown: &AtomicBool) -> Result<(AgentCore, RoleAllocations)> {
+/// `journal`: keep a coordinator journal ([`crate::journal`]) in this file, each tick's
+/// records written before its command is published (a kill loses no published command).
+pub fn run(
+    cfg: AgentConfig,
+    transport: &impl Transport,
+    lockstep: bool,
+    journal: Option<(crate::journal::Header, std::fs::File)>,
+    shutdown: &AtomicBool,
+) -> Result<(AgentCore, RoleAllocations)> {
     let mut presence_pub = transport.publisher::<Presence>(Channel::Presence).context("failed to open presence")?;
     let mut presence_sub = transport.subscriber::<Presence>(Channel::Presence)?;
     let mut command_pub = transport.publisher::<ArrayCommand>(Channel::Command)?;
@@ -78,6 +86,10 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
     let mut cfg = cfg;
     cfg.tuning.causal_transport = transport.causal();
     let mut core = AgentCore::new(cfg);
+    let mut journal_file = journal.map(|(header, file)| {
+        core.keep_journal(&header);
+        file
+    });
     println!("ready");
     std::io::stdout().flush().ok();
     let started = Instant::now();
@@ -156,6 +168,9 @@ pub fn run(cfg: AgentConfig, transport: &impl Transport, lockstep: bool, shutdow
         } else if !mission_running && last_idle.elapsed() >= IDLE_PERIOD {
             last_idle = Instant::now();
             core.on_idle(started.elapsed() > DISCOVERY_TIMEOUT, &mut out);
+        }
+        if let Some(file) = &mut journal_file {
+            core.write_journal(|bytes| file.write_all(bytes)).context("failed to write the coordinator journal")?;
         }
         flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
         while let Some(c) = command_sub.try_recv()? {

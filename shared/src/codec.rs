@@ -230,6 +230,37 @@ impl Codec for WorldResponse {
     }
 }
 
+/// Files of records (the coordinator journal, `module-agent/src/journal.rs`): each record a
+/// little-endian `u32` length and the postcard bytes of one value, so that a file cut short
+/// by a kill ends in one incomplete record that the reader can tell from a corrupt one.
+/// Appends to a reused buffer: no allocation once it has grown.
+pub fn append_record<T: Serialize>(buf: &mut Vec<u8>, value: &T) {
+    let at = buf.len();
+    buf.extend_from_slice(&[0; 4]);
+    let mut bytes = postcard::to_extend(value, std::mem::take(buf)).expect("records always serialize");
+    let len = u32::try_from(bytes.len() - at - 4).expect("a record is under 4 GiB");
+    bytes[at..at + 4].copy_from_slice(&len.to_le_bytes());
+    *buf = bytes;
+}
+
+/// The records of a file: each with its byte offset, and how many bytes at the end do not
+/// make a whole record (a writer killed mid-record).
+pub fn split_records(bytes: &[u8]) -> (Vec<(usize, &[u8])>, usize) {
+    let mut records = Vec::new();
+    let mut at = 0;
+    while let Some(len) = bytes.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize) {
+        let Some(record) = bytes.get(at + 4..at + 4 + len) else { break };
+        records.push((at, record));
+        at += 4 + len;
+    }
+    (records, bytes.len() - at)
+}
+
+/// Decodes one record's bytes (all of them: a record with bytes left over is malformed).
+pub fn decode_record<'a, T: Deserialize<'a>>(what: &'static str, bytes: &'a [u8]) -> Result<T, CodecError> {
+    from(what, bytes)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -367,4 +398,21 @@ mod tests {
         "060499eb93d8090709666666666666d63f07000600000200000000000000000000000000000000",
         "060499eb93d809070901026f6b",
     ];
+
+    #[test]
+    fn records_split_whole_and_leave_a_cut_tail() {
+        let mut buf = Vec::new();
+        append_record(&mut buf, &(1u16, 0.5f64));
+        append_record(&mut buf, &"second");
+        let whole = buf.len();
+        append_record(&mut buf, &[7u8; 9]);
+        buf.truncate(buf.len() - 3); // killed mid-record
+        let (records, cut) = split_records(&buf);
+        assert_eq!(records.len(), 2);
+        assert_eq!(cut, buf.len() - whole);
+        assert_eq!(records[1].0, 4 + records[0].1.len());
+        assert_eq!(decode_record::<(u16, f64)>("pair", records[0].1).unwrap(), (1, 0.5));
+        assert_eq!(decode_record::<&str>("text", records[1].1).unwrap(), "second");
+        assert!(matches!(decode_record::<(u16, f64)>("pair", records[1].1), Err(CodecError::Malformed { frame: "pair", .. })));
+    }
 }

@@ -119,3 +119,62 @@ fn every_flight_leaves_flight_mcap_with_foxglove_channels_and_the_truth() {
     println!("flight.mcap: {} bytes, {counts:?}, sensor frames missed {}", bytes.len(), s["recording"]["sensor_frames_missed"]);
     assert_nothing_left(&name);
 }
+
+/// `mrfa replay RUN --json EXTRA`: exit status and the comparison.
+fn replay(run: &std::path::Path, extra: &[&str]) -> (Option<i32>, Value) {
+    let o = Command::new(bin("mrfa")).arg("replay").arg(run).arg("--json").args(extra).output().unwrap();
+    let v = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("replay {extra:?}: not JSON ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+    (o.status.code(), v)
+}
+
+on_each_transport! {
+    fn a_lockstep_flight_replays_bit_identical_and_other_gains_show_where_it_differs(t) {
+        let _g = serial();
+        let name = unique("replay");
+        let out = RunDir::new(&name);
+        let s = fly_on(t, &["kill-leader", "--lockstep"], &name, &out);
+        assert_flew(&s, 4, t);
+        assert_nothing_left(&name);
+        // Unchanged: every leader's coordinator (#4, then #1 after the kill, inheriting the
+        // payload estimate and ramps) gives back its commands bit for bit.
+        let (code, same) = replay(&out.0, &[]);
+        assert_eq!(code, Some(0), "{t}: {same}");
+        assert_eq!(same["identical"], true, "{t}: {same:#}");
+        assert_eq!(same["first_difference_tick"], Value::Null);
+        assert_eq!(f(&same["max_abs_u_difference"]), 0.0);
+        assert_eq!(same["commands_not_journaled"], 0);
+        let on_wire = same["commands_on_wire"].as_u64().unwrap();
+        assert!(on_wire > 11_000 && same["commands"].as_u64().unwrap() >= on_wire, "{t}: {same}");
+        let led: Vec<u64> = same["journals"].as_array().unwrap().iter().filter(|j| j["commands"].as_u64() > Some(0)).map(|j| j["module_id"].as_u64().unwrap()).collect();
+        assert_eq!(led, [1, 4], "{t}: the journals that led");
+        // Other gains: the commands differ from the first armed tick (arm_s = 0.5 s), by a
+        // visible amount; another law too.
+        let (code, other) = replay(&out.0, &["--gains", "table-iii"]);
+        assert_eq!(code, Some(0), "{t}: a comparison with overrides is not a failure");
+        assert_eq!(other["identical"], false);
+        assert_eq!(other["first_difference_tick"], 500, "{t}: {other}");
+        assert!(f(&other["max_abs_u_difference"]) > 0.01, "{t}: {other}");
+        let (_, law) = replay(&out.0, &["--controller", "ref29"]);
+        assert_eq!(law["identical"], false, "{t}: {law}");
+        // A journal that lost its second half (cut mid-record) misses commands the plant saw:
+        // the run no longer replays, and says why.
+        let j = out.0.join("logs/agent-1.journal");
+        let bytes = std::fs::read(&j).unwrap();
+        std::fs::write(&j, &bytes[..bytes.len() / 2]).unwrap();
+        let (code, cut) = replay(&out.0, &[]);
+        assert_eq!(code, Some(2), "{t}: {cut}");
+        assert_eq!(cut["identical"], false);
+        assert!(cut["commands_not_journaled"].as_u64() > Some(1000), "{t}: {cut}");
+        assert!(cut["journals"][0]["cut_bytes"].as_u64() > Some(0), "{t}: {cut}");
+        // A corrupt record is an error naming the file and the byte: the second record's kind
+        // (a varint) overwritten with 0xff, which no record kind is.
+        let mut bad = bytes.clone();
+        let second = 4 + u32::from_le_bytes(bad[..4].try_into().unwrap()) as usize;
+        bad[second + 4..second + 12].fill(0xff);
+        std::fs::write(&j, &bad).unwrap();
+        let o = Command::new(bin("mrfa")).arg("replay").arg(&out.0).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(&format!("logs/agent-1.journal: byte {second}:")), "{t}: {err}");
+    }
+}

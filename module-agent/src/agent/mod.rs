@@ -159,6 +159,8 @@ pub struct AgentCore {
     accepted_membership_version: u64,
     /// Frames dropped, by reason.
     pub rejects: RejectCounts,
+    /// The coordinator journal, when the shell keeps one ([`crate::journal`]).
+    journal: Option<crate::journal::RoleJournal>,
     /// Commands dropped as stale (an older epoch than one seen, or computed more than a member
     /// timeout ago) — fencing at work.
     pub stale_commands: u64,
@@ -204,7 +206,18 @@ impl AgentCore {
             accepted_membership_version: 0,
             rejects: RejectCounts::default(),
             stale_commands: 0,
+            journal: None,
         }
+    }
+
+    /// Keeps a coordinator journal from now on, starting with `header` ([`crate::journal`]).
+    pub fn keep_journal(&mut self, header: &crate::journal::Header) {
+        self.journal = Some(crate::journal::RoleJournal::new(header));
+    }
+
+    /// Hands the journal records written since the last call to `write` (nothing without a journal).
+    pub fn write_journal(&mut self, write: impl FnOnce(&[u8]) -> std::io::Result<()>) -> std::io::Result<()> {
+        self.journal.as_mut().map_or(Ok(()), |j| j.take(write))
     }
 
     fn header(&mut self) -> Header {

@@ -70,11 +70,17 @@ impl AgentCore {
             None => {}
             Some(Transition::Claimed { term, epoch }) => {
                 self.leader_role.reset(true);
+                if let Some(j) = &mut self.journal {
+                    j.reset(true);
+                }
                 let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
                 out.events.push(e);
             }
             Some(Transition::StoodDown { epoch, why }) => {
                 self.leader_role.reset(false);
+                if let Some(j) = &mut self.journal {
+                    j.reset(false);
+                }
                 let text = format!("module {me} stands down from epoch {epoch}: {why}");
                 let e = self.event(event_kind::STOOD_DOWN, epoch as f64, &text);
                 out.events.push(e);
@@ -228,8 +234,12 @@ impl AgentCore {
         let roster = Roster { now_s: self.now_s, docked: &self.docked, live: &live, leaving: &self.leaving, last_u: &self.last_u };
         let epoch = self.election.claimed().unwrap_or(0);
         let mut notes = Vec::new();
-        let command =
-            self.leader_role.tick(&setup, &roster, &self.transport_dead, epoch, (f.tick, f.t_s, f.reading(self.cfg.me.id)), &mut notes);
+        let inherited = self.journal.as_ref().and_then(|_| self.leader_role.pending_inheritance());
+        let frame = (f.tick, f.t_s, f.reading(self.cfg.me.id));
+        let command = self.leader_role.tick(&setup, &roster, &self.transport_dead, epoch, frame, &mut notes);
+        if let Some(j) = &mut self.journal {
+            j.tick(&roster, inherited, epoch, frame, command.as_ref());
+        }
         for n in notes {
             let mut e = self.event(n.kind, n.value, &n.text);
             if n.about != 0 {
