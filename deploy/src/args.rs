@@ -184,6 +184,10 @@ pub enum Command {
         /// the tap is one more process on the machine.
         #[arg(long)]
         no_record: bool,
+        /// Keep no coordinator journals (logs/*.journal, for `mrfa replay`): each leading agent
+        /// then writes nothing per tick.
+        #[arg(long)]
+        no_journal: bool,
         /// Hosts file: where the plant and each module's agent run (multi-host layouts); or
         /// `netns:K` (root): K computers simulated in network namespaces, removed afterwards.
         #[arg(long)]

@@ -13,9 +13,9 @@ macro_rules! shipped {
 }
 
 /// Array files shipped in `deploy/arrays/`.
-pub const ARRAYS: &[(&str, &str)] = shipped!("arrays": "mrfa-1", "mrfa-2", "mrfa-3", "hex-19");
+pub const ARRAYS: &[(&str, &str)] = shipped!("arrays": "mrfa-1", "mrfa-2", "mrfa-3", "hex-19", "hex-61");
 /// Scenario files shipped in `deploy/scenarios/`.
-pub const SCENARIOS: &[(&str, &str)] = shipped!("scenarios": "paper-a1", "paper-a2", "paper-a3", "flyable", "hover", "flagship", "kill-follower", "kill-leader", "hang-leader", "motor-off", "motor-stuck", "attach-detach", "cascade", "soak", "partition-leader", "partition-flap", "partition-split", "swarm", "payload", "payload-hex19", "land-failover");
+pub const SCENARIOS: &[(&str, &str)] = shipped!("scenarios": "paper-a1", "paper-a2", "paper-a3", "flyable", "hover", "flagship", "kill-follower", "kill-leader", "hang-leader", "motor-off", "motor-stuck", "attach-detach", "cascade", "soak", "partition-leader", "partition-flap", "partition-split", "swarm", "payload", "payload-hex19", "land-failover", "flyable-large");
 /// Gain sets shipped in `deploy/params/`.
 pub const GAINS: &[(&str, &str)] = shipped!("params": "table-iii", "table-v", "fly");
 

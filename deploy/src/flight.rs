@@ -212,10 +212,13 @@ pub fn tracked(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) ->
         .collect()
 }
 
-/// The lattice point [`tracked`] measures the paper's model at: the centre of the first
-/// leader's module (the array's origin if nobody led).
+/// The lattice point [`tracked`] measures the paper's model at: the centre of the module of
+/// the leader that flew first — the last elected before the mission clock started (a start-up
+/// in which a module claimed before the more central ones were heard of is settled then), else
+/// the first elected; the array's origin if nobody led.
 pub fn first_leader_centre(array: &mrfa_shared::array::ArrayConfig, elections: &[crate::attribution::Election]) -> Vector3<f64> {
-    let leader = elections.first().map_or(array.origin, |e| e.leader);
+    let before_start = elections.iter().rfind(|e| e.t_s <= 0.0);
+    let leader = before_start.or(elections.first()).map_or(array.origin, |e| e.leader);
     array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default()
 }
 

@@ -47,7 +47,21 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         None => mrfa::commands::default_flight(),
-        Some(Command::Fly { scenario, array, name, transport, lockstep, seed, out, json, no_record, hosts, realtime, observe }) => {
+        Some(Command::Fly {
+            scenario,
+            array,
+            name,
+            transport,
+            lockstep,
+            seed,
+            out,
+            json,
+            no_record,
+            no_journal,
+            hosts,
+            realtime,
+            observe,
+        }) => {
             let progress = !json && std::io::stderr().is_terminal();
             let opts = mrfa::launcher::FlyOptions {
                 scenario,
@@ -62,7 +76,7 @@ fn run(cli: Cli) -> Result<()> {
                 hosts,
                 realtime: realtime.mode,
                 record: !no_record,
-                journal: true,
+                journal: !no_journal,
                 ground: true,
                 ground_listen: observe.ground_listen,
                 view: observe.view,

@@ -24,10 +24,19 @@ use std::{
     time::{Duration, Instant},
 };
 
-/// How long an agent waits for its peers before electing among whoever it has seen.
+/// How long an agent waits without hearing of a new peer before electing among whoever it has
+/// seen (it elects at once when it has seen every module of the array file). Counted from the
+/// last new peer, not from its own start: 61 agents take longer than this to start on two
+/// vCPUs, and a fixed timeout had the first ones elect among the first few started (hex-61:
+/// #15, then #22, #23 and #31 claimed in turn before the clock started).
 const DISCOVERY_TIMEOUT: Duration = Duration::from_secs(2);
 /// Wake-up period while no sensor frames arrive (pre-mission presence and election).
 const IDLE_PERIOD: Duration = Duration::from_millis(10);
+/// Before the mission, an agent announces itself (and elects) every [`IDLE_PERIOD`], but at
+/// most every this much per module of the array: presences before the clock starts then cost
+/// the machine O(N) receptions a second, not O(N²) (61 agents every 10 ms kept both vCPUs busy,
+/// and the agents still starting, not yet real-time, waited seconds to run).
+const IDLE_PER_MODULE: Duration = Duration::from_millis(1);
 /// Longest wait for a peer's presence in lockstep over a non-causal transport: well under the
 /// plant's guard (1 s), so that the plant does not give up on agents that are waiting, and long
 /// enough to outlast a scheduling stall of a live peer on a loaded machine.
@@ -85,6 +94,7 @@ pub fn run(
     let mut sensors = SimSensors::open(transport)?;
     let mut cfg = cfg;
     cfg.tuning.causal_transport = transport.causal();
+    let idle_every = IDLE_PERIOD.max(IDLE_PER_MODULE * cfg.array.modules.len() as u32);
     let mut core = AgentCore::new(cfg);
     let mut journal_file = journal.map(|(header, file)| {
         core.keep_journal(&header);
@@ -92,8 +102,9 @@ pub fn run(
     });
     println!("ready");
     std::io::stdout().flush().ok();
-    let started = Instant::now();
-    let mut last_idle = Instant::now() - IDLE_PERIOD;
+    // When this agent last heard of a new module (discovery, [`DISCOVERY_TIMEOUT`]).
+    let (mut known, mut discovered) = (core.known_modules(), Instant::now());
+    let mut last_idle = Instant::now() - idle_every;
     let mut mission_running = false;
     // Reused every wake-up (no allocation per tick on the hot path).
     let mut presences: Vec<Presence> = Vec::new();
@@ -165,9 +176,12 @@ pub fn run(
                 out.command = None;
                 out.setpoints.clear();
             }
-        } else if !mission_running && last_idle.elapsed() >= IDLE_PERIOD {
+        } else if !mission_running && last_idle.elapsed() >= idle_every {
             last_idle = Instant::now();
-            core.on_idle(started.elapsed() > DISCOVERY_TIMEOUT, &mut out);
+            if core.known_modules() > known {
+                (known, discovered) = (core.known_modules(), Instant::now());
+            }
+            core.on_idle(discovered.elapsed() > DISCOVERY_TIMEOUT, &mut out);
         }
         if let Some(file) = &mut journal_file {
             core.write_journal(|bytes| file.write_all(bytes)).context("failed to write the coordinator journal")?;

@@ -77,6 +77,24 @@ fn flyable_flies_on_all_four_arrays_with_both_models() {
     println!("{table}");
 }
 
+#[test]
+fn hex61_flies_flyable_large_and_lacks_the_yaw_authority_for_the_60_degree_turn() {
+    // The 61-module hexagon, the largest array the wire carries, through the flyable profile
+    // with a 30° turn (deploy/scenarios/flyable-large.toml says why not 60°).
+    let s = fly("flyable-large", None, None, None).summary;
+    let e = s.max_abs_error;
+    assert!(!s.crashed, "{:?}", s.crash_reason);
+    assert!(e.z <= 0.01, "altitude error {} m", e.z);
+    assert!(e.phi.to_degrees() < 1.0 && e.theta.to_degrees() < 1.0 && e.psi.to_degrees() < 1.0, "{e:?}");
+    // The turn and the doublets are near the authority of the radius-4 hexagon: the bounded
+    // allocator trims the asked yaw (thrust, roll and pitch first) in ≈ 5 % of the steps.
+    assert!(s.unattained_fraction < 0.1, "wrench not attained in {} of the steps", s.unattained_fraction);
+    assert!(s.final_state.grounded, "landed and disarmed");
+    // The 60° turn asks 0.24 rad/s² of yaw, hex-61 has ≈ 0.15: saturated, it trails by > 10°.
+    let s = fly("flyable", Some("hex-61"), None, None).summary;
+    assert!(!s.crashed && s.max_abs_error.psi.to_degrees() > 10.0 && s.saturated_fraction > 0.3, "{:?}", s.max_abs_error);
+}
+
 /// `flyable` on MRFA-2 with `model`, the acceleration feed-forward on or off.
 fn mrfa2_roll(model: ModelKind, feedforward: bool) -> f64 {
     let mut sc = files::load_scenario("flyable").unwrap();

@@ -57,4 +57,13 @@ fn the_most_central_module_of_mrfa1_is_module_4() {
     assert_eq!(ids[mrfa_shared::lattice::most_central(&cells, &ids).unwrap()], 4);
     let hex = files::load_array("hex-19").unwrap();
     assert_eq!(hex.module(hex.origin).unwrap().cell, mrfa_shared::Cell::new(0, 0));
+    // hex-61: every cell of the radius-4 hexagon once, 31 cw and 30 ccw, origin the centre.
+    let big = files::load_array("hex-61").unwrap();
+    assert_eq!(big.modules.len(), 61);
+    assert!(big.modules.iter().all(|m| m.cell.q.abs().max(m.cell.r.abs()).max((m.cell.q + m.cell.r).abs()) <= 4));
+    let cells: std::collections::BTreeSet<(i32, i32)> = big.modules.iter().map(|m| (m.cell.q, m.cell.r)).collect();
+    assert_eq!(cells.len(), 61, "no cell twice");
+    let cw = big.modules.iter().filter(|m| m.hand == mrfa_shared::Hand::Cw).count();
+    assert_eq!((cw, 61 - cw), (31, 30));
+    assert_eq!(big.module(big.origin).unwrap().cell, mrfa_shared::Cell::new(0, 0));
 }

@@ -246,6 +246,10 @@ impl AgentCore {
         let me = self.cfg.me.id;
         self.live_members().map(|m| m.spec.id).filter(|&id| id != me).collect()
     }
+    /// How many modules this agent has heard of (itself included).
+    pub fn known_modules(&self) -> usize {
+        self.membership.all().count()
+    }
     /// Presence cadence [s].
     pub fn presence_period_s(&self) -> f64 {
         self.cfg.tuning.presence_period_s
