@@ -88,6 +88,20 @@ pub struct Allocation {
     pub method: Method,
 }
 
+impl Default for Allocation {
+    fn default() -> Self {
+        Self { u: DVector::zeros(0), unattained: Vector4::zeros(), saturated: false, method: Method::PseudoInverse }
+    }
+}
+
+/// Buffers [`Allocator::bounded_into`] reuses from call to call, so that an allocation inside
+/// the box allocates no heap memory once they have their size.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    u_live: DVector<f64>,
+    produced: DVector<f64>,
+}
+
 /// Priority levels when the wrench is not attainable (rows of [T_z, τ_x, τ_y, τ_z]).
 pub const PRIORITY: [&[usize]; 3] = [&[1, 2], &[0], &[3]];
 
@@ -207,6 +221,54 @@ impl Allocator {
     fn finish(&self, u_live: DVector<f64>, w: &Vector4<f64>, saturated: bool, method: Method) -> Allocation {
         let produced = to_v4(&(&self.b_live * &u_live));
         Allocation { unattained: w - produced, u: self.expand(&u_live), saturated, method }
+    }
+
+    /// [`Self::finish`] into `out`, with `produced` (4 rows) as scratch: the same arithmetic
+    /// (B u by the same product), without allocating once `out.u` has its size.
+    fn finish_into(
+        &self,
+        u_live: &DVector<f64>,
+        w: &Vector4<f64>,
+        saturated: bool,
+        method: Method,
+        produced: &mut DVector<f64>,
+        out: &mut Allocation,
+    ) {
+        if produced.len() != 4 {
+            *produced = DVector::zeros(4);
+        }
+        self.b_live.mul_to(u_live, produced);
+        out.unattained = w - to_v4(produced);
+        if out.u.len() == self.fixed_u.len() {
+            out.u.copy_from(&self.fixed_u);
+        } else {
+            out.u = self.fixed_u.clone();
+        }
+        for (j, &i) in self.live.iter().enumerate() {
+            out.u[i] = u_live[j];
+        }
+        out.saturated = saturated;
+        out.method = method;
+    }
+
+    /// [`Self::bounded`] into `out`: allocates nothing on the heap when (12) lies in the box
+    /// (the hovering case), once `ws` and `out` have their sizes; the saturated tiers allocate.
+    pub fn bounded_into(&self, motor_wrench: &Vector4<f64>, ws: &mut Workspace, out: &mut Allocation) {
+        let Some(gram_inv) = self.gram_inv else {
+            *out = self.bounded(motor_wrench);
+            return;
+        };
+        let w = motor_wrench - self.stuck_wrench;
+        let nu0 = gram_inv * w;
+        if ws.u_live.len() != self.b_live.ncols() {
+            ws.u_live = DVector::zeros(self.b_live.ncols());
+        }
+        self.b_live.tr_mul_to(&nu0, &mut ws.u_live);
+        if ws.u_live.iter().all(|&x| (0.0..=1.0).contains(&x)) {
+            self.finish_into(&ws.u_live, &w, false, Method::PseudoInverse, &mut ws.produced, out);
+        } else {
+            *out = self.bounded(motor_wrench);
+        }
     }
 
     fn pinv_live(&self, w: &Vector4<f64>) -> DVector<f64> {

@@ -3,7 +3,7 @@
 
 use crate::{
     acai::acai,
-    alloc::{AllocError, Allocation, Allocator, MotorHealth},
+    alloc::{AllocError, Allocation, Allocator, MotorHealth, Workspace},
     control::ftsmc::{ControlOutput, ControlState, Controller},
     estimator::{Estimate, EstimatorInput, Nominal, PayloadEstimator},
 };
@@ -29,15 +29,16 @@ pub struct Measurement {
     pub body_rate_rad_s: Vector3<f64>,
 }
 
-/// One tick's result.
+/// One tick's result, borrowed from the coordinator's buffers (the tick allocates nothing
+/// while hovering inside the box).
 #[derive(Debug, Clone, PartialEq)]
-pub struct TickOutput {
+pub struct TickOutput<'a> {
     /// PWM per module in model (ascending id) order.
-    pub u: DVector<f64>,
+    pub u: &'a DVector<f64>,
     /// Control law output (virtual input with total thrust, errors, sliding variables).
     pub control: ControlOutput,
     /// Allocation details (None while disarmed).
-    pub allocation: Option<Allocation>,
+    pub allocation: Option<&'a Allocation>,
     /// False before arming and after touchdown.
     pub armed: bool,
     /// State estimate at the model's reference point.
@@ -136,6 +137,11 @@ pub struct Coordinator {
     /// The estimator's estimate within [`Coordinator::bounded`], refreshed when it changes (read
     /// several times a tick: control, the command's `payload`, the leader's report).
     flown: Estimate,
+    /// The last tick's allocation, its workspace, and the PWM of a disarmed tick: kept so
+    /// that a tick allocates nothing.
+    allocation: Allocation,
+    workspace: Workspace,
+    idle_u: DVector<f64>,
 }
 
 /// Which way a column ramps (docs/control.md, "Ramped joins and leaves").
@@ -257,6 +263,9 @@ impl Coordinator {
             estimator,
             produced: None,
             flown: Estimate::default(),
+            allocation: Allocation::default(),
+            workspace: Workspace::default(),
+            idle_u: DVector::zeros(0),
         };
         c.land_unless_full();
         Ok(c)
@@ -388,7 +397,7 @@ impl Coordinator {
     }
 
     /// One control tick at mission time `t_s`.
-    pub fn tick(&mut self, t_s: f64, m: &Measurement) -> TickOutput {
+    pub fn tick(&mut self, t_s: f64, m: &Measurement) -> TickOutput<'_> {
         let state = self.estimate(m);
         if self.short_pending {
             self.short_pending = false;
@@ -416,7 +425,10 @@ impl Coordinator {
         let armed = t_s >= self.options.arm_s && !self.landed;
         if !armed {
             self.produced = None;
-            return TickOutput { u: DVector::zeros(self.model.len()), control, allocation: None, armed, state };
+            if self.idle_u.len() != self.model.len() {
+                self.idle_u = DVector::zeros(self.model.len());
+            }
+            return TickOutput { u: &self.idle_u, control, allocation: None, armed, state };
         }
         let mut tau: Vector4<f64> = control.tau;
         tau[0] -= self.model.b_e2[(0, 0)] * mass_kg * g; // net convention
@@ -428,10 +440,9 @@ impl Coordinator {
             let a_z = control.tau[0] * tilt / mass_kg - g;
             wrench += self.model.acceleration_moment(a_z) + payload_weight * (a_z / g);
         }
-        let allocation = self.allocate(t_s, &wrench);
-        self.produced = Some(wrench - allocation.unattained);
-        let u = allocation.u.clone();
-        TickOutput { u, control, allocation: Some(allocation), armed, state }
+        self.allocate(t_s, &wrench);
+        self.produced = Some(wrench - self.allocation.unattained);
+        TickOutput { u: &self.allocation.u, control, allocation: Some(&self.allocation), armed, state }
     }
 
     /// The payload estimate in use (None: `[control.estimator]` is off).
@@ -527,11 +538,21 @@ impl Coordinator {
     /// wrench is met exactly at every step, the feedback stays with the other motors, and both
     /// ends are continuous: at w = 1 an in-ramp's fixed share is its own optimum, so the rest
     /// get what the full allocation gives them.
-    fn allocate(&self, t_s: f64, wrench: &Vector4<f64>) -> Allocation {
-        let full = self.allocate_with(&self.allocator, wrench);
-        if !self.ramps.iter().any(|r| r.active(t_s) && r.index < self.health.len()) {
-            return full;
+    fn allocate(&mut self, t_s: f64, wrench: &Vector4<f64>) {
+        if self.options.saturation {
+            self.allocator.bounded_into(wrench, &mut self.workspace, &mut self.allocation);
+        } else {
+            self.allocation = self.allocator.unbounded(wrench);
         }
+        if !self.ramps.iter().any(|r| r.active(t_s) && r.index < self.health.len()) {
+            return;
+        }
+        let full = self.allocation.clone();
+        self.allocation = self.ramped(t_s, wrench, full);
+    }
+
+    /// The allocation with the active ramps' columns held at their ramp's PWM.
+    fn ramped(&self, t_s: f64, wrench: &Vector4<f64>, full: Allocation) -> Allocation {
         let mut health = self.health.clone();
         let n = health.len();
         for r in self.ramps.iter().filter(|r| r.active(t_s) && r.index < n) {

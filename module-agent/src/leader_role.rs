@@ -57,18 +57,23 @@ impl Roster<'_> {
 
     /// The model slot of each docked module, ascending id.
     pub fn slots(&self) -> Vec<(ModuleSpec, Slot)> {
-        self.docked
-            .values()
-            .map(|spec| {
-                let slot = match self.live.iter().find(|m| m.spec.id == spec.id) {
-                    Some(m) if self.is_leaving(m) => Slot::Leaving(m.health),
-                    Some(m) => Slot::Live(m.health),
-                    None if self.leaving.contains(&spec.id) => Slot::Leaving(MotorHealth::Healthy),
-                    None => Slot::Lost,
-                };
-                (*spec, slot)
-            })
-            .collect()
+        let mut v = Vec::new();
+        self.slots_into(&mut v);
+        v
+    }
+
+    /// [`Self::slots`] into a kept buffer (the tick path allocates nothing).
+    pub fn slots_into(&self, out: &mut Vec<(ModuleSpec, Slot)>) {
+        out.clear();
+        out.extend(self.docked.values().map(|spec| {
+            let slot = match self.live.iter().find(|m| m.spec.id == spec.id) {
+                Some(m) if self.is_leaving(m) => Slot::Leaving(m.health),
+                Some(m) => Slot::Live(m.health),
+                None if self.leaving.contains(&spec.id) => Slot::Leaving(MotorHealth::Healthy),
+                None => Slot::Lost,
+            };
+            (*spec, slot)
+        }));
     }
 
     /// Motor health of a slot as the allocator sees it now: a lost motor is stuck at the output
@@ -142,6 +147,12 @@ pub struct LeaderRole {
     /// What the last command this agent accepted said of the flight, where its own coordinator
     /// starts when it becomes the leader.
     inherited: Inherited,
+    /// Buffers kept from tick to tick (the tick path allocates nothing): the live ids, the
+    /// slots, their key and their health.
+    live_ids: Vec<ModuleId>,
+    slots: Vec<(ModuleSpec, Slot)>,
+    key: Vec<(ModuleId, Slot)>,
+    health: Vec<MotorHealth>,
 }
 
 /// The flight state a command hands over to whoever leads next (issue 16, bumpless handover).
@@ -247,6 +258,9 @@ impl LeaderRole {
     }
 
     fn membership_notes(&mut self, live_ids: &[ModuleId], transport_dead: &BTreeSet<ModuleId>, notes: &mut Vec<Note>) {
+        if self.last_live.as_deref() == Some(live_ids) {
+            return; // unchanged: nothing to note (and nothing to allocate)
+        }
         let Some(prev) = self.last_live.replace(live_ids.to_vec()) else { return };
         for &id in prev.iter().filter(|id| !live_ids.contains(id)) {
             let dead = transport_dead.contains(&id);
@@ -262,10 +276,27 @@ impl LeaderRole {
     /// lost motor's predicted output is updated. False: no model could ever be built.
     fn refresh(&mut self, setup: &RoleSetup, roster: &Roster, notes: &mut Vec<Note>) -> bool {
         let env = &setup.scenario.environment;
-        let slots = roster.slots();
-        let key: Vec<(ModuleId, Slot)> = slots.iter().map(|(s, slot)| (s.id, *slot)).collect();
-        let health: Vec<MotorHealth> =
-            slots.iter().map(|(s, slot)| roster.slot_health(s.id, *slot, env.esc_timeout_s, env.motor_tau_s)).collect();
+        let (mut slots, mut key, mut health) =
+            (std::mem::take(&mut self.slots), std::mem::take(&mut self.key), std::mem::take(&mut self.health));
+        roster.slots_into(&mut slots);
+        key.clear();
+        key.extend(slots.iter().map(|(s, slot)| (s.id, *slot)));
+        health.clear();
+        health.extend(slots.iter().map(|(s, slot)| roster.slot_health(s.id, *slot, env.esc_timeout_s, env.motor_tau_s)));
+        let result = self.refresh_with(setup, roster, &slots, &key, &health, notes);
+        (self.slots, self.key, self.health) = (slots, key, health);
+        result
+    }
+
+    fn refresh_with(
+        &mut self,
+        setup: &RoleSetup,
+        roster: &Roster,
+        slots: &[(ModuleSpec, Slot)],
+        key: &[(ModuleId, Slot)],
+        health: &[MotorHealth],
+        notes: &mut Vec<Note>,
+    ) -> bool {
         // An emergency landing flies on the CoM-aware model (MATH.md §16): at a corner of the
         // box (MRFA-1 without #2 and #6) the origin model's gravity compensation pins the total
         // thrust to the weight, and the array could not descend.
@@ -279,9 +310,9 @@ impl LeaderRole {
         let ramp_s = setup.scenario.control.ramp_s;
         if self.built.as_ref().is_some_and(|b| b.key == key && b.kind == kind) {
             let b = self.built.as_mut().expect("checked");
-            if b.coordinator.health() != health.as_slice() {
+            if b.coordinator.health() != health {
                 // Only a lost motor's predicted output moved: same model, new right-hand side.
-                let _ = b.coordinator.set_health(health);
+                let _ = b.coordinator.set_health(health.to_vec());
             }
             let before = self.ramps.len();
             self.ramps.retain(|_, (ramp, since)| matches!(ramp, Ramp::Out { .. }) || roster.now_s - *since < ramp_s);
@@ -293,19 +324,19 @@ impl LeaderRole {
         }
         let previous: Option<Vec<(ModuleId, Slot)>> = self.built.as_ref().map(|b| b.key.clone());
         if previous.is_none() {
-            self.inherit_ramps(&key, roster.now_s, ramp_s, setup.params.hover_u());
+            self.inherit_ramps(key, roster.now_s, ramp_s, setup.params.hover_u());
         }
-        self.update_ramps(previous.as_deref(), &key, roster.now_s, setup.params.hover_u(), notes);
+        self.update_ramps(previous.as_deref(), key, roster.now_s, setup.params.hover_u(), notes);
         let specs: Vec<ModuleSpec> = slots.iter().map(|(s, _)| *s).collect();
         let model = ArrayModel::new(&specs, setup.params, setup.me, kind).map_err(|e| e.to_string());
         let result = match (model, self.built.as_mut()) {
             (Err(e), _) => Err(e),
-            (Ok(model), Some(b)) => b.coordinator.reconfigure(model, health.clone(), setup.me).map(|_| ()).map_err(|e| e.to_string()),
+            (Ok(model), Some(b)) => b.coordinator.reconfigure(model, health.to_vec(), setup.me).map(|_| ()).map_err(|e| e.to_string()),
             (Ok(model), None) => {
                 let controller = Controller::new(setup.gains.clone(), setup.scenario.control.controller);
                 let sc = setup.scenario;
                 let inherited = self.inherited;
-                Coordinator::new(model, health.clone(), controller, sc.profile.clone(), sc.control.clone(), setup.me)
+                Coordinator::new(model, health.to_vec(), controller, sc.profile.clone(), sc.control.clone(), setup.me)
                     .map(|mut coordinator| {
                         // Bumpless: the estimator starts where the last leader's was, and a
                         // landing goes on down the same descent.
@@ -328,7 +359,7 @@ impl LeaderRole {
         let b = self.built.as_mut().expect("built above");
         let class = b.coordinator.classify_as(&long_term);
         b.ids = slots.iter().map(|(s, _)| s.id).collect();
-        b.key = key;
+        b.key = key.to_vec();
         b.kind = kind;
         b.coordinator.set_ramps(column_ramps(&self.ramps, &b.ids, ramp_s));
         let version = self.membership_version as f64;
@@ -404,8 +435,25 @@ impl LeaderRole {
         notes: &mut Vec<Note>,
     ) -> Option<ArrayCommand> {
         let (tick, t_s, reading) = frame;
-        let live_ids: Vec<ModuleId> = roster.live.iter().map(|m| m.spec.id).collect();
-        self.membership_notes(&live_ids, transport_dead, notes);
+        let mut live_ids = std::mem::take(&mut self.live_ids);
+        live_ids.clear();
+        live_ids.extend(roster.live.iter().map(|m| m.spec.id));
+        let cmd = self.tick_with(setup, roster, transport_dead, epoch, (tick, t_s, reading), &live_ids, notes);
+        self.live_ids = live_ids;
+        cmd
+    }
+
+    fn tick_with(
+        &mut self,
+        setup: &RoleSetup,
+        roster: &Roster,
+        transport_dead: &BTreeSet<ModuleId>,
+        epoch: u64,
+        (tick, t_s, reading): (u64, f64, Option<&ModuleReading>),
+        live_ids: &[ModuleId],
+        notes: &mut Vec<Note>,
+    ) -> Option<ArrayCommand> {
+        self.membership_notes(live_ids, transport_dead, notes);
         if !self.refresh(setup, roster, notes) {
             return None;
         }
@@ -418,7 +466,6 @@ impl LeaderRole {
         };
         let b = self.built.as_mut()?;
         let out = b.coordinator.tick(t_s, &meas);
-        notes.extend(estimate_note(&b.coordinator, t_s, &mut self.reported));
         let mut cmd =
             ArrayCommand { epoch, membership_version: self.membership_version, tick, t_s, leader_id: setup.me, ..Default::default() };
         // The membership of a command: the live docked modules (lost ones are in the model
@@ -432,6 +479,7 @@ impl LeaderRole {
             }
         }
         cmd.count = n as u32;
+        notes.extend(estimate_note(&b.coordinator, t_s, &mut self.reported));
         cmd.payload = b.coordinator.payload_in_lattice();
         if let Some(plan) = b.coordinator.landing_plan() {
             cmd.landing = 1;

@@ -109,6 +109,8 @@ pub fn run(
     // Reused every wake-up (no allocation per tick on the hot path).
     let mut presences: Vec<Presence> = Vec::new();
     let mut allocs = RoleAllocations::default();
+    // One outbox for the life of the process: each flush empties it and it keeps its capacity.
+    let mut out = Outbox::default();
     while !shutdown.load(Ordering::Relaxed) {
         let asked = Instant::now();
         inbox.wait(IDLE_PERIOD)?;
@@ -120,7 +122,6 @@ pub fn run(
         if overslept > LONG_STALL {
             eprintln!("module-agent {}: did not run for {:.0} ms (scheduling stall)", core.id(), overslept.as_secs_f64() * 1e3);
         }
-        let mut out = Outbox::default();
         let mut frame = sensors.latest()?;
         if let Some(f) = &frame {
             core.advance_clock(f);

@@ -2,14 +2,27 @@
 //! `allocations_per_tick`). Each binary that reports them installs [`CountingAlloc`] as its
 //! global allocator: the system allocator plus one relaxed atomic increment per allocation.
 //! The count is the whole process's (transport threads included): what a tick costs the
-//! machine, not only the tick function.
+//! machine, not only the tick function. [`thread_allocations`] counts the calling thread's
+//! alone (a pure core driven in one thread: `module-agent/tests/tick_allocations.rs`).
 
 use std::{
     alloc::{GlobalAlloc, Layout, System},
+    cell::Cell,
     sync::atomic::{AtomicU64, Ordering},
 };
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+thread_local! {
+    // Const-initialised: reading it never allocates (the allocator itself bumps it).
+    static THREAD_ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    // During thread teardown the slot may be gone: that allocation is the process's only.
+    let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 
 /// The system allocator, counting allocations (`alloc`, `alloc_zeroed`, `realloc`).
 pub struct CountingAlloc;
@@ -18,17 +31,17 @@ pub struct CountingAlloc;
 // the counter has no effect on the memory handed out.
 unsafe impl GlobalAlloc for CountingAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded with the caller's layout.
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded with the caller's layout.
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded with the caller's pointer, layout and size.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -41,6 +54,11 @@ unsafe impl GlobalAlloc for CountingAlloc {
 /// Allocations of this process so far (0 unless [`CountingAlloc`] is its global allocator).
 pub fn allocations() -> u64 {
     ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// Allocations of the calling thread so far (0 unless [`CountingAlloc`] is the global allocator).
+pub fn thread_allocations() -> u64 {
+    THREAD_ALLOCATIONS.with(Cell::get)
 }
 
 /// Allocations over the ticks of one role after a warm-up.

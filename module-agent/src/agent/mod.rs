@@ -122,6 +122,8 @@ pub struct AgentCore {
     membership: Membership,
     /// The election's eligible members, a buffer kept from tick to tick.
     eligible_buf: Vec<crate::membership::Member>,
+    /// The coordinator role's live members, a buffer kept from tick to tick.
+    believed_buf: Vec<crate::membership::Member>,
     /// Silences live peers came back from: how long a silent member is still believed.
     suspicion: Suspicion,
     election: Election,
@@ -175,6 +177,7 @@ impl AgentCore {
         let detector = FaultDetector::new(cfg.scenario.environment.motor_tau_s, cfg.scenario.control_dt_s());
         Self {
             eligible_buf: Vec::new(),
+            believed_buf: Vec::new(),
             docked,
             departed: BTreeMap::new(),
             leaving: BTreeSet::new(),

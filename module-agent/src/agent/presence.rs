@@ -175,8 +175,16 @@ impl AgentCore {
     /// (whom the leader allocates to; a module the machine did not schedule for 15 ms is not
     /// dropped and re-admitted, a hung one is dropped once the suspicion runs out).
     pub(super) fn believed_members(&self) -> Vec<Member> {
+        let mut v = Vec::new();
+        self.believed_into(&mut v);
+        v
+    }
+
+    /// [`Self::believed_members`] into a kept buffer.
+    pub(super) fn believed_into(&self, out: &mut Vec<Member>) {
         let suspect_s = self.suspect_s();
-        self.membership.all().filter(|m| self.believed(m, suspect_s)).copied().collect()
+        out.clear();
+        out.extend(self.membership.all().filter(|m| self.believed(m, suspect_s)).copied());
     }
 
     /// Whether `m` is docked, heard within `suspect_s` and not reported dead.

@@ -229,7 +229,8 @@ impl AgentCore {
 
     /// The coordinator role's tick ([`crate::leader_role`]): its notes become events.
     pub(super) fn lead(&mut self, f: &SensorFrame, out: &mut Outbox) {
-        let live = self.believed_members();
+        let mut live = std::mem::take(&mut self.believed_buf);
+        self.believed_into(&mut live);
         let setup = RoleSetup { me: self.cfg.me.id, params: &self.cfg.array.params, scenario: &self.cfg.scenario, gains: &self.cfg.gains };
         let roster = Roster { now_s: self.now_s, docked: &self.docked, live: &live, leaving: &self.leaving, last_u: &self.last_u };
         let epoch = self.election.claimed().unwrap_or(0);
@@ -251,6 +252,7 @@ impl AgentCore {
             cmd.header = self.header();
             out.command = Some(cmd);
         }
+        self.believed_buf = live;
     }
 
     /// Handles a received command.
