@@ -47,7 +47,7 @@ fn control_step(c: &mut Criterion) {
     c.bench_function("control_step_ftsmc_bounded_n6", |b| {
         b.iter(|| {
             t += 1e-6;
-            black_box(coordinator.tick(black_box(t), black_box(&meas)))
+            black_box(coordinator.tick(black_box(t), black_box(&meas)).u[0])
         })
     });
 }

@@ -438,7 +438,8 @@ impl LeaderRole {
         let mut live_ids = std::mem::take(&mut self.live_ids);
         live_ids.clear();
         live_ids.extend(roster.live.iter().map(|m| m.spec.id));
-        let cmd = self.tick_with(setup, roster, transport_dead, epoch, (tick, t_s, reading), &live_ids, notes);
+        self.membership_notes(&live_ids, transport_dead, notes);
+        let cmd = self.tick_with(setup, roster, epoch, (tick, t_s, reading), &live_ids, notes);
         self.live_ids = live_ids;
         cmd
     }
@@ -447,13 +448,11 @@ impl LeaderRole {
         &mut self,
         setup: &RoleSetup,
         roster: &Roster,
-        transport_dead: &BTreeSet<ModuleId>,
         epoch: u64,
         (tick, t_s, reading): (u64, f64, Option<&ModuleReading>),
         live_ids: &[ModuleId],
         notes: &mut Vec<Note>,
     ) -> Option<ArrayCommand> {
-        self.membership_notes(live_ids, transport_dead, notes);
         if !self.refresh(setup, roster, notes) {
             return None;
         }
