@@ -254,21 +254,24 @@ impl Allocator {
     /// [`Self::bounded`] into `out`: allocates nothing on the heap when (12) lies in the box
     /// (the hovering case), once `ws` and `out` have their sizes; the saturated tiers allocate.
     pub fn bounded_into(&self, motor_wrench: &Vector4<f64>, ws: &mut Workspace, out: &mut Allocation) {
-        let Some(gram_inv) = self.gram_inv else {
-            *out = self.bounded(motor_wrench);
-            return;
-        };
         let w = motor_wrench - self.stuck_wrench;
-        let nu0 = gram_inv * w;
-        if ws.u_live.len() != self.b_live.ncols() {
-            ws.u_live = DVector::zeros(self.b_live.ncols());
+        if let Some(gram_inv) = self.gram_inv {
+            let nu0 = gram_inv * w;
+            if ws.u_live.len() != self.b_live.ncols() {
+                ws.u_live = DVector::zeros(self.b_live.ncols());
+            }
+            self.b_live.tr_mul_to(&nu0, &mut ws.u_live);
+            if ws.u_live.iter().all(|&x| (0.0..=1.0).contains(&x)) {
+                return self.finish_into(&ws.u_live, &w, false, Method::PseudoInverse, &mut ws.produced, out);
+            }
+            let tol = 1e-10 * (1.0 + w.norm());
+            if let Some(u) = dual_newton(&self.b_live, &w, nu0, tol) {
+                return self.finish_into(&u, &w, true, Method::DualNewton, &mut ws.produced, out);
+            }
         }
-        self.b_live.tr_mul_to(&nu0, &mut ws.u_live);
-        if ws.u_live.iter().all(|&x| (0.0..=1.0).contains(&x)) {
-            self.finish_into(&ws.u_live, &w, false, Method::PseudoInverse, &mut ws.produced, out);
-        } else {
-            *out = self.bounded(motor_wrench);
-        }
+        let achieved = lexicographic_lp(&self.b_live, &w);
+        let u = min_norm_active_set(&self.b_live, &achieved.target, achieved.u);
+        self.finish_into(&u, &w, true, Method::ExactFallback, &mut ws.produced, out);
     }
 
     fn pinv_live(&self, w: &Vector4<f64>) -> DVector<f64> {
@@ -289,21 +292,9 @@ impl Allocator {
 
     /// Bounded minimum-energy allocation with u ∈ [0, 1]ⁿ (see the module docs).
     pub fn bounded(&self, motor_wrench: &Vector4<f64>) -> Allocation {
-        let w = motor_wrench - self.stuck_wrench;
-        if let Some(gram_inv) = self.gram_inv {
-            let nu0 = gram_inv * w;
-            let u0 = self.b_live.tr_mul(&DVector::from_column_slice(nu0.as_slice()));
-            if u0.iter().all(|&x| (0.0..=1.0).contains(&x)) {
-                return self.finish(u0, &w, false, Method::PseudoInverse);
-            }
-            let tol = 1e-10 * (1.0 + w.norm());
-            if let Some(u) = dual_newton(&self.b_live, &w, nu0, tol) {
-                return self.finish(u, &w, true, Method::DualNewton);
-            }
-        }
-        let achieved = lexicographic_lp(&self.b_live, &w);
-        let u = min_norm_active_set(&self.b_live, &achieved.target, achieved.u);
-        self.finish(u, &w, true, Method::ExactFallback)
+        let mut out = Allocation::default();
+        self.bounded_into(motor_wrench, &mut Workspace::default(), &mut out);
+        out
     }
 }
 

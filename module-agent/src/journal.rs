@@ -156,10 +156,6 @@ pub struct Inheritance {
 }
 
 impl Inheritance {
-    /// What `c` hands over.
-    pub fn of(c: &ArrayCommand) -> Self {
-        Self { payload: c.payload, landing: c.landing, landing_plan: c.landing_plan, ramps: c.ramps }
-    }
     /// A command carrying it (for `LeaderRole::inherit`).
     pub fn command(&self) -> ArrayCommand {
         ArrayCommand {
