@@ -161,7 +161,12 @@ on_each_transport! {
         // the run no longer replays, and says why.
         let j = out.0.join("logs/agent-1.journal");
         let bytes = std::fs::read(&j).unwrap();
-        std::fs::write(&j, &bytes[..bytes.len() / 2]).unwrap();
+        // Five bytes into the record that spans the middle (its length and one byte of it).
+        let mut at = 0;
+        while at + 4 + (u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize) < bytes.len() / 2 {
+            at += 4 + u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+        }
+        std::fs::write(&j, &bytes[..at + 5]).unwrap();
         let (code, cut) = replay(&out.0, &[]);
         assert_eq!(code, Some(2), "{t}: {cut}");
         assert_eq!(cut["identical"], false);

@@ -69,22 +69,24 @@ impl AgentCore {
         match t {
             None => {}
             Some(Transition::Claimed { term, epoch }) => {
-                self.leader_role.reset(true);
-                if let Some(j) = &mut self.journal {
-                    j.reset(true);
-                }
+                self.reset_role(true);
                 let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
                 out.events.push(e);
             }
             Some(Transition::StoodDown { epoch, why }) => {
-                self.leader_role.reset(false);
-                if let Some(j) = &mut self.journal {
-                    j.reset(false);
-                }
+                self.reset_role(false);
                 let text = format!("module {me} stands down from epoch {epoch}: {why}");
                 let e = self.event(event_kind::STOOD_DOWN, epoch as f64, &text);
                 out.events.push(e);
             }
+        }
+    }
+
+    /// Leadership began or ended: the coordinator role starts afresh, and the journal says so.
+    fn reset_role(&mut self, forget_members: bool) {
+        self.leader_role.reset(forget_members);
+        if let Some(j) = &mut self.journal {
+            j.reset(forget_members);
         }
     }
 
