@@ -20,19 +20,7 @@ use mrfa_shared::model::{AXIS_NAMES, ArrayModel, rank_and_weakest_axis};
 use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
 use serde::Serialize;
 
-/// Health of one motor as the allocator sees it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(rename_all = "lowercase", tag = "state", content = "value")]
-pub enum MotorHealth {
-    /// Works normally.
-    Healthy,
-    /// Produces nothing; its column is dropped.
-    Dead,
-    /// Frozen at this PWM; its wrench is a constant.
-    Stuck(f64),
-    /// Thrust and torque scaled by this factor η ∈ (0, 1].
-    Degraded(f64),
-}
+pub use crate::health::MotorHealth;
 
 /// Why an allocator cannot be prepared.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]

@@ -25,3 +25,4 @@ pub mod alloc;
 pub mod control;
 pub mod coordinator;
 pub mod estimator;
+pub mod health;

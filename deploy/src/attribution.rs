@@ -7,7 +7,7 @@ use crate::{plant_logs::CommandRow, supervisor::ActionRecord};
 use mrfa_shared::{
     ModuleId,
     events::FaultSpec,
-    wire::agent_to_all::{Event, event_kind, health},
+    wire::agent_to_all::{Event, HealthCode, event_kind},
 };
 use serde::Serialize;
 
@@ -140,12 +140,12 @@ pub struct MotorVerdict {
 }
 
 fn verdict_name(code: f64) -> &'static str {
-    match code as u8 {
-        health::HEALTHY => "healthy",
-        health::DEAD => "dead",
-        health::STUCK => "stuck",
-        health::DEGRADED => "degraded",
-        _ => "unknown",
+    match HealthCode::try_from(code as u8) {
+        Ok(HealthCode::Healthy) => "healthy",
+        Ok(HealthCode::Dead) => "dead",
+        Ok(HealthCode::Stuck) => "stuck",
+        Ok(HealthCode::Degraded) => "degraded",
+        Err(_) => "unknown",
     }
 }
 
@@ -177,8 +177,8 @@ mod tests {
     fn elected(t_s: f64, id: ModuleId, term: u64) -> Event {
         Event::new(Header::new(1, id, 0), t_s, event_kind::ELECTED, id, id, epoch_of(term, id), 0.0, "")
     }
-    fn health(t_s: f64, id: ModuleId, code: u8) -> Event {
-        Event::new(Header::new(1, id, 0), t_s, event_kind::HEALTH, id, 0, 0, f64::from(code), "module: motor")
+    fn health(t_s: f64, id: ModuleId, code: HealthCode) -> Event {
+        Event::new(Header::new(1, id, 0), t_s, event_kind::HEALTH, id, 0, 0, f64::from(code as u8), "module: motor")
     }
     fn action(t_s: f64, kind: &str, id: ModuleId, message: &str) -> ActionRecord {
         let fault = match (kind, message) {
@@ -239,12 +239,12 @@ mod tests {
     fn a_verdict_on_a_motor_nobody_faulted_is_false() {
         let actions = [action(3.0, "fault", 2, "off"), action(6.0, "fault", 2, "clear"), action(1.0, "kill", 5, "")];
         let events = [
-            health(3.1, 2, health::DEAD),     // injected
-            health(6.2, 2, health::HEALTHY),  // recovered after the clear
-            health(7.0, 2, health::DEGRADED), // after the clear: false
-            health(2.0, 3, health::DEGRADED), // never faulted: false
-            health(2.5, 2, health::STUCK),    // before the fault: false
-            health(4.0, 6, health::HEALTHY),  // healthy verdicts are never false
+            health(3.1, 2, HealthCode::Dead),     // injected
+            health(6.2, 2, HealthCode::Healthy),  // recovered after the clear
+            health(7.0, 2, HealthCode::Degraded), // after the clear: false
+            health(2.0, 3, HealthCode::Degraded), // never faulted: false
+            health(2.5, 2, HealthCode::Stuck),    // before the fault: false
+            health(4.0, 6, HealthCode::Healthy),  // healthy verdicts are never false
         ];
         let v = motor_verdicts(&events, &actions);
         assert_eq!(v.iter().map(|v| v.fault_injected).collect::<Vec<_>>(), [true, false, false, false, false, false]);

@@ -4,8 +4,9 @@
 //! physical floor); CPU time of all processes.
 
 use crate::{
-    files,
-    launcher::{self, Slot},
+    files, launcher,
+    mesh::{FlightTransport, Slot},
+    process,
 };
 use anyhow::{Context, Result, bail};
 use mrfa_shared::{
@@ -132,38 +133,38 @@ struct FloorSetup<'a> {
 fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
     let FloorSetup { array, scenario, gains, modules: n, leader, .. } = *setup;
     std::fs::create_dir_all(dir.join("logs"))?;
-    let mesh = launcher::FlightTransport::new(setup.transport, false)?;
+    let mesh = FlightTransport::new(setup.transport, false)?;
     // Agents start first and dial the lower ids; the plant comes last and dials them all.
     let all: Vec<Slot> = (1..=n as u16).map(Slot::Agent).collect();
     let lower = |id: u16| -> Vec<Slot> { (1..id).map(Slot::Agent).collect() };
     let (tx, rx) = mpsc::channel();
-    let plant_launch = launcher::launch_of("plant-sim")?;
-    let agent_launch = launcher::launch_of("module-agent")?;
+    let plant_launch = process::launch_of("plant-sim")?;
+    let agent_launch = process::launch_of("module-agent")?;
     let mut children = Vec::new();
     let result = (|| -> Result<()> {
         let ids: Vec<u16> = (1..=n as u16).collect();
         for id in &ids {
-            let mut c = launcher::role_command(&agent_launch, "module-agent");
+            let mut c = process::role_command(&agent_launch, "module-agent");
             c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
             c.args(["--instance", instance, "--floor-leader", &leader.to_string(), "--realtime", &setup.realtime.to_string()])
                 .args(mesh.args_for(Slot::Agent(*id), &lower(*id)).to_args());
-            children.push(launcher::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
+            children.push(process::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
         }
         for _ in 0..n {
             rx.recv_timeout(Duration::from_secs(20)).context("floor agents did not start")?;
         }
-        let mut c = launcher::role_command(&plant_launch, "plant-sim");
+        let mut c = process::role_command(&plant_launch, "plant-sim");
         c.arg("--array").arg(array).arg("--scenario").arg(scenario).args(["--instance", instance, "--out"]).arg(dir);
         c.args(["--floor-modules", &n.to_string(), "--realtime", &setup.realtime.to_string()])
             .args(mesh.args_for(Slot::Plant, &all).to_args());
-        children.insert(0, launcher::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
+        children.insert(0, process::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
         let status = children[0].child.wait()?;
         if !status.success() {
             bail!("floor plant-sim failed: {status}");
         }
         Ok(())
     })();
-    launcher::stop_all(&mut children);
+    process::stop_all(&mut children);
     if setup.transport.transport == TransportKind::Iceoryx2 {
         iceoryx::remove_namespace(instance)?;
     }

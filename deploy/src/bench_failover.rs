@@ -10,7 +10,7 @@
 //! bounds of what the plant saw. The bench itself runs at SCHED_FIFO 30 when permitted (below
 //! the roles), so that reading the channels does not wait behind a CPU hog.
 
-use crate::supervisor::request_of;
+use crate::requests::request_of;
 use anyhow::{Context, Result, bail};
 use mrfa_shared::{
     ModuleId,
@@ -24,7 +24,7 @@ use mrfa_shared::{
     wire::{
         Header,
         agent_to_all::{Event, event_kind},
-        agent_to_plant::{MotorSetpoint, hold},
+        agent_to_plant::{Hold, MotorSetpoint},
         coordinator_to_agent::ArrayCommand,
         name_hash,
         world::{WorldRequest, WorldResponse},
@@ -163,7 +163,7 @@ impl Probe {
         loop {
             while let Some(r) = self.replies.try_recv()? {
                 if r.request_id == id && r.header.array_hash == self.hash {
-                    return if r.ok == 1 { Ok(r.message().to_string()) } else { bail!("{}", r.message()) };
+                    return if r.done() { Ok(r.message().to_string()) } else { bail!("{}", r.message()) };
                 }
             }
             if Instant::now() >= deadline {
@@ -218,7 +218,7 @@ fn time_one(p: &mut Probe, leader: ModuleId, old_epoch: u64, live: &BTreeSet<Mod
             t.claim.get_or_insert(ms(now));
         }
         while let Some(sp) = p.setpoints.try_recv()? {
-            if sp.header.array_hash == p.hash && sp.hold == hold::COMMAND && new_epoch.is_some_and(|e| sp.epoch >= e) {
+            if sp.header.array_hash == p.hash && sp.hold == Hold::Command as u8 && new_epoch.is_some_and(|e| sp.epoch >= e) {
                 answered.insert(sp.id);
             }
         }

@@ -3,8 +3,9 @@
 
 use crate::{
     event_metrics::{self, EventMetrics},
-    launcher::{FlightRun, ProcessInfo},
+    launcher::FlightRun,
     plots,
+    process::ProcessInfo,
     sim::Channels,
 };
 use anyhow::{Context, Result};

@@ -3,14 +3,20 @@
 //! leader, fly, and stop everything cleanly — no process and no shared-memory file left behind.
 
 use crate::{
+    event_log::write_events,
     files,
+    mesh::{FlightTransport, Slot},
+    process::{ProcessInfo, launch_of, role_command, signal, spawn, stop_all},
     supervisor::{ActionRecord, Ports, Supervisor, SupervisorSetup},
 };
 use anyhow::{Context, Result, anyhow, bail};
 use mrfa_shared::{
+    array::ArrayConfig,
     channels::{Channel, Inbox, node_name},
+    events::TimedEvent,
+    scenario::Scenario,
     transport::{
-        Transport,
+        Notifier, Publisher, Subscriber, Transport,
         any::{AnyTransport, TransportArgs, TransportKind},
         ground::GroundRelay,
         iceoryx,
@@ -18,15 +24,12 @@ use mrfa_shared::{
     wire::{
         agent_to_all::{Event, event_kind},
         name_hash,
-        world::{WorldRequest, WorldResponse, kind},
+        world::{RequestKind, WorldRequest, WorldResponse},
     },
 };
-use serde::Serialize;
 use std::{
-    io::{BufRead, BufReader, Write},
-    os::unix::process::CommandExt,
     path::{Path, PathBuf},
-    process::{Child, Command, Stdio},
+    process::Command,
     sync::{
         Arc,
         atomic::{AtomicBool, Ordering},
@@ -75,122 +78,6 @@ pub struct FlyOptions {
     pub view: Option<String>,
 }
 
-/// A process's place in a flight's Zenoh mesh.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Slot {
-    /// The launcher (port `base`: where `mrfa echo | status | kill …` connect as clients).
-    Launcher,
-    /// plant-sim (`base + 1`).
-    Plant,
-    /// The agent of a module (`base + 1 + id`).
-    Agent(u16),
-}
-
-/// Module ids whose mesh ports are checked free at launch (attached modules beyond it still
-/// get `base + 1 + id`, unchecked).
-const MESH_IDS: u16 = mrfa_shared::transport::ports::MESH_PORTS - 2;
-
-/// The transport of a flight. iceoryx2, or Zenoh with the user's config (routed layouts): every
-/// process gets the same arguments. Zenoh on this host without a config: a mesh of peers on
-/// loopback, each listening on its slot's port and connecting to the others' — no hop, no router.
-#[derive(Debug, Clone)]
-pub enum FlightTransport {
-    /// The same arguments for every process.
-    Same(TransportArgs),
-    /// A loopback peer mesh from port `base`.
-    Mesh {
-        /// The user's arguments (transport zenoh).
-        args: TransportArgs,
-        /// Port of the launcher's slot.
-        base: u16,
-        /// The range's reservation while the flight lives (none when the user chose the port).
-        _reserved: Option<std::sync::Arc<mrfa_shared::transport::ports::ReservedPorts>>,
-    },
-}
-
-impl FlightTransport {
-    /// For `fly` (`fixed_port` false: a free range) or `up` (the launcher on 7447, or on the port of
-    /// `--zenoh-listen tcp/127.0.0.1:PORT`).
-    pub fn new(args: &TransportArgs, fixed_port: bool) -> Result<Self> {
-        if args.transport != TransportKind::Zenoh || args.zenoh_config.is_some() || !args.zenoh_connect.is_empty() {
-            return Ok(Self::Same(args.clone()));
-        }
-        let asked = args.zenoh_listen.first().map(|e| {
-            e.strip_prefix("tcp/127.0.0.1:")
-                .and_then(|p| p.parse::<u16>().ok())
-                .ok_or_else(|| anyhow!("--zenoh-listen {e}: the mesh needs tcp/127.0.0.1:PORT"))
-        });
-        let width = MESH_IDS + 2;
-        let (base, reserved) = match asked {
-            Some(p) => (p?, None),
-            None if fixed_port => (7447, None),
-            None => {
-                let r = mrfa_shared::transport::ports::reserve_loopback_range(width)?;
-                (r.base, Some(std::sync::Arc::new(r)))
-            }
-        };
-        let free = (0..width).all(|i| base.checked_add(i).is_some_and(|p| std::net::TcpListener::bind(("127.0.0.1", p)).is_ok()));
-        if !free {
-            bail!(
-                "loopback ports {base}..{} are not all free (the Zenoh mesh of this array needs them); pick another --zenoh-listen",
-                base + MESH_IDS + 1
-            );
-        }
-        Ok(Self::Mesh { args: TransportArgs { zenoh_listen: Vec::new(), ..args.clone() }, base, _reserved: reserved })
-    }
-
-    fn port(base: u16, slot: Slot) -> u16 {
-        match slot {
-            Slot::Launcher => base,
-            Slot::Plant => base + 1,
-            Slot::Agent(id) => base + 1 + id,
-        }
-    }
-
-    /// The arguments of the process in `me`, whose peers are `others`.
-    pub fn args_for(&self, me: Slot, others: &[Slot]) -> TransportArgs {
-        match self {
-            Self::Same(a) => a.clone(),
-            Self::Mesh { args, base, .. } => {
-                let ep = |s: Slot| format!("tcp/127.0.0.1:{}", Self::port(*base, s));
-                let mut a = args.clone();
-                a.zenoh_config = None;
-                a.zenoh_listen = vec![ep(me)];
-                a.zenoh_connect = others.iter().filter(|s| **s != me).map(|s| ep(*s)).collect();
-                if a.zenoh_connect.is_empty() {
-                    // No peers to dial (the launcher, first up): an empty --zenoh-connect keeps the
-                    // config's endpoint, tcp/127.0.0.1:7447 — for `mrfa up` its own port, dialled
-                    // every 200 ms for the whole flight (CONNECTION_TO_SELF, 5 errors a second),
-                    // for `mrfa fly` whatever other array listens there.
-                    a.zenoh_set.push("connect/endpoints=[]".into());
-                }
-                a
-            }
-        }
-    }
-
-    /// Where tools reach the flight (the launcher's endpoint), if Zenoh.
-    pub fn tool_endpoint(&self) -> Option<String> {
-        match self {
-            Self::Mesh { base, .. } => Some(format!("tcp/127.0.0.1:{base}")),
-            Self::Same(_) => None,
-        }
-    }
-}
-
-/// One child process.
-#[derive(Debug, Clone, Serialize)]
-pub struct ProcessInfo {
-    /// "plant-sim" or "module-agent".
-    pub role: String,
-    /// Module id (agents).
-    pub module_id: Option<u16>,
-    /// OS process id.
-    pub pid: u32,
-    /// What real-time scheduling it was granted (`--realtime`), as it reported it.
-    pub realtime: Option<String>,
-}
-
 /// What `fly` hands to the summary.
 pub struct FlightRun {
     /// Run folder.
@@ -211,115 +98,6 @@ pub struct FlightRun {
     pub wall_time_s: f64,
     /// Stopped by a signal.
     pub interrupted: bool,
-}
-
-/// A started child.
-pub struct Running {
-    /// What it is.
-    pub info: ProcessInfo,
-    /// The process.
-    pub child: Child,
-    /// Reaped.
-    pub exited: bool,
-}
-
-/// The directory of this executable: where `plant-sim` and `module-agent` are built.
-fn exe_dir() -> Result<PathBuf> {
-    Ok(std::env::current_exe()?.parent().context("executable has no folder")?.to_path_buf())
-}
-
-/// True when the `role` binary at `path` was built from the same sources as this launcher's
-/// copy of that role (build-support/build_id.rs: the ids are computed over the same crates).
-fn same_build(path: &Path, role: &str) -> bool {
-    let expected = if role == "plant-sim" { env!("MRFA_PLANT_BUILD_ID") } else { env!("MRFA_AGENT_BUILD_ID") };
-    Command::new(path).arg("--build-id").output().is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == expected)
-}
-
-/// How a role's process is started.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub enum Launch {
-    /// The sibling `plant-sim` / `module-agent` binary (built from the same sources).
-    Binary(PathBuf),
-    /// This `mrfa` binary's hidden role subcommand: the same library code in its own process,
-    /// used when the sibling binaries are missing or stale (e.g. after `cargo run --release`,
-    /// which builds only `mrfa`).
-    SelfExec(PathBuf),
-}
-
-/// How `role` (`plant-sim` or `module-agent`) will be started.
-pub fn launch_of(role: &str) -> Result<Launch> {
-    let sibling = exe_dir()?.join(role);
-    if sibling.is_file() && same_build(&sibling, role) {
-        return Ok(Launch::Binary(sibling));
-    }
-    Ok(Launch::SelfExec(std::env::current_exe()?))
-}
-
-/// The command for `role` under `launch`.
-pub fn role_command(launch: &Launch, role: &str) -> Command {
-    match launch {
-        Launch::Binary(p) => Command::new(p),
-        Launch::SelfExec(me) => {
-            let mut c = Command::new(me);
-            c.arg(if role == "plant-sim" { "plant-sim" } else { "agent" });
-            c
-        }
-    }
-}
-
-/// A child is ready: its pid and the real-time grant it printed (`realtime: …`) before `ready`.
-pub type Ready = (u32, Option<String>);
-
-/// Spawns one child with its stderr to `log`; `ready` receives its pid (and its real-time
-/// grant) when it prints `ready`.
-pub fn spawn(mut cmd: Command, info_role: &str, module_id: Option<u16>, log: &Path, ready: mpsc::Sender<Ready>) -> Result<Running> {
-    let stderr = std::fs::File::create(log).with_context(|| format!("failed to create {}", log.display()))?;
-    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(stderr);
-    // If the launcher dies (even by SIGKILL), the kernel stops its children.
-    unsafe {
-        cmd.pre_exec(|| nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(std::io::Error::other));
-    }
-    let mut child = cmd.spawn().with_context(|| format!("failed to start {info_role}"))?;
-    let pid = child.id();
-    let stdout = child.stdout.take().expect("piped");
-    std::thread::spawn(move || {
-        let mut realtime = None;
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if let Some(grant) = line.strip_prefix("realtime: ") {
-                realtime = Some(grant.trim().to_string());
-            }
-            if line.trim() == "ready" {
-                let _ = ready.send((pid, realtime.take()));
-            }
-        }
-    });
-    Ok(Running { info: ProcessInfo { role: info_role.into(), module_id, pid, realtime: None }, child, exited: false })
-}
-
-fn signal(pid: u32, sig: nix::sys::signal::Signal) {
-    let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), sig);
-}
-
-/// SIGTERM, then SIGKILL after 3 s, for every child.
-pub fn stop_all(children: &mut [Running]) {
-    use nix::sys::signal::Signal;
-    for c in children.iter().filter(|c| !c.exited) {
-        signal(c.info.pid, Signal::SIGTERM);
-    }
-    let deadline = Instant::now() + Duration::from_secs(3);
-    for c in children.iter_mut().filter(|c| !c.exited) {
-        loop {
-            match c.child.try_wait() {
-                Ok(Some(_)) => break,
-                _ if Instant::now() >= deadline => {
-                    let _ = c.child.kill();
-                    let _ = c.child.wait();
-                    break;
-                }
-                _ => std::thread::sleep(Duration::from_millis(5)),
-            }
-        }
-    }
 }
 
 /// Writes the resolved array, scenario and gain files into the run folder (the processes get
@@ -389,8 +167,83 @@ fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, air: &AnyTransport, in
     Ok(Some(relay))
 }
 
+/// A flight being set up: what was loaded and decided before any process starts.
+struct Flight<'a> {
+    opts: &'a FlyOptions,
+    sc: Scenario,
+    array: ArrayConfig,
+    instance: String,
+    iox: bool,
+    out: PathBuf,
+    hosts: crate::hosts::Hosts,
+    mesh: FlightTransport,
+    array_file: PathBuf,
+    scenario_file: PathBuf,
+    gains_file: PathBuf,
+    seed: u64,
+    schedule: Vec<TimedEvent>,
+}
+
+/// The launcher's own ports for live requests (`mrfa kill | fault | attach | detach`).
+struct LivePorts {
+    requests: Box<dyn Subscriber<WorldRequest>>,
+    replies: Box<dyn Publisher<WorldResponse>>,
+    wake_monitors: Box<dyn Notifier>,
+}
+
 /// Flies: returns when the mission ends, or the plant stops, or on SIGINT/SIGTERM.
 pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
+    let f = prepare(opts)?;
+    let transport = f.mesh.args_for(Slot::Launcher, &[]).open(&f.instance, &node_name("launcher", 0))?;
+    if matches!(f.mesh, FlightTransport::Same(_)) && !f.iox && transport.live_nodes(&f.instance)?.iter().any(|n| n != "launcher") {
+        bail!("array instance {:?} is already running on this Zenoh network; pick another --name", f.instance);
+    }
+    let ground = open_ground(opts, &f.mesh, &transport, &f.instance, &f.out)?;
+    let mut live = LivePorts {
+        requests: transport.subscriber(Channel::Supervisor)?,
+        replies: transport.publisher(Channel::SupervisorReply)?,
+        wake_monitors: transport.notifier(Inbox::Monitor)?,
+    };
+    let mut sup = Supervisor::new(supervisor_setup(&f)?, Ports::open(&transport)?, mpsc::channel());
+    // Every step after the first child starts ends in the same clean-up, failed or not.
+    let result = start_processes(&mut sup, &f, &shutdown)
+        .and_then(|()| start_observers(&mut sup, &f, ground.as_ref()))
+        .and_then(|()| run_mission(&mut sup, &f, &mut live, &shutdown));
+    let processes: Vec<ProcessInfo> = sup.children.iter().map(|c| c.info.clone()).collect();
+    // Hung agents must be resumed to be stopped.
+    for c in &sup.children {
+        signal(c.info.pid, nix::sys::signal::Signal::SIGCONT);
+    }
+    stop_all(&mut sup.children);
+    // Late events (agents stopping) and the namespace itself.
+    let _ = sup.poll();
+    let events = std::mem::take(&mut sup.events);
+    let actions = std::mem::take(&mut sup.log);
+    drop(sup);
+    drop(live);
+    drop(ground);
+    drop(transport);
+    if f.iox {
+        iceoryx::remove_namespace(&f.instance)?;
+    }
+    let (wall_time_s, interrupted) = result?;
+    write_events(&f.out.join("events.jsonl"), &events)?;
+    Ok(FlightRun {
+        out: f.out,
+        transport: opts.transport.transport.as_str(),
+        instance: f.instance,
+        processes,
+        events,
+        actions,
+        wall_time_s,
+        interrupted,
+        seed: f.seed,
+    })
+}
+
+/// Loads and checks everything, claims the instance name and the run folder, and writes the
+/// configuration the processes will read.
+fn prepare(opts: &FlyOptions) -> Result<Flight<'_>> {
     let sc = files::load_scenario(&opts.scenario)?;
     let array = files::load_array(opts.array.as_deref().unwrap_or(&sc.array))?;
     let instance = opts.instance.clone().unwrap_or(array.name.clone());
@@ -416,7 +269,6 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
             eprintln!("  zenoh mesh on loopback; tools connect to {ep} (`mrfa status {instance} --transport zenoh --zenoh-connect {ep}`)");
         }
     }
-    let targs = mesh.args_for(Slot::Launcher, &[]);
     let (array_file, scenario_file, gains_file) = write_config(&out, opts)?;
     let seed = opts.seed.unwrap_or(sc.seed);
     let ids: Vec<u16> = array.modules.iter().map(|m| m.id).collect();
@@ -424,251 +276,185 @@ pub fn fly(opts: &FlyOptions, shutdown: Arc<AtomicBool>) -> Result<FlightRun> {
     if let Some(why) = hosts.check_partitions(&schedule) {
         bail!("{why}");
     }
-    let transport = targs.open(&instance, &node_name("launcher", 0))?;
-    if matches!(mesh, FlightTransport::Same(_)) && !iox && transport.live_nodes(&instance)?.iter().any(|n| n != "launcher") {
-        bail!("array instance {instance:?} is already running on this Zenoh network; pick another --name");
-    }
-    let ground = open_ground(opts, &mesh, &transport, &instance, &out)?;
-    let hash = name_hash(&instance);
-    let mut cli_requests = transport.subscriber::<WorldRequest>(Channel::Supervisor)?;
-    let mut cli_replies = transport.publisher::<WorldResponse>(Channel::SupervisorReply)?;
-    let mut wake_monitors = transport.notifier(Inbox::Monitor)?;
-    let setup = SupervisorSetup {
-        instance: instance.clone(),
-        out: out.clone(),
-        array: array.clone(),
+    Ok(Flight { opts, sc, array, instance, iox, out, hosts, mesh, array_file, scenario_file, gains_file, seed, schedule })
+}
+
+fn supervisor_setup(f: &Flight) -> Result<SupervisorSetup> {
+    Ok(SupervisorSetup {
+        instance: f.instance.clone(),
+        out: f.out.clone(),
+        array: f.array.clone(),
         agent_launch: launch_of("module-agent")?,
-        scenario_file: scenario_file.clone(),
-        gains_file,
-        transport: mesh.clone(),
-        hosts: hosts.clone(),
-        lockstep: opts.lockstep,
-        journal: opts.journal,
-        realtime: opts.realtime,
-        ramp_s: sc.control.ramp_s,
-    };
-    let mut sup = Supervisor::new(setup, Ports::open(&transport)?, mpsc::channel());
-    let result = (|| -> Result<(f64, bool)> {
-        let plant_launch = launch_of("plant-sim")?;
-        let mut plant = role_command(&plant_launch, "plant-sim");
-        plant
-            .args(["--array"])
-            .arg(&array_file)
-            .arg("--scenario")
-            .arg(&scenario_file)
-            .args(["--instance", &instance, "--wait-start", "--out"])
-            .arg(&out)
-            .args(["--seed", &seed.to_string(), "--realtime", &opts.realtime.to_string()]);
-        if opts.lockstep {
-            plant.arg("--lockstep");
-        }
-        if !schedule.is_empty() {
-            plant.arg("--events");
-        }
-        if let Some(d) = opts.duration_s {
-            plant.args(["--duration", &if d.is_finite() { d.to_string() } else { "0".into() }]);
-        }
-        let plant = hosts.plant.command(&plant, &mesh.args_for(Slot::Plant, &[Slot::Launcher]).to_args(), None);
-        let plant = spawn(plant, "plant-sim", None, &out.join("logs/plant-sim.log"), sup.ready_sender())?;
-        sup.children.push(plant);
-        sup.start_agents(&array_file)?;
-        // Readiness: every process has its ports open…
-        let n = sup.children.len();
-        sup.wait_ready(n, Duration::from_secs(20))?;
-        // …and every agent follows the same elected leader.
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            sup.poll()?;
-            let leaders: Vec<u16> = array.modules.iter().filter_map(|m| sup.presence.get(&m.id).map(|p| p.leader_seen)).collect();
-            if leaders.len() == array.modules.len() && leaders.iter().all(|&l| l != 0 && l == leaders[0]) {
-                break;
-            }
-            if Instant::now() >= deadline || shutdown.load(Ordering::Relaxed) {
-                bail!("no agreed leader within 20 s: {:?}", sup.presence.values().map(|p| (p.id, p.leader_seen)).collect::<Vec<_>>());
-            }
-            sup.ports.inbox.wait(Duration::from_millis(10))?;
-        }
-        // The flight recorder: `mrfa record` on the public channels, as a ground station
-        // would tap them (flight.mcap is merged from it and truth.csv after the flight).
-        if opts.record {
-            let mut rec = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
-            rec.arg("record").arg(&instance).arg("--out").arg(out.join(crate::recording::record::WIRE_FILE));
-            rec.arg("--report").arg(out.join(crate::recording::record::WIRE_REPORT));
-            rec.args(observer_args(&mesh, ground.as_ref()));
-            sup.children.push(spawn(rec, "recorder", None, &out.join("logs/recorder.log"), sup.ready_sender())?);
-            sup.wait_ready(1, Duration::from_secs(20))?;
-        }
-        if let Some(addr) = &opts.view {
-            let mut v = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
-            v.arg("view").arg(&instance).args(["--listen", addr]).arg("--endpoint-file").arg(out.join("view-endpoint.txt"));
-            v.args(observer_args(&mesh, ground.as_ref()));
-            sup.children.push(spawn(v, "view", None, &out.join("logs/view.log"), sup.ready_sender())?);
-            sup.wait_ready(1, Duration::from_secs(20))?;
-            if opts.progress {
-                let url = std::fs::read_to_string(out.join("view-endpoint.txt")).unwrap_or_default();
-                eprintln!("  live view (Foxglove or Lichtblick: Open connection → Foxglove WebSocket): {}", url.trim());
-            }
-        }
-        // START is idempotent at the plant: sent again until answered (over Zenoh a request
-        // sent before the plant's subscription has reached the launcher goes nowhere).
-        let mut start_ids = vec![sup.send(kind::START, 0)?];
-        let started = Instant::now();
-        let mut start_sent = Instant::now();
-        let mut acknowledged = false;
-        let mut stop_sent = false;
-        let mut last_progress = Instant::now();
-        let mut scanned = 0usize;
-        let total = opts.duration_s.unwrap_or(sc.duration_s);
-        loop {
-            sup.ports.inbox.wait(Duration::from_millis(50))?;
-            while let Some(r) = sup.ports.responses.try_recv()? {
-                if start_ids.contains(&r.request_id) {
-                    acknowledged = true;
-                }
-            }
-            sup.poll()?;
-            // Scheduled events: the plant holds the clock at the event's tick until we resume.
-            while scanned < sup.events.len() {
-                let e = sup.events[scanned];
-                scanned += 1;
-                if e.kind == event_kind::EVENT_DUE && e.header.sender == 0 {
-                    sup.paused = true;
-                    match schedule.get(e.value as usize) {
-                        Some(ev) => {
-                            let rec = sup.execute(&ev.action, Some(e.t_s));
-                            if opts.progress {
-                                eprintln!("\r  t = {:6.3} s  {} {}: {}", rec.t_s, rec.kind, rec.id, rec.message);
-                            }
-                        }
-                        None => sup.resume(0)?,
-                    }
-                }
-            }
-            // Live requests: `mrfa kill | fault | attach | detach`.
-            while let Some(req) = cli_requests.try_recv()? {
-                if req.header.array_hash == hash {
-                    sup.serve(&req, &mut *cli_replies)?;
-                    wake_monitors.notify()?;
-                }
-            }
-            if opts.progress && last_progress.elapsed() > Duration::from_millis(250) {
-                last_progress = Instant::now();
-                let leader = sup.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map(|e| e.id).unwrap_or(0);
-                let total_txt = if total.is_finite() { format!("{total:.1}") } else { "∞".into() };
-                let running = sup.children.iter().filter(|c| !c.exited).count();
-                eprint!("\r  t = {:6.2} / {total_txt} s   leader #{leader}   {running} processes   ", sup.t_s);
-            }
-            if let Ok(Some(status)) = sup.children[0].child.try_wait() {
-                sup.children[0].exited = true;
-                if !status.success() {
-                    bail!("plant-sim failed ({status}); see {}/logs/plant-sim.log", out.display());
-                }
-                break;
-            }
-            if !acknowledged && started.elapsed() > Duration::from_secs(20) {
-                bail!("plant-sim did not acknowledge START within 20 s");
-            }
-            if !acknowledged && start_sent.elapsed() > Duration::from_millis(500) {
-                start_ids.push(sup.send(kind::START, 0)?);
-                start_sent = Instant::now();
-            }
-            if shutdown.load(Ordering::Relaxed) && !stop_sent {
-                sup.send(kind::STOP, 0)?;
-                stop_sent = true;
-            }
-        }
-        if opts.progress {
-            eprintln!();
-        }
-        Ok((started.elapsed().as_secs_f64(), stop_sent))
-    })();
-    let processes: Vec<ProcessInfo> = sup.children.iter().map(|c| c.info.clone()).collect();
-    // Hung agents must be resumed to be stopped.
-    for c in &sup.children {
-        signal(c.info.pid, nix::sys::signal::Signal::SIGCONT);
-    }
-    stop_all(&mut sup.children);
-    // Late events (agents stopping) and the namespace itself.
-    let _ = sup.poll();
-    let events = std::mem::take(&mut sup.events);
-    let actions = std::mem::take(&mut sup.log);
-    drop(sup);
-    drop((cli_requests, cli_replies, wake_monitors));
-    drop(transport);
-    if iox {
-        iceoryx::remove_namespace(&instance)?;
-    }
-    let (wall_time_s, interrupted) = result?;
-    write_events(&out.join("events.jsonl"), &events)?;
-    Ok(FlightRun {
-        out,
-        transport: opts.transport.transport.as_str(),
-        instance,
-        processes,
-        events,
-        actions,
-        wall_time_s,
-        interrupted,
-        seed,
+        scenario_file: f.scenario_file.clone(),
+        gains_file: f.gains_file.clone(),
+        transport: f.mesh.clone(),
+        hosts: f.hosts.clone(),
+        lockstep: f.opts.lockstep,
+        journal: f.opts.journal,
+        realtime: f.opts.realtime,
+        ramp_s: f.sc.control.ramp_s,
     })
 }
 
-/// The name events.jsonl and recordings give an event kind.
-pub fn event_kind_name(kind: u16) -> &'static str {
-    match kind {
-        event_kind::ELECTED => "elected",
-        event_kind::STOOD_DOWN => "stood_down",
-        event_kind::REALLOCATED => "reallocated",
-        event_kind::REJECTED => "rejected",
-        event_kind::READY => "ready",
-        event_kind::HOLDING => "holding",
-        event_kind::MEMBER_LOST => "member_lost",
-        event_kind::MEMBER_JOINED => "member_joined",
-        event_kind::HEALTH => "motor_health",
-        event_kind::CONTROL => "control",
-        event_kind::EVENT_DUE => "event_due",
-        event_kind::ACTION => "action",
-        event_kind::REFUSED => "refused",
-        event_kind::ESTIMATE => "estimate",
-        _ => "other",
+/// plant-sim's command line: it waits for START and, with a schedule, holds the clock at
+/// every scheduled event.
+fn plant_command(f: &Flight) -> Result<Command> {
+    let opts = f.opts;
+    let mut plant = role_command(&launch_of("plant-sim")?, "plant-sim");
+    plant
+        .args(["--array"])
+        .arg(&f.array_file)
+        .arg("--scenario")
+        .arg(&f.scenario_file)
+        .args(["--instance", &f.instance, "--wait-start", "--out"])
+        .arg(&f.out)
+        .args(["--seed", &f.seed.to_string(), "--realtime", &opts.realtime.to_string()]);
+    if opts.lockstep {
+        plant.arg("--lockstep");
+    }
+    if !f.schedule.is_empty() {
+        plant.arg("--events");
+    }
+    if let Some(d) = opts.duration_s {
+        plant.args(["--duration", &if d.is_finite() { d.to_string() } else { "0".into() }]);
+    }
+    Ok(f.hosts.plant.command(&plant, &f.mesh.args_for(Slot::Plant, &[Slot::Launcher]).to_args(), None))
+}
+
+/// Starts plant-sim and the agents; returns when every process has its ports open and every
+/// agent follows the same elected leader.
+fn start_processes(sup: &mut Supervisor, f: &Flight, shutdown: &AtomicBool) -> Result<()> {
+    let plant = spawn(plant_command(f)?, "plant-sim", None, &f.out.join("logs/plant-sim.log"), sup.ready_sender())?;
+    sup.children.push(plant);
+    sup.start_agents(&f.array_file)?;
+    let n = sup.children.len();
+    sup.wait_ready(n, Duration::from_secs(20))?;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let modules = &f.array.modules;
+    loop {
+        sup.poll()?;
+        let leaders: Vec<u16> = modules.iter().filter_map(|m| sup.presence.get(&m.id).map(|p| p.leader_seen)).collect();
+        if leaders.len() == modules.len() && leaders.iter().all(|&l| l != 0 && l == leaders[0]) {
+            return Ok(());
+        }
+        if Instant::now() >= deadline || shutdown.load(Ordering::Relaxed) {
+            bail!("no agreed leader within 20 s: {:?}", sup.presence.values().map(|p| (p.id, p.leader_seen)).collect::<Vec<_>>());
+        }
+        sup.ports.inbox.wait(Duration::from_millis(10))?;
     }
 }
 
-fn write_events(path: &Path, events: &[Event]) -> Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    for e in events {
-        let kind = event_kind_name(e.kind);
-        let line = serde_json::json!({ "t_s": e.t_s, "kind": kind, "id": e.id, "leader": e.leader, "epoch": e.epoch, "value": e.value, "text": e.text() });
-        writeln!(f, "{line}")?;
+/// The flight recorder (`mrfa record` on the public channels, as a ground station would tap
+/// them: flight.mcap is merged from it and truth.csv after the flight) and the live view.
+fn start_observers(sup: &mut Supervisor, f: &Flight, ground: Option<&GroundRelay>) -> Result<()> {
+    let (opts, out) = (f.opts, &f.out);
+    if opts.record {
+        let mut rec = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
+        rec.arg("record").arg(&f.instance).arg("--out").arg(out.join(crate::recording::record::WIRE_FILE));
+        rec.arg("--report").arg(out.join(crate::recording::record::WIRE_REPORT));
+        rec.args(observer_args(&f.mesh, ground));
+        sup.children.push(spawn(rec, "recorder", None, &out.join("logs/recorder.log"), sup.ready_sender())?);
+        sup.wait_ready(1, Duration::from_secs(20))?;
     }
-    f.flush()?;
+    if let Some(addr) = &opts.view {
+        let mut v = Command::new(std::env::current_exe().context("cannot find the mrfa executable")?);
+        v.arg("view").arg(&f.instance).args(["--listen", addr]).arg("--endpoint-file").arg(out.join("view-endpoint.txt"));
+        v.args(observer_args(&f.mesh, ground));
+        sup.children.push(spawn(v, "view", None, &out.join("logs/view.log"), sup.ready_sender())?);
+        sup.wait_ready(1, Duration::from_secs(20))?;
+        if opts.progress {
+            let url = std::fs::read_to_string(out.join("view-endpoint.txt")).unwrap_or_default();
+            eprintln!("  live view (Foxglove or Lichtblick: Open connection → Foxglove WebSocket): {}", url.trim());
+        }
+    }
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::{FlightTransport, Slot};
-    use mrfa_shared::transport::{
-        any::{TransportArgs, TransportKind},
-        zenoh::load_config,
-    };
-
-    #[test]
-    fn a_mesh_process_dials_exactly_its_peers() {
-        let args = TransportArgs { transport: TransportKind::Zenoh, ..Default::default() };
-        let mesh = FlightTransport::Mesh { args, base: 7447, _reserved: None };
-        let connect = |me: Slot, others: &[Slot]| {
-            let c = load_config(&mesh.args_for(me, others).zenoh(), mrfa_shared::transport::zenoh::PEER_CONFIG).unwrap();
-            serde_json::from_str::<Vec<String>>(&c.get_json("connect/endpoints").unwrap()).unwrap()
-        };
-        assert!(connect(Slot::Launcher, &[]).is_empty(), "the launcher dialled the config's 7447: its own port");
-        assert_eq!(connect(Slot::Plant, &[Slot::Launcher]), ["tcp/127.0.0.1:7447"]);
-        assert_eq!(connect(Slot::Agent(2), &[Slot::Launcher, Slot::Plant, Slot::Agent(1)]).len(), 3);
+/// Starts the mission clock and runs the mission: scheduled events as the plant announces them,
+/// live requests as they come, until plant-sim exits. Returns (wall time s, stopped by a signal).
+fn run_mission(sup: &mut Supervisor, f: &Flight, live: &mut LivePorts, shutdown: &AtomicBool) -> Result<(f64, bool)> {
+    let opts = f.opts;
+    let hash = name_hash(&f.instance);
+    // START is idempotent at the plant: sent again until answered (over Zenoh a request
+    // sent before the plant's subscription has reached the launcher goes nowhere).
+    let mut start_ids = vec![sup.send(RequestKind::Start, 0)?];
+    let started = Instant::now();
+    let mut start_sent = Instant::now();
+    let mut acknowledged = false;
+    let mut stop_sent = false;
+    let mut last_progress = Instant::now();
+    let mut scanned = 0usize;
+    let total = opts.duration_s.unwrap_or(f.sc.duration_s);
+    loop {
+        sup.ports.inbox.wait(Duration::from_millis(50))?;
+        while let Some(r) = sup.ports.responses.try_recv()? {
+            acknowledged |= start_ids.contains(&r.request_id);
+        }
+        sup.poll()?;
+        scanned = execute_due_events(sup, &f.schedule, scanned, opts.progress)?;
+        // Live requests: `mrfa kill | fault | attach | detach`.
+        while let Some(req) = live.requests.try_recv()? {
+            if req.header.array_hash == hash {
+                sup.serve(&req, &mut *live.replies)?;
+                live.wake_monitors.notify()?;
+            }
+        }
+        if opts.progress && last_progress.elapsed() > Duration::from_millis(250) {
+            last_progress = Instant::now();
+            print_progress(sup, total);
+        }
+        if let Ok(Some(status)) = sup.children[0].child.try_wait() {
+            sup.children[0].exited = true;
+            if !status.success() {
+                bail!("plant-sim failed ({status}); see {}/logs/plant-sim.log", f.out.display());
+            }
+            break;
+        }
+        if !acknowledged && started.elapsed() > Duration::from_secs(20) {
+            bail!("plant-sim did not acknowledge START within 20 s");
+        }
+        if !acknowledged && start_sent.elapsed() > Duration::from_millis(500) {
+            start_ids.push(sup.send(RequestKind::Start, 0)?);
+            start_sent = Instant::now();
+        }
+        if shutdown.load(Ordering::Relaxed) && !stop_sent {
+            sup.send(RequestKind::Stop, 0)?;
+            stop_sent = true;
+        }
     }
-
-    #[test]
-    fn the_launcher_expects_the_build_ids_the_roles_print() {
-        assert_eq!(env!("MRFA_AGENT_BUILD_ID"), module_agent::cli::BUILD_ID);
-        assert_eq!(env!("MRFA_PLANT_BUILD_ID"), plant_sim::cli::BUILD_ID);
+    if opts.progress {
+        eprintln!();
     }
+    Ok((started.elapsed().as_secs_f64(), stop_sent))
+}
+
+/// Scheduled events: the plant holds the clock at an event's tick (EVENT_DUE) until the
+/// supervisor has executed it and resumes. Looks at the events after `scanned`; returns how
+/// many have been looked at.
+fn execute_due_events(sup: &mut Supervisor, schedule: &[TimedEvent], mut scanned: usize, progress: bool) -> Result<usize> {
+    while scanned < sup.events.len() {
+        let e = sup.events[scanned];
+        scanned += 1;
+        if e.kind != event_kind::EVENT_DUE || e.header.sender != 0 {
+            continue;
+        }
+        sup.paused = true;
+        match schedule.get(e.value as usize) {
+            Some(ev) => {
+                let rec = sup.execute(&ev.action, Some(e.t_s));
+                if progress {
+                    eprintln!("\r  t = {:6.3} s  {} {}: {}", rec.t_s, rec.kind, rec.id, rec.message);
+                }
+            }
+            None => sup.resume(0)?,
+        }
+    }
+    Ok(scanned)
+}
+
+fn print_progress(sup: &Supervisor, total_s: f64) {
+    let leader = sup.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map(|e| e.id).unwrap_or(0);
+    let total_txt = if total_s.is_finite() { format!("{total_s:.1}") } else { "∞".into() };
+    let running = sup.children.iter().filter(|c| !c.exited).count();
+    eprint!("\r  t = {:6.2} / {total_txt} s   leader #{leader}   {running} processes   ", sup.t_s);
 }

@@ -2,7 +2,7 @@
 //! array (`mrfa up` / `mrfa fly`), which executes them through the leader and the plant
 //! ([`crate::supervisor`]) and answers with what happened or why it was refused.
 
-use crate::supervisor::request_of;
+use crate::requests::request_of;
 use anyhow::{Result, bail};
 use mrfa_shared::{
     channels::{Channel, Inbox, node_name},
@@ -65,7 +65,7 @@ pub fn request(array: &str, action: &Action, targs: &TransportArgs) -> Result<St
     loop {
         while let Some(r) = replies.try_recv()? {
             if r.request_id == request_id && r.header.array_hash == hash {
-                return if r.ok == 1 { Ok(r.message().to_string()) } else { bail!("{}", r.message()) };
+                return if r.done() { Ok(r.message().to_string()) } else { bail!("{}", r.message()) };
             }
         }
         if Instant::now() >= deadline {

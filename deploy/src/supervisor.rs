@@ -6,7 +6,11 @@
 //! attaches and detaches (admin channel), the plant docks and releases bodies and injects motor
 //! faults (world channel), and the supervisor only starts and signals processes.
 
-use crate::launcher::{FlightTransport, Launch, Ready, Running, Slot, role_command, spawn};
+use crate::{
+    mesh::{FlightTransport, Slot},
+    process::{Launch, Ready, Running, role_command, spawn},
+    requests::action_of,
+};
 use anyhow::{Result, anyhow, bail};
 use mrfa_shared::{
     ModuleId, ModuleSpec,
@@ -19,7 +23,7 @@ use mrfa_shared::{
         Header,
         agent_to_all::{Event, Presence, event_kind},
         plant_to_agent::SensorFrame,
-        world::{WorldRequest, WorldResponse, admin, kind},
+        world::{AdminKind, Answer, RequestKind, WorldRequest, WorldResponse},
     },
 };
 use serde::Serialize;
@@ -30,6 +34,8 @@ use std::{
 };
 
 /// How long the supervisor waits for an answer of the plant or the leader (wall time).
+mod actions;
+
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
 /// How long a (re)started agent may take to open its ports.
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
@@ -284,7 +290,7 @@ impl Supervisor {
         loop {
             while let Some(r) = self.ports.responses.try_recv()? {
                 if r.request_id == req.request_id && r.header.array_hash == self.hash {
-                    return Ok((r.ok == 1, r.message().to_string()));
+                    return Ok((r.done(), r.message().to_string()));
                 }
             }
             self.poll()?;
@@ -296,23 +302,23 @@ impl Supervisor {
     }
 
     /// Sends a fire-and-forget request to the plant (pause, resume, start, stop).
-    pub fn send(&mut self, kind: u8, id: ModuleId) -> Result<u64> {
-        let req = self.next_request(kind, id);
+    pub fn send(&mut self, kind: RequestKind, id: ModuleId) -> Result<u64> {
+        let req = self.next_request(kind.into(), id);
         self.ports.requests.publish(&req)?;
         self.ports.wake_plant.notify()?;
         Ok(req.request_id)
     }
 
-    /// Sends an admin request and waits for the leader's answer: (code, text) with code 1
-    /// done, 0 refused, 2 ask again (hand-over).
-    fn leader(&mut self, req: WorldRequest) -> Result<(u8, String)> {
+    /// Sends an admin request and waits for the leader's answer and its text.
+    fn leader(&mut self, req: WorldRequest) -> Result<(Answer, String)> {
         self.ports.admin.publish(&req)?;
         self.ports.wake_agents.notify()?;
         let deadline = Instant::now() + ANSWER_TIMEOUT;
         loop {
             while let Some(r) = self.ports.admin_replies.try_recv()? {
                 if r.request_id == req.request_id && r.header.array_hash == self.hash {
-                    return Ok((r.ok, r.message().to_string()));
+                    let answer = r.answer().map_err(|e| anyhow!("leader's answer to request {}: {e}", req.request_id))?;
+                    return Ok((answer, r.message().to_string()));
                 }
             }
             self.poll()?;
@@ -328,7 +334,7 @@ impl Supervisor {
     pub fn resume(&mut self, silent: ModuleId) -> Result<()> {
         if self.paused {
             self.paused = false;
-            self.send(kind::RESUME, silent)?;
+            self.send(RequestKind::Resume, silent)?;
         }
         Ok(())
     }
@@ -409,163 +415,6 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Executes `action`; returns the module the plant should stop waiting for and the text.
-    fn run_action(&mut self, action: &Action) -> Result<(ModuleId, String)> {
-        use nix::sys::signal::Signal as Sig;
-        match *action {
-            Action::Kill { id, signal } => {
-                let child = self.child_of(id).ok_or_else(|| anyhow!("module {id} has no running agent"))?;
-                let pid = nix::unistd::Pid::from_raw(child.info.pid as i32);
-                let sig = match signal {
-                    Signal::Kill => Sig::SIGKILL,
-                    Signal::Stop => Sig::SIGSTOP,
-                    Signal::Cont => Sig::SIGCONT,
-                };
-                nix::sys::signal::kill(pid, sig).map_err(|e| anyhow!("kill {sig} of module {id} (pid {pid}): {e}"))?;
-                if signal == Signal::Kill {
-                    let _ = child.child.wait(); // reaped: the transport sees it dead at once
-                    child.exited = true;
-                }
-                let silent = if signal == Signal::Cont { 0 } else { id };
-                Ok((silent, format!("module {id}: {sig} sent to pid {pid}")))
-            }
-            Action::Restart { id } => {
-                if !self.docked.iter().any(|m| m.id == id) {
-                    bail!("module {id} is not docked");
-                }
-                if self.child_of(id).is_some_and(|c| !matches!(c.child.try_wait(), Ok(Some(_)))) {
-                    bail!("module {id}'s agent is still running (kill it first)");
-                }
-                self.start_agent(id)?;
-                Ok((0, format!("module {id}: agent restarted")))
-            }
-            Action::Fault { id, fault } => {
-                let (code, value) = fault.code();
-                let mut req = self.next_request(kind::FAULT, id);
-                req.fault = code;
-                req.value = value;
-                let (ok, msg) = self.plant(req)?;
-                if !ok {
-                    bail!("{msg}");
-                }
-                Ok((0, msg))
-            }
-            Action::Gust { .. } | Action::Payload { .. } | Action::PayloadDrop => {
-                // Plant-only: the request carries everything (the modules are not told).
-                let next = self.next_request(0, 0);
-                let (ok, msg) = self.plant(request_of(action, next.header, next.request_id))?;
-                if !ok {
-                    bail!("{msg}");
-                }
-                Ok((0, msg))
-            }
-            Action::Attach { spec } => {
-                let mut req = self.next_request(admin::CHECK_ATTACH, spec.id);
-                (req.cell_q, req.cell_r, req.kappa) = (spec.cell.q, spec.cell.r, spec.hand.kappa());
-                let (code, msg) = self.leader(req)?;
-                if code != 1 {
-                    bail!("{msg}");
-                }
-                let mut dock = self.next_request(kind::ATTACH, spec.id);
-                (dock.cell_q, dock.cell_r, dock.kappa) = (spec.cell.q, spec.cell.r, spec.hand.kappa());
-                let (ok, plant_msg) = self.plant(dock)?;
-                if !ok {
-                    bail!("{plant_msg}");
-                }
-                let at = self.docked.partition_point(|m| m.id < spec.id);
-                self.docked.insert(at, spec);
-                self.start_agent(spec.id)?;
-                Ok((0, format!("{msg}; {plant_msg}; agent started")))
-            }
-            Action::Detach { id } => self.detach(id),
-            Action::Cut { host } | Action::Heal { host } => self.partition(action, host),
-        }
-    }
-
-    /// The module leading now, as the newest election says (0: none yet).
-    fn current_leader(&self) -> ModuleId {
-        self.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map_or(0, |e| e.id)
-    }
-
-    /// Cuts or heals a host with the hosts file's commands.
-    fn partition(&mut self, action: &Action, host: HostRef) -> Result<(ModuleId, String)> {
-        let cut = matches!(action, Action::Cut { .. });
-        let n = match (host, cut) {
-            (HostRef::Index(n), _) => n,
-            (HostRef::Leader, true) => {
-                let leader = self.current_leader();
-                let n = self.hosts.index_of_module(leader).ok_or_else(|| anyhow!("no host carries the leader (module {leader})"))?;
-                self.cut_leader_host = Some(n);
-                n
-            }
-            (HostRef::Leader, false) => self.cut_leader_host.take().ok_or_else(|| anyhow!("heal of leader: no leader's host was cut"))?,
-        };
-        let place = self.hosts.hosts.get(n as usize - 1).ok_or_else(|| anyhow!("no host h{n} ({} hosts)", self.hosts.hosts.len()))?;
-        let what = format!("{} h{n}", action.kind());
-        crate::hosts::run_command(&what, if cut { &place.cut } else { &place.heal })?;
-        self.last_partition = Some((format!("h{n}"), place.modules.clone()));
-        let leader = match (host, cut) {
-            (HostRef::Leader, true) => format!(" (the leader's host, module {})", self.current_leader()),
-            (HostRef::Leader, false) => " (the cut leader's host)".to_string(),
-            _ => String::new(),
-        };
-        Ok((0, format!("host h{n}{leader} with modules {:?} {}", place.modules, if cut { "cut off" } else { "back" })))
-    }
-
-    fn detach(&mut self, id: ModuleId) -> Result<(ModuleId, String)> {
-        if !self.docked.iter().any(|m| m.id == id) {
-            bail!("detach refused: module {id} is not docked");
-        }
-        let rest: Vec<_> = self.docked.iter().filter(|m| m.id != id).map(|m| m.cell).collect();
-        if !disconnected_cells(&rest).is_empty() {
-            bail!("detach refused: without module {id} the array would split in two");
-        }
-        let mut handed_over = false;
-        let msg = loop {
-            let req = self.next_request(admin::PREPARE_DETACH, id);
-            let (code, msg) = self.leader(req)?;
-            match code {
-                1 => break msg,
-                2 if !handed_over => {
-                    // The leader leaves: let the clock run until another module leads.
-                    handed_over = true;
-                    self.resume(0)?;
-                    let t0 = self.t_s;
-                    self.wait_mission(t0 + 0.05, ANSWER_TIMEOUT)?;
-                }
-                2 => bail!("detach of the leader {id}: no other module took over"),
-                _ => bail!("{msg}"),
-            }
-        };
-        // The leader ramps the module's share out to its own weight (docs/control.md): once
-        // it carries only itself, the plant releases the body and the rest feel nothing.
-        self.resume(0)?;
-        let t0 = self.t_s;
-        self.wait_mission(t0 + self.ramp_s + RELEASE_MARGIN_S, ANSWER_TIMEOUT)?;
-        let release = self.next_request(kind::DETACH, id);
-        let (ok, plant_msg) = self.plant(release)?;
-        if !ok {
-            bail!("{plant_msg}");
-        }
-        let commit = self.next_request(admin::COMMIT_DETACH, id);
-        let _ = self.leader(commit);
-        self.docked.retain(|m| m.id != id);
-        // The agent exits by itself on the commit; make sure.
-        let deadline = Instant::now() + Duration::from_secs(3);
-        if let Some(c) = self.child_of(id) {
-            while !matches!(c.child.try_wait(), Ok(Some(_))) {
-                if Instant::now() >= deadline {
-                    let _ = c.child.kill();
-                    let _ = c.child.wait();
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(2)); // reaping a child, not a control path
-            }
-            c.exited = true;
-        }
-        Ok((0, format!("{msg}; {plant_msg}; agent exited")))
-    }
-
     /// Executes an action and records it. Scheduled actions run with the clock held; it is
     /// resumed afterwards.
     pub fn execute(&mut self, action: &Action, scheduled_at: Option<f64>) -> ActionRecord {
@@ -605,80 +454,12 @@ impl Supervisor {
         let action = match action_of(req) {
             Ok(a) => a,
             Err(why) => {
-                replies.publish(&WorldResponse::new(Header::new(self.hash, 0, 0), req.request_id, false, &why))?;
+                replies.publish(&WorldResponse::new(Header::new(self.hash, 0, 0), req.request_id, Answer::Refused, &why))?;
                 return Ok(());
             }
         };
         let rec = self.execute(&action, None);
-        replies.publish(&WorldResponse::new(Header::new(self.hash, 0, 0), req.request_id, rec.ok, &rec.message))?;
+        replies.publish(&WorldResponse::new(Header::new(self.hash, 0, 0), req.request_id, rec.ok.into(), &rec.message))?;
         Ok(())
     }
-}
-
-/// The action a supervisor request asks for.
-pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
-    use mrfa_shared::{Cell, Hand};
-    let id = req.id;
-    Ok(match req.kind {
-        kind::KILL => Action::Kill { id, signal: Signal::from_code(req.fault).ok_or(format!("unknown signal code {}", req.fault))? },
-        kind::RESTART => Action::Restart { id },
-        kind::FAULT => Action::Fault {
-            id,
-            fault: match req.fault {
-                0 => FaultSpec::Clear,
-                1 => FaultSpec::Off,
-                2 => FaultSpec::Stuck(req.value),
-                3 => FaultSpec::Degrade(req.value),
-                c => return Err(format!("unknown fault code {c}")),
-            },
-        },
-        kind::ATTACH => Action::Attach {
-            spec: ModuleSpec {
-                id,
-                cell: Cell::new(req.cell_q, req.cell_r),
-                hand: Hand::from_kappa(req.kappa).ok_or_else(|| format!("handedness code {} is neither 1 (ccw) nor 2 (cw)", req.kappa))?,
-            },
-        },
-        kind::DETACH => Action::Detach { id },
-        kind::GUST => Action::Gust { force_n: req.value },
-        kind::PAYLOAD => Action::Payload { mass_kg: req.value, pos_m: [req.x_m, req.y_m] },
-        kind::PAYLOAD_DROP => Action::PayloadDrop,
-        kind::CUT | kind::HEAL => {
-            let host = match id {
-                0 => HostRef::Leader,
-                n => HostRef::Index(u8::try_from(n).map_err(|_| format!("host index {n} is not h1 … h255"))?),
-            };
-            if req.kind == kind::CUT { Action::Cut { host } } else { Action::Heal { host } }
-        }
-        k => return Err(format!("unknown supervisor request kind {k}")),
-    })
-}
-
-/// The request for `action` (what `mrfa kill | fault | attach | detach` send).
-pub fn request_of(action: &Action, header: Header, request_id: u64) -> WorldRequest {
-    let mut r = WorldRequest { header, request_id, id: action.id(), ..Default::default() };
-    match *action {
-        Action::Kill { signal, .. } => (r.kind, r.fault) = (kind::KILL, signal.code()),
-        Action::Restart { .. } => r.kind = kind::RESTART,
-        Action::Fault { fault, .. } => {
-            r.kind = kind::FAULT;
-            (r.fault, r.value) = fault.code();
-        }
-        Action::Attach { spec } => {
-            r.kind = kind::ATTACH;
-            (r.cell_q, r.cell_r, r.kappa) = (spec.cell.q, spec.cell.r, spec.hand.kappa());
-        }
-        Action::Detach { .. } => r.kind = kind::DETACH,
-        Action::Gust { force_n } => (r.kind, r.value) = (kind::GUST, force_n),
-        Action::Payload { mass_kg, pos_m: [x, y] } => (r.kind, r.value, r.x_m, r.y_m) = (kind::PAYLOAD, mass_kg, x, y),
-        Action::PayloadDrop => r.kind = kind::PAYLOAD_DROP,
-        Action::Cut { host } | Action::Heal { host } => {
-            r.kind = if matches!(action, Action::Cut { .. }) { kind::CUT } else { kind::HEAL };
-            r.id = match host {
-                HostRef::Leader => 0,
-                HostRef::Index(n) => n as u16,
-            };
-        }
-    }
-    r
 }

@@ -16,7 +16,7 @@ use mrfa_shared::{
     Cell, Hand, ModuleId, ModuleSpec,
     codec::append_record,
     wire::{
-        agent_to_all::health,
+        codes::HealthCode,
         coordinator_to_agent::{ArrayCommand, MAX_RAMPS, RampEntry},
         plant_to_agent::ModuleReading,
     },
@@ -73,7 +73,7 @@ impl SpecRow {
 pub struct LiveRow {
     /// Identity.
     pub spec: SpecRow,
-    /// Health code (`wire::agent_to_all::health`).
+    /// Health code (`wire::codes::HealthCode`).
     pub health: u8,
     /// The health's value (stuck output, degradation factor; 0 otherwise).
     pub health_value: f64,
@@ -83,23 +83,13 @@ pub struct LiveRow {
 
 /// Health as recorded: code and value, exactly (no clamping).
 pub fn health_code(h: MotorHealth) -> (u8, f64) {
-    match h {
-        MotorHealth::Healthy => (health::HEALTHY, 0.0),
-        MotorHealth::Dead => (health::DEAD, 0.0),
-        MotorHealth::Stuck(x) => (health::STUCK, x),
-        MotorHealth::Degraded(eta) => (health::DEGRADED, eta),
-    }
+    let (code, value) = h.to_wire();
+    (code.into(), value)
 }
 
 /// The health a recorded code and value stand for.
 pub fn health_of(code: u8, value: f64) -> Result<MotorHealth, String> {
-    match code {
-        health::HEALTHY => Ok(MotorHealth::Healthy),
-        health::DEAD => Ok(MotorHealth::Dead),
-        health::STUCK => Ok(MotorHealth::Stuck(value)),
-        health::DEGRADED => Ok(MotorHealth::Degraded(value)),
-        other => Err(format!("health code {other} is not one of 0..=3")),
-    }
+    HealthCode::try_from(code).map(|c| MotorHealth::from_wire(c, value)).map_err(|e| e.to_string())
 }
 
 /// The role's roster ([`Roster`]), as recorded: the docked modules, the live members, the

@@ -3,7 +3,7 @@
 use array_coordinator::alloc::MotorHealth;
 use mrfa_shared::{
     Cell, Hand, ModuleId, ModuleSpec,
-    wire::agent_to_all::{Presence, health, presence_flags},
+    wire::agent_to_all::{HealthCode, Presence, presence_flags},
 };
 use std::collections::BTreeMap;
 
@@ -35,11 +35,13 @@ pub fn spec_of(p: &Presence) -> ModuleSpec {
 
 /// Decodes a presence's health fields.
 pub fn health_of(p: &Presence) -> MotorHealth {
-    match p.motor_health {
-        health::DEAD => MotorHealth::Dead,
-        health::STUCK => MotorHealth::Stuck(p.health_value.clamp(0.0, 1.0)),
-        health::DEGRADED if p.health_value > 0.0 && p.health_value <= 1.0 => MotorHealth::Degraded(p.health_value),
-        _ => MotorHealth::Healthy,
+    // A checked presence's code is defined; its value is bounded here (a stuck PWM into
+    // [0, 1]; an η outside (0, 1] is no degradation the allocator can use).
+    match HealthCode::try_from(p.motor_health).map(|c| MotorHealth::from_wire(c, p.health_value)) {
+        Ok(MotorHealth::Stuck(u)) => MotorHealth::Stuck(u.clamp(0.0, 1.0)),
+        Ok(MotorHealth::Degraded(eta)) if !(eta > 0.0 && eta <= 1.0) => MotorHealth::Healthy,
+        Ok(h) => h,
+        Err(_) => MotorHealth::Healthy,
     }
 }
 

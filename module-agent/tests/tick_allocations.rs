@@ -6,6 +6,7 @@
 //! the coordinator journal of `mrfa fly` included.
 
 use module_agent::agent::{AgentConfig, AgentCore, AgentTuning, Outbox};
+use mrfa_shared::wire::agent_to_plant::Hold;
 use mrfa_shared::{
     ModuleId,
     alloc_count::{CountingAlloc, thread_allocations},
@@ -138,7 +139,7 @@ fn fly(ticks: u64, warmup: u64) -> Counts {
                 n.presence = Some(p);
             }
             for sp in n.out.setpoints.drain(..) {
-                if sp.hold == 0 || sp.hold == mrfa_shared::wire::agent_to_plant::hold::HOLD {
+                if matches!(Hold::try_from(sp.hold), Ok(Hold::Command | Hold::Hold)) {
                     n.u = sp.u;
                 }
             }

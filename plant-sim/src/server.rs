@@ -6,108 +6,39 @@
 //! steps as soon as every live module's setpoint for tick k is held (bounded by a wall-clock
 //! guard), which makes a no-fault run reproduce the in-process simulator exactly.
 
-use crate::{
-    World,
-    command_audit::CommandAudit,
-    rigid::{MotorFault, RigidPlant},
-    tick_latency::{LatencyStats, TickLatency},
-};
+use crate::{World, command_audit::CommandAudit, rigid::RigidPlant, tick_latency::TickLatency};
 use anyhow::{Context, Result};
-use mrfa_shared::alloc_count::{TickAllocations, allocations};
+use mrfa_shared::alloc_count::allocations;
 use mrfa_shared::{
-    Cell, Hand, ModuleSpec,
-    array::ArrayConfig,
     channels::{Channel, Inbox},
-    events::{Action, TimedEvent},
+    events::TimedEvent,
     logs::{self, AppliedRecord, CommandRecord, CsvLog, TruthRecord},
-    scenario::Scenario,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
-        Frame, Header, Reject, RejectCounts,
+        Frame, Header, Reject,
         agent_to_all::{Event, event_kind},
-        agent_to_plant::{MotorSetpoint, hold},
+        agent_to_plant::{Hold, MotorSetpoint},
         coordinator_to_agent::ArrayCommand,
         name_hash,
         plant_to_agent::SensorFrame,
-        world::{WorldRequest, WorldResponse, kind},
+        world::{RequestKind, WorldRequest, WorldResponse},
     },
 };
+mod config;
+mod id_set;
+mod world_requests;
+
+pub use config::{ALLOC_WARMUP_TICKS, ServerConfig, ServerReport};
+use id_set::IdSet;
 use nalgebra::Vector3;
-use serde::Serialize;
 use std::{
     collections::{BTreeMap, BTreeSet},
     fs::File,
     io::Write,
-    path::PathBuf,
     sync::atomic::{AtomicBool, Ordering},
     time::{Duration, Instant},
 };
-
-/// How plant-sim runs.
-#[derive(Debug, Clone)]
-pub struct ServerConfig {
-    /// Array (the bodies at start).
-    pub array: ArrayConfig,
-    /// Scenario (environment, rates, duration, initial state).
-    pub scenario: Scenario,
-    /// Array instance name (channel namespace).
-    pub instance: String,
-    /// Lockstep instead of real time.
-    pub lockstep: bool,
-    /// Wait for a START request before tick 0.
-    pub wait_start: bool,
-    /// Run folder for the logs.
-    pub out: PathBuf,
-    /// Seed of gusts and sensor noise.
-    pub seed: u64,
-    /// Lockstep: longest wall time to wait for the setpoints of one tick.
-    pub lockstep_guard: Duration,
-    /// Mission duration [s] (infinite: until STOP).
-    pub duration_s: f64,
-    /// Pause before each scheduled scenario event and announce it (EVENT_DUE) for the
-    /// launcher, which executes it and resumes the clock.
-    pub scheduled_events: bool,
-}
-
-/// What a run measured (written as plant.json).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct ServerReport {
-    /// Ticks stepped.
-    pub ticks: u64,
-    /// Mission time reached [s].
-    pub sim_time_s: f64,
-    /// Wall time from tick 0 [s].
-    pub wall_time_s: f64,
-    /// Tick latency and deadline misses ([`crate::tick_latency`]): a tick is timed from
-    /// publishing its frame to holding the last expected setpoint computed from it.
-    #[serde(flatten)]
-    pub latency: LatencyStats,
-    /// Real time: ticks that started more than one period late (the schedule was re-anchored).
-    pub overruns: u64,
-    /// Setpoints applied.
-    pub setpoints_applied: u64,
-    /// Setpoints refused because the frame they were computed from is older than the ESC
-    /// timeout.
-    pub stale_setpoints_refused: u64,
-    /// Commands named by applied setpoints that had not arrived yet when the run stopped
-    /// (setpoints that overtook their command: Zenoh does not order frames of two senders).
-    pub commands_in_flight_at_stop: u64,
-    /// Of those, the ones that had still not arrived after waiting for them: `mrfa verify`
-    /// reports each as an S3 violation.
-    pub commands_missing_at_stop: u64,
-    /// Frames dropped.
-    pub rejects: RejectCounts,
-    /// Frames its transport dropped before any check.
-    pub transport_drops: mrfa_shared::transport::Drops,
-    /// First crash: "t = … s: why".
-    pub crash: Option<String>,
-    /// Heap allocations of the process over its ticks after the first
-    /// [`ALLOC_WARMUP_TICKS`] (frame, setpoints, step, logs; [`mrfa_shared::alloc_count`]).
-    pub allocations: TickAllocations,
-}
-
-/// Ticks before the allocation count starts.
-pub const ALLOC_WARMUP_TICKS: u64 = 500;
+use world_requests::{Clock, handle_request};
 
 /// The run folder's CSV logs ([`mrfa_shared::logs`]), with the rows reused every tick.
 struct Logs {
@@ -160,15 +91,6 @@ impl Ports {
     }
 }
 
-/// The mission clock's state as world requests change it.
-struct Clock {
-    started: bool,
-    paused: bool,
-    stop: bool,
-    /// Wall time of tick 0 (real-time pacing).
-    wall0: Instant,
-}
-
 /// What the wait for one tick's setpoints has seen (reused every tick: no allocation).
 #[derive(Default)]
 struct TickWait {
@@ -178,33 +100,6 @@ struct TickWait {
     commanded: IdSet,
     /// Modules whose setpoint computed from frame k (or newer) is held.
     held: IdSet,
-}
-
-/// A few module ids, kept in a vector that is cleared, not freed, every tick (a `BTreeSet`
-/// allocated a node at the first insert of every tick).
-#[derive(Debug, Default)]
-struct IdSet(Vec<u16>);
-
-impl IdSet {
-    fn insert(&mut self, id: u16) {
-        if !self.0.contains(&id) {
-            self.0.push(id);
-        }
-    }
-    fn contains(&self, id: &u16) -> bool {
-        self.0.contains(id)
-    }
-    fn clear(&mut self) {
-        self.0.clear();
-    }
-    fn iter(&self) -> std::slice::Iter<'_, u16> {
-        self.0.iter()
-    }
-    fn extend(&mut self, ids: impl IntoIterator<Item = u16>) {
-        for id in ids {
-            self.insert(id);
-        }
-    }
 }
 
 /// The plant process: the rigid plant, its ports, logs and measurements.
@@ -331,11 +226,12 @@ impl<'a> Server<'a> {
                 continue;
             }
             let (ok, msg) = handle_request(&req, &mut self.plant, &mut self.clock, self.k, self.dt);
-            if ok && (req.kind == kind::RESUME || req.kind == kind::ATTACH) && req.id != 0 {
+            let kind = RequestKind::try_from(req.kind);
+            if ok && matches!(kind, Ok(RequestKind::Resume | RequestKind::Attach)) && req.id != 0 {
                 self.dead.insert(req.id); // the launcher froze, killed or just docked it
             }
             self.seq += 1;
-            self.ports.responses.publish(&WorldResponse::new(Header::new(self.hash, 0, self.seq), req.request_id, ok, &msg))?;
+            self.ports.responses.publish(&WorldResponse::new(Header::new(self.hash, 0, self.seq), req.request_id, ok.into(), &msg))?;
             self.ports.wake_monitor.notify()?;
         }
         Ok(())
@@ -495,7 +391,7 @@ impl<'a> Server<'a> {
             if sp.tick >= k {
                 self.wait.acked.insert(sp.id);
             }
-            if sp.hold == hold::ACK {
+            if sp.hold == Hold::Ack as u8 {
                 continue;
             }
             if crate::sensing::too_old(k, sp.tick, self.esc_timeout_ticks) {
@@ -598,79 +494,5 @@ impl<'a> Server<'a> {
         let lat: Vec<String> = report.latency.latencies_us.iter().map(|l| format!("{l:.1}")).collect();
         std::fs::write(out.join("latency_us.txt"), lat.join("\n"))?;
         Ok(report)
-    }
-}
-
-fn handle_request(req: &WorldRequest, plant: &mut RigidPlant, clock: &mut Clock, k: u64, dt: f64) -> (bool, String) {
-    match req.kind {
-        kind::START => {
-            if !clock.started {
-                clock.started = true;
-                clock.wall0 = Instant::now();
-            }
-            (true, "started".into())
-        }
-        kind::PAUSE => {
-            clock.paused = true;
-            (true, format!("paused at tick {k}"))
-        }
-        kind::RESUME => {
-            clock.paused = false;
-            // Real-time pacing resumes from now, not from the original start.
-            clock.wall0 = Instant::now() - Duration::from_secs_f64(k as f64 * dt);
-            (true, "resumed".into())
-        }
-        kind::STOP => {
-            clock.stop = true;
-            (true, "stopping".into())
-        }
-        kind::FAULT => {
-            if req.fault == 2 {
-                if !(0.0..=1.0).contains(&req.value) {
-                    return (false, format!("stuck value {} must be in [0, 1]", req.value));
-                }
-                return match plant.stick(req.id, req.value) {
-                    Ok(()) => (true, format!("module {}: motor stuck at {}", req.id, req.value)),
-                    Err(e) => (false, e.to_string()),
-                };
-            }
-            let fault = match req.fault {
-                0 => MotorFault::None,
-                1 => MotorFault::Off,
-                3 if req.value > 0.0 && req.value <= 1.0 => MotorFault::Degraded(req.value),
-                3 => return (false, format!("degradation factor {} must be in (0, 1]", req.value)),
-                other => return (false, format!("unknown fault code {other}")),
-            };
-            match plant.set_fault(req.id, fault) {
-                Ok(()) => (true, format!("module {}: {fault:?}", req.id)),
-                Err(e) => (false, e.to_string()),
-            }
-        }
-        kind::ATTACH => {
-            // A checked request: an attach's κ is 1 or 2 (Frame::check).
-            let hand = Hand::from_kappa(req.kappa).unwrap_or(Hand::Ccw);
-            let spec = ModuleSpec { id: req.id, cell: Cell::new(req.cell_q, req.cell_r), hand };
-            match plant.attach(spec) {
-                Ok(()) => (true, format!("module {} docked at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r)),
-                Err(e) => (false, format!("attach refused: {e}")),
-            }
-        }
-        // What only the world hears of: one code path with the in-process simulator.
-        kind::GUST | kind::PAYLOAD | kind::PAYLOAD_DROP => {
-            let action = match req.kind {
-                kind::GUST => Action::Gust { force_n: req.value },
-                kind::PAYLOAD => Action::Payload { mass_kg: req.value, pos_m: [req.x_m, req.y_m] },
-                _ => Action::PayloadDrop,
-            };
-            match plant.apply(&action) {
-                Ok(done) => (true, done),
-                Err(why) => (false, format!("{} refused: {why}", action.kind())),
-            }
-        }
-        kind::DETACH => match plant.detach(req.id) {
-            Ok(()) => (true, format!("module {} released", req.id)),
-            Err(e) => (false, format!("detach refused: {e}")),
-        },
-        other => (false, format!("unknown request kind {other}")),
     }
 }

@@ -224,7 +224,8 @@ impl Codec for WorldResponse {
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
         let m: ResponseMsg = from(Self::NAME, bytes)?;
-        let mut r = WorldResponse::new(m.header, m.request_id, m.ok == 1, m.message);
+        // The byte as sent, defined or not: Frame::check judges it, as for a zero-copy frame.
+        let mut r = WorldResponse::new(m.header, m.request_id, crate::wire::codes::Answer::Refused, m.message);
         r.ok = m.ok;
         Ok(r)
     }
@@ -359,7 +360,7 @@ mod tests {
             y_m: 0.0,
         };
         round_trip(request, GOLDEN[5]);
-        round_trip(WorldResponse::new(header(), 9, true, "ok"), GOLDEN[6]);
+        round_trip(WorldResponse::new(header(), 9, crate::wire::codes::Answer::Done, "ok"), GOLDEN[6]);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! request and what a scenario's `[[events]]` schedule (ARCHITECTURE.md §4, §6), plus the
 //! seeded random `[soak]` schedule. Pure: parsing, validation and generation only.
 
-use crate::{Cell, Hand, ModuleId, ModuleSpec, rng::Rng};
+use crate::{Cell, Hand, ModuleId, ModuleSpec, rng::Rng, wire::codes::FaultCode};
 use serde::{Deserialize, Serialize};
 
 /// A signal sent to an agent process.
@@ -76,13 +76,22 @@ impl FaultSpec {
             other => Err(format!("unknown fault {other:?} (expected off, stuck=U, degrade=ETA or clear)")),
         }
     }
-    /// (wire code, value): 0 clear, 1 off, 2 stuck, 3 degraded.
-    pub fn code(self) -> (u8, f64) {
+    /// (wire code, value).
+    pub fn code(self) -> (FaultCode, f64) {
         match self {
-            Self::Clear => (0, 0.0),
-            Self::Off => (1, 0.0),
-            Self::Stuck(u) => (2, u),
-            Self::Degrade(eta) => (3, eta),
+            Self::Clear => (FaultCode::Clear, 0.0),
+            Self::Off => (FaultCode::Off, 0.0),
+            Self::Stuck(u) => (FaultCode::Stuck, u),
+            Self::Degrade(eta) => (FaultCode::Degraded, eta),
+        }
+    }
+    /// The fault a wire code and value name (the value unchecked: the plant bounds it).
+    pub fn of_code(code: FaultCode, value: f64) -> Self {
+        match code {
+            FaultCode::Clear => Self::Clear,
+            FaultCode::Off => Self::Off,
+            FaultCode::Stuck => Self::Stuck(value),
+            FaultCode::Degraded => Self::Degrade(value),
         }
     }
 }

@@ -138,7 +138,7 @@ fn request() -> impl Strategy<Value = WorldRequest> {
 }
 
 fn response() -> impl Strategy<Value = WorldResponse> {
-    (header(), any::<u64>(), any::<bool>(), ".{0,200}").prop_map(|(h, rid, ok, m)| WorldResponse::new(h, rid, ok, &m))
+    (header(), any::<u64>(), any::<bool>(), ".{0,200}").prop_map(|(h, rid, ok, m)| WorldResponse::new(h, rid, ok.into(), &m))
 }
 
 /// Bytes that decode give a frame whose encoding decodes to the same bytes again.
@@ -208,7 +208,7 @@ proptest! {
             (c.landing <= 1 && c.ramps.iter().all(|e| e.out <= 1), c.content_valid(), checked(&c)),
             (m.hold <= 3, m.content_valid(), checked(&m)),
             (matches!(p.kappa, 1 | 2) && p.motor_health <= 3, p.content_valid(), checked(&p)),
-            (q.fault <= 3 && (q.kind != 5 || matches!(q.kappa, 1 | 2)), q.content_valid(), checked(&q)),
+            ((1..=14).contains(&q.kind) && q.fault <= 3 && (q.kind != 5 || matches!(q.kappa, 1 | 2)), q.content_valid(), checked(&q)),
             (r.ok <= 2, r.content_valid(), checked(&r)),
         ];
         for (i, (in_range, finite, got)) in cases.into_iter().enumerate() {

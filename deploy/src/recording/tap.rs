@@ -11,7 +11,7 @@ use mrfa_shared::{
     channels::{Channel, Inbox},
     transport::{Listener, Subscriber, Transport, any::AnyTransport},
     wire::{
-        agent_to_all::{Event, Presence, event_kind, health},
+        agent_to_all::{Event, HealthCode, Presence, event_kind},
         agent_to_plant::MotorSetpoint,
         coordinator_to_agent::ArrayCommand,
         name_hash,
@@ -39,7 +39,7 @@ const ARROW_AT_FULL_M: f64 = 0.3;
 #[derive(Debug, Clone, Copy)]
 struct Module {
     cell: Cell,
-    health: u8,
+    health: HealthCode,
     seen_s: f64,
     u: f64,
 }
@@ -135,8 +135,15 @@ impl Tap {
         let mut n = 0;
         while let Some(p) = self.presence.try_recv()? {
             if p.header.array_hash == self.hash {
-                let m = self.modules.entry(p.id).or_insert(Module { cell: Cell::new(p.cell_q, p.cell_r), health: 0, seen_s: 0.0, u: 0.0 });
-                (m.cell, m.health, m.seen_s) = (Cell::new(p.cell_q, p.cell_r), p.motor_health, p.t_s);
+                let m = self.modules.entry(p.id).or_insert(Module {
+                    cell: Cell::new(p.cell_q, p.cell_r),
+                    health: HealthCode::Healthy,
+                    seen_s: 0.0,
+                    u: 0.0,
+                });
+                // A code the tap cannot read is drawn healthy (the recording keeps the raw presence).
+                let health = HealthCode::try_from(p.motor_health).unwrap_or(HealthCode::Healthy);
+                (m.cell, m.health, m.seen_s) = (Cell::new(p.cell_q, p.cell_r), health, p.t_s);
                 rec.log(&super::PRESENCE, p.t_s, &echo::presence_json(&p))?;
                 n += 1;
             }
@@ -164,7 +171,7 @@ impl Tap {
                 }
                 rec.log(&super::EVENTS, e.t_s, &echo::event_json(&e))?;
                 let name = if e.header.sender == 0 { "launcher/plant".to_string() } else { format!("module-{}", e.header.sender) };
-                let text = format!("{}: {}", crate::launcher::event_kind_name(e.kind), e.text());
+                let text = format!("{}: {}", crate::event_log::event_kind_name(e.kind), e.text());
                 rec.log(&super::LOG, e.t_s, &foxglove::log(e.t_s, level_of(e.kind), &name, &text))?;
                 n += 1;
             }
@@ -251,10 +258,10 @@ fn appearance(m: &Module, t_s: f64) -> (&'static str, serde_json::Value) {
         return ("lost", foxglove::color(0.85, 0.1, 0.1, 1.0));
     }
     match m.health {
-        health::DEGRADED => ("degraded", foxglove::color(0.95, 0.8, 0.1, 1.0)),
-        health::STUCK => ("stuck", foxglove::color(1.0, 0.5, 0.0, 1.0)),
-        health::DEAD => ("off", foxglove::color(0.45, 0.45, 0.45, 1.0)),
-        _ => ("healthy", foxglove::color(0.2, 0.75, 0.3, 1.0)),
+        HealthCode::Degraded => ("degraded", foxglove::color(0.95, 0.8, 0.1, 1.0)),
+        HealthCode::Stuck => ("stuck", foxglove::color(1.0, 0.5, 0.0, 1.0)),
+        HealthCode::Dead => ("off", foxglove::color(0.45, 0.45, 0.45, 1.0)),
+        HealthCode::Healthy => ("healthy", foxglove::color(0.2, 0.75, 0.3, 1.0)),
     }
 }
 
@@ -274,11 +281,11 @@ mod tests {
 
     #[test]
     fn modules_are_coloured_by_health_and_silence() {
-        let m = Module { cell: Cell::new(0, 0), health: health::HEALTHY, seen_s: 1.0, u: 0.4 };
+        let m = Module { cell: Cell::new(0, 0), health: HealthCode::Healthy, seen_s: 1.0, u: 0.4 };
         assert_eq!(appearance(&m, 1.01).0, "healthy");
         assert_eq!(appearance(&m, 1.2).0, "lost");
-        assert_eq!(appearance(&Module { health: health::STUCK, ..m }, 1.0).0, "stuck");
-        assert_eq!(appearance(&Module { health: health::DEAD, ..m }, 1.0).0, "off");
-        assert_eq!(appearance(&Module { health: health::DEGRADED, ..m }, 1.0).0, "degraded");
+        assert_eq!(appearance(&Module { health: HealthCode::Stuck, ..m }, 1.0).0, "stuck");
+        assert_eq!(appearance(&Module { health: HealthCode::Dead, ..m }, 1.0).0, "off");
+        assert_eq!(appearance(&Module { health: HealthCode::Degraded, ..m }, 1.0).0, "degraded");
     }
 }

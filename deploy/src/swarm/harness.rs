@@ -29,7 +29,7 @@ use mrfa_shared::{
     wire::{
         Frame, Header,
         agent_to_all::{Presence, event_kind},
-        agent_to_plant::{MotorSetpoint, hold},
+        agent_to_plant::{Hold, MotorSetpoint},
         coordinator_to_agent::ArrayCommand,
         name_hash,
         plant_to_agent::SensorFrame,
@@ -513,7 +513,7 @@ impl<'a> Harness<'a> {
     }
 
     fn apply(&mut self, sp: &MotorSetpoint) {
-        if sp.check(self.hash).is_err() || sp.hold == hold::ACK {
+        if sp.check(self.hash).is_err() || sp.hold == Hold::Ack as u8 {
             return;
         }
         if plant_sim::sensing::too_old(self.k, sp.tick, self.esc_timeout_ticks) {

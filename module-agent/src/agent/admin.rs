@@ -11,16 +11,14 @@ use mrfa_shared::{
     wire::{
         Frame,
         agent_to_all::event_kind,
-        world::{WorldRequest, WorldResponse, admin},
+        world::{AdminKind, Answer, WorldRequest, WorldResponse},
     },
 };
 
 impl AgentCore {
-    pub(super) fn reply(&mut self, req: &WorldRequest, ok: u8, text: &str, out: &mut Outbox) {
-        let mut r = WorldResponse::new(self.header(), req.request_id, ok == 1, text);
-        r.ok = ok;
-        out.replies.push(r);
-        if ok == 0 {
+    pub(super) fn reply(&mut self, req: &WorldRequest, answer: Answer, text: &str, out: &mut Outbox) {
+        out.replies.push(WorldResponse::new(self.header(), req.request_id, answer, text));
+        if answer == Answer::Refused {
             let e = self.event(event_kind::REFUSED, req.request_id as f64, text);
             out.events.push(e);
         }
@@ -58,12 +56,12 @@ impl AgentCore {
         }
         let me = self.cfg.me.id;
         let leading = self.election.claimed().is_some();
-        match req.kind {
-            admin::CHECK_ATTACH if leading => {
+        match AdminKind::try_from(req.kind) {
+            Ok(AdminKind::CheckAttach) if leading => {
                 let Some(hand) = Hand::from_kappa(req.kappa) else {
                     return self.reply(
                         req,
-                        0,
+                        Answer::Refused,
                         &format!("attach refused: handedness code {} is neither 1 (ccw) nor 2 (cw)", req.kappa),
                         out,
                     );
@@ -72,31 +70,36 @@ impl AgentCore {
                 match check_join(&self.docked, &spec) {
                     Ok(()) => {
                         self.departed.remove(&req.id);
-                        self.reply(req, 1, &format!("module {} may dock at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r), out)
+                        self.reply(
+                            req,
+                            Answer::Done,
+                            &format!("module {} may dock at ({}, {}) {hand}", req.id, req.cell_q, req.cell_r),
+                            out,
+                        )
                     }
-                    Err(e) => self.reply(req, 0, &format!("attach refused: {e}"), out),
+                    Err(e) => self.reply(req, Answer::Refused, &format!("attach refused: {e}"), out),
                 }
             }
-            admin::PREPARE_DETACH => {
+            Ok(AdminKind::PrepareDetach) => {
                 self.pending_detach.insert(req.request_id, req.id);
                 if !leading {
                     return;
                 }
                 let id = req.id;
                 if !self.docked.contains_key(&id) {
-                    return self.reply(req, 0, &format!("detach refused: module {id} is not docked"), out);
+                    return self.reply(req, Answer::Refused, &format!("detach refused: module {id} is not docked"), out);
                 }
                 if !self.believed_members().iter().any(|m| m.spec.id == id) {
                     return self.reply(
                         req,
-                        0,
+                        Answer::Refused,
                         &format!("detach refused: module {id} is not live (a lost module cannot leave gracefully)"),
                         out,
                     );
                 }
                 let margin = match self.acai_without(id) {
                     Ok(a) => a,
-                    Err(why) => return self.reply(req, 0, &format!("detach {why}"), out),
+                    Err(why) => return self.reply(req, Answer::Refused, &format!("detach {why}"), out),
                 };
                 if id == me {
                     // The leader leaves: hand over first. Marked leaving, it is no candidate;
@@ -105,17 +108,17 @@ impl AgentCore {
                     self.me_leaving = true;
                     self.election.invalidate();
                     let text = format!("module {id} leads: handing over before it leaves (ACAI without it {margin:.4}); ask again");
-                    return self.reply(req, 2, &text, out);
+                    return self.reply(req, Answer::HandedOver, &text, out);
                 }
                 self.leaving.insert(id);
                 self.reply(
                     req,
-                    1,
+                    Answer::Done,
                     &format!("module {id} may leave: ACAI without it {margin:.4}; its share ramps out to its own weight"),
                     out,
                 );
             }
-            admin::COMMIT_DETACH => {
+            Ok(AdminKind::CommitDetach) => {
                 let id = req.id;
                 self.docked.remove(&id);
                 self.membership.forget(id);
@@ -127,10 +130,12 @@ impl AgentCore {
                     self.left = true;
                 }
                 if leading && id != me {
-                    self.reply(req, 1, &format!("module {id} has left the model"), out);
+                    self.reply(req, Answer::Done, &format!("module {id} has left the model"), out);
                 }
             }
-            _ => {}
+            // A follower leaves attach checks to the leader; a world-channel kind is no
+            // admin request (Frame::check accepts both tables).
+            Ok(AdminKind::CheckAttach) | Err(_) => {}
         }
     }
 
@@ -141,7 +146,7 @@ impl AgentCore {
             return;
         }
         let Some(id) = self.pending_detach.remove(&r.request_id) else { return };
-        if r.ok == 1 {
+        if r.done() {
             self.leaving.insert(id);
             if id == self.cfg.me.id {
                 self.me_leaving = true;

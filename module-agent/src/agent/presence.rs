@@ -6,30 +6,24 @@ use crate::{
     docking::check_join,
     membership::{Member, spec_of},
 };
-use array_coordinator::alloc::MotorHealth;
 use mrfa_shared::{
     ModuleId,
     wire::{
         Frame, Reject,
-        agent_to_all::{Presence, event_kind, health, presence_flags},
+        agent_to_all::{Presence, event_kind, presence_flags},
     },
 };
 
 impl AgentCore {
     /// The presence this agent announces now.
     pub fn presence(&mut self) -> Presence {
-        let (code, value) = match self.own_health {
-            MotorHealth::Healthy => (health::HEALTHY, 0.0),
-            MotorHealth::Dead => (health::DEAD, 0.0),
-            MotorHealth::Stuck(u) => (health::STUCK, u),
-            MotorHealth::Degraded(eta) => (health::DEGRADED, eta),
-        };
+        let (code, value) = self.own_health.to_wire();
         let me = self.cfg.me;
         Presence {
             header: self.header(),
             id: me.id,
             kappa: me.hand.kappa(),
-            motor_health: code,
+            motor_health: code.into(),
             cell_q: me.cell.q,
             cell_r: me.cell.r,
             leader_seen: self.leader(),

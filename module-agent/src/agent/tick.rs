@@ -10,11 +10,10 @@ use crate::{
     leader_role::{RoleSetup, Roster},
     membership::Member,
 };
-use array_coordinator::alloc::MotorHealth;
 use mrfa_shared::wire::{
     Frame, Reject,
-    agent_to_all::{event_kind, health},
-    agent_to_plant::{MotorSetpoint, hold},
+    agent_to_all::event_kind,
+    agent_to_plant::{Hold, MotorSetpoint},
     coordinator_to_agent::ArrayCommand,
     plant_to_agent::{SensorFrame, frame_flags},
 };
@@ -194,7 +193,7 @@ impl AgentCore {
                 u: 0.0,
                 id: self.cfg.me.id,
                 leader_id: fencing.leader,
-                hold: hold::ACK,
+                hold: Hold::Ack.into(),
                 _pad: [0; 3],
             });
         }
@@ -210,13 +209,7 @@ impl AgentCore {
         if let Some(h) = self.detector.update(f.tick, reading.esc_output, commanded) {
             self.own_health = h;
             let text = format!("module {}: motor {h:?} (from ESC telemetry)", self.cfg.me.id);
-            let code = match h {
-                MotorHealth::Healthy => health::HEALTHY,
-                MotorHealth::Dead => health::DEAD,
-                MotorHealth::Stuck(_) => health::STUCK,
-                MotorHealth::Degraded(_) => health::DEGRADED,
-            };
-            let e = self.event(event_kind::HEALTH, code as f64, &text);
+            let e = self.event(event_kind::HEALTH, h.to_wire().0 as u8 as f64, &text);
             out.events.push(e);
             // Announce at once: the leader reallocates on the tick it hears of it.
             self.last_presence_s = self.now_s;
@@ -329,7 +322,7 @@ impl AgentCore {
             u: step.u,
             id: self.cfg.me.id,
             leader_id: fencing.leader,
-            hold: if step.failsafe { hold::FAILSAFE } else { hold::HOLD },
+            hold: if step.failsafe { Hold::Failsafe } else { Hold::Hold }.into(),
             _pad: [0; 3],
         });
     }
