@@ -16,7 +16,7 @@
 //! let model = array.model(ModelKind::Origin);
 //! let alloc = Allocator::healthy(&model).unwrap();
 //! let hover = alloc.bounded(&model.hover_motor_wrench());
-//! assert!(hover.u.iter().all(|u| (u - 0.2882).abs() < 1e-4));
+//! assert!(hover.u.iter().all(|u| approx::abs_diff_eq!(*u, 0.2882, epsilon = 1e-4)));
 //! ```
 #![warn(missing_docs)]
 

@@ -122,8 +122,8 @@ proptest! {
         let wrench = reachable + Vector4::new(extra_thrust, 0.0, 0.0, extra_yaw);
         let a = Allocator::healthy(&model).unwrap().bounded(&wrench);
         prop_assert!(a.u.iter().all(|&u| (0.0..=1.0).contains(&u)));
-        prop_assert!(a.unattained[1].abs() < 1e-7 && a.unattained[2].abs() < 1e-7, "roll/pitch given up: {:?}", a.unattained);
-        prop_assert!(a.unattained[0].abs() <= extra_thrust.abs() + 1e-7, "thrust worse than u*: {:?}", a.unattained);
+        prop_assert!(approx::abs_diff_eq!(a.unattained[1], 0.0, epsilon = 1e-7) && approx::abs_diff_eq!(a.unattained[2], 0.0, epsilon = 1e-7), "roll/pitch given up: {:?}", a.unattained);
+        prop_assert!(approx::abs_diff_eq!(a.unattained[0], 0.0, epsilon = extra_thrust.abs() + 1e-7), "thrust worse than u*: {:?}", a.unattained);
     }
 
     #[test]

@@ -10,8 +10,8 @@ fn theorem1_bound_is_1_48906_s_with_delta_0_99_and_1_47416_s_with_delta_1() {
     let g = ReachingGains::theorem1_demo();
     let t99 = reaching_tmax(&g, 1.0, 0.99, SplitVariant::Optimal);
     let t1 = reaching_tmax(&g, 1.0, 1.0, SplitVariant::Optimal);
-    assert!((t99 - 1.48906).abs() < 5e-6, "T_max(0.99) = {t99}");
-    assert!((t1 - 1.47416).abs() < 5e-6, "T_max(1) = {t1}");
+    assert!(approx::abs_diff_eq!(t99, 1.48906, epsilon = 5e-6), "T_max(0.99) = {t99}");
+    assert!(approx::abs_diff_eq!(t1, 1.47416, epsilon = 5e-6), "T_max(1) = {t1}");
     approx::assert_abs_diff_eq!(reaching_tmax_closed_form(&g, 1.0, 0.99), t99, epsilon = 1e-12);
 }
 
@@ -19,28 +19,31 @@ fn theorem1_bound_is_1_48906_s_with_delta_0_99_and_1_47416_s_with_delta_1() {
 #[allow(clippy::approx_constant)] // 1.41421 is MATH.md's printed value of b, not √2 by intent
 fn lemma2_coefficients_match_the_worked_numbers() {
     let (a, b, c, alpha, beta) = reaching_coefficients(&ReachingGains::theorem1_demo(), 1.0);
-    assert!((a - 4.28709).abs() < 5e-5 && (b - 1.41421).abs() < 5e-5 && c == 12.0, "a {a} b {b} c {c}");
+    assert!(
+        approx::abs_diff_eq!(a, 4.28709, epsilon = 5e-5) && approx::abs_diff_eq!(b, 1.41421, epsilon = 5e-5) && c == 12.0,
+        "a {a} b {b} c {c}"
+    );
     assert_eq!((alpha, beta), (1.1, 0.5));
 }
 
 #[test]
 fn split_at_one_variant_gives_1_48726_s() {
     let t = reaching_tmax(&ReachingGains::theorem1_demo(), 1.0, 1.0, SplitVariant::AtOne);
-    assert!((t - 1.48726).abs() < 5e-5, "{t}");
+    assert!(approx::abs_diff_eq!(t, 1.48726, epsilon = 5e-5), "{t}");
 }
 
 #[test]
 fn ref29_lemma1_bound_is_3_747_s() {
     let (a, b, _, alpha, beta) = reaching_coefficients(&ReachingGains::theorem1_demo(), 1.0);
     let t = lemma1_tmax(a, b, alpha, beta, 1.0);
-    assert!((t - 3.7468).abs() < 5e-4, "{t}");
+    assert!(approx::abs_diff_eq!(t, 3.7468, epsilon = 5e-4), "{t}");
 }
 
 #[test]
 fn lemma3_delta_solves_its_fixed_point_and_bounds_the_tanh_gap() {
     let d = lemma3_delta();
     approx::assert_abs_diff_eq!(d, (-(d + 1.0)).exp(), epsilon = 1e-12);
-    assert!((d - 0.2785).abs() < 1e-4, "δ = {d}");
+    assert!(approx::abs_diff_eq!(d, 0.2785, epsilon = 1e-4), "δ = {d}");
     for eps in [1e-3, 0.005, 0.1, 1.0, 7.0] {
         for i in -2000..=2000 {
             let eta = i as f64 * eps / 200.0;
@@ -76,7 +79,7 @@ fn all_six_fig5_trajectories_reach_zero_before_1_489_s() {
     for (x0, w) in [8.0, 10.0, -5.0, -14.0, 16.0, 20.0].into_iter().zip(want) {
         let t = reach_time(&g, x0, |t, _| (10.0 * t).sin());
         assert!(t < 1.489, "x0 {x0}: {t}");
-        assert!((t - w).abs() < 1e-3, "x0 {x0}: {t} vs MATH.md §7.5 {w}");
+        assert!(approx::abs_diff_eq!(t, w, epsilon = 1e-3), "x0 {x0}: {t} vs MATH.md §7.5 {w}");
     }
 }
 

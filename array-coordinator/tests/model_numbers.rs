@@ -20,9 +20,13 @@ fn mrfa1_inertia_about_module_4_is_diag_0_09635_0_18095_0_27730() {
     let m = load("mrfa-1").model(ModelKind::Origin);
     let j = m.inertia_kg_m2;
     for (got, want) in [(j[(0, 0)], 0.09635), (j[(1, 1)], 0.18095), (j[(2, 2)], 0.27730)] {
-        assert!((got - want).abs() < 5e-6, "{got} vs {want}");
+        assert!(approx::abs_diff_eq!(got, want, epsilon = 5e-6), "{got} vs {want}");
     }
-    assert!(j[(0, 1)].abs() < 1e-12 && j[(0, 2)].abs() < 1e-12 && j[(1, 2)].abs() < 1e-12);
+    assert!(
+        approx::abs_diff_eq!(j[(0, 1)], 0.0, epsilon = 1e-12)
+            && approx::abs_diff_eq!(j[(0, 2)], 0.0, epsilon = 1e-12)
+            && approx::abs_diff_eq!(j[(1, 2)], 0.0, epsilon = 1e-12)
+    );
 }
 
 #[test]
@@ -34,7 +38,7 @@ fn mrfa2_and_mrfa3_inertia_keep_the_product_term() {
     for (j, w, jzz) in [(j2, want2, 0.22090), (j3, want3, 0.22090)] {
         for r in 0..2 {
             for c in 0..2 {
-                assert!((j[(r, c)] - w[r][c]).abs() < 5e-6, "J[{r}{c}] = {} vs {}", j[(r, c)], w[r][c]);
+                assert!(approx::abs_diff_eq!(j[(r, c)], w[r][c], epsilon = 5e-6), "J[{r}{c}] = {} vs {}", j[(r, c)], w[r][c]);
             }
         }
         approx::assert_abs_diff_eq!(j[(2, 2)], jzz, epsilon = 5e-6);
@@ -50,9 +54,9 @@ fn hover_allocation_is_0_2882_for_every_module_of_the_three_paper_layouts() {
             let alloc = Allocator::healthy(&m).unwrap();
             let out = alloc.unbounded(&m.motor_wrench(&m.hover_virtual_input()));
             for u in out.u.iter() {
-                assert!((u - 0.235 * 9.81 / 8.0).abs() < 1e-12, "{name}: {u}");
+                assert!(approx::abs_diff_eq!(*u, 0.235 * 9.81 / 8.0, epsilon = 1e-12), "{name}: {u}");
             }
-            assert!((u_sum(&out.u) * 8.0 - m.mass_kg * 9.81).abs() < 1e-9, "sum of thrusts = required lift");
+            assert!(approx::abs_diff_eq!(u_sum(&out.u) * 8.0, m.mass_kg * 9.81, epsilon = 1e-9), "sum of thrusts = required lift");
         }
     }
 }
@@ -66,7 +70,7 @@ fn hex19_hover_balances_its_ten_cw_against_nine_ccw_rotors() {
     let out = Allocator::healthy(&m).unwrap().unbounded(&m.hover_motor_wrench());
     assert!(out.unattained.norm() < 1e-9);
     approx::assert_abs_diff_eq!(u_sum(&out.u) * 8.0, m.mass_kg * 9.81, epsilon = 1e-9);
-    assert!(out.u.iter().all(|u| (u - 0.2882).abs() < 0.02));
+    assert!(out.u.iter().all(|u| approx::abs_diff_eq!(*u, 0.2882, epsilon = 0.02)));
 }
 
 fn u_sum(u: &nalgebra::DVector<f64>) -> f64 {
@@ -83,7 +87,7 @@ fn mrfa1_climb_increment_goes_2x_to_modules_3_and_4_and_half_to_the_rest() {
     let mean = du.mean();
     let ratio: Vec<f64> = du.iter().map(|d| d / mean).collect();
     for (got, want) in ratio.iter().zip([0.5, 0.5, 2.0, 2.0, 0.5, 0.5]) {
-        assert!((got - want).abs() < 1e-9, "{ratio:?}");
+        assert!(approx::abs_diff_eq!(*got, want, epsilon = 1e-9), "{ratio:?}");
     }
 }
 
@@ -92,7 +96,7 @@ fn mrfa1_condition_number_is_4_34() {
     let m = load("mrfa-1").model(ModelKind::Origin);
     let svd = m.b_e1.clone().svd(false, false);
     let cond = svd.singular_values.max() / svd.singular_values.min();
-    assert!((cond - 4.34).abs() < 0.01, "cond = {cond}");
+    assert!(approx::abs_diff_eq!(cond, 4.34, epsilon = 0.01), "cond = {cond}");
 }
 
 #[test]
@@ -100,15 +104,15 @@ fn hex19_has_acai_0_70_intact_and_after_any_single_loss() {
     let m = load("hex-19").model(ModelKind::Origin);
     let healthy = vec![MotorHealth::Healthy; 19];
     let intact = acai(&m, &healthy).unwrap();
-    assert!((intact - 0.70).abs() < 0.01, "intact ACAI {intact}");
+    assert!(approx::abs_diff_eq!(intact, 0.70, epsilon = 0.01), "intact ACAI {intact}");
     let svd = m.b_e1.clone().svd(false, false);
     let cond = svd.singular_values.max() / svd.singular_values.min();
-    assert!((cond - 2.64).abs() < 0.01, "cond = {cond}");
+    assert!(approx::abs_diff_eq!(cond, 2.64, epsilon = 0.01), "cond = {cond}");
     for i in 0..19 {
         let mut h = healthy.clone();
         h[i] = MotorHealth::Dead;
         let a = acai(&m, &h).unwrap();
-        assert!((a - intact).abs() < 0.01, "loss of #{}: {a}", i + 1);
+        assert!(approx::abs_diff_eq!(a, intact, epsilon = 0.01), "loss of #{}: {a}", i + 1);
     }
 }
 
@@ -140,10 +144,20 @@ fn bounded_allocator_finds_the_mrfa1_corner_hover_without_2_and_6() {
     let out = alloc.bounded(&m.hover_motor_wrench());
     assert_eq!(out.method, Method::ExactFallback);
     // Thrust, roll and pitch are attained exactly; only yaw is given up.
-    assert!(out.unattained[0].abs() < 1e-9 && out.unattained[1].abs() < 1e-9 && out.unattained[2].abs() < 1e-9, "{:?}", out.unattained);
+    assert!(
+        approx::abs_diff_eq!(out.unattained[0], 0.0, epsilon = 1e-9)
+            && approx::abs_diff_eq!(out.unattained[1], 0.0, epsilon = 1e-9)
+            && approx::abs_diff_eq!(out.unattained[2], 0.0, epsilon = 1e-9),
+        "{:?}",
+        out.unattained
+    );
     assert!(out.unattained[3].abs() > 1e-3, "yaw cannot be attained: {:?}", out.unattained);
     assert!(out.u.iter().all(|&u| (0.0..=1.0).contains(&u)));
-    assert!((out.u[0] - 0.86).abs() < 0.01 && (out.u[4] - 0.86).abs() < 0.01, "#1 and #5 carry everything: {:?}", out.u);
+    assert!(
+        approx::abs_diff_eq!(out.u[0], 0.86, epsilon = 0.01) && approx::abs_diff_eq!(out.u[4], 0.86, epsilon = 0.01),
+        "#1 and #5 carry everything: {:?}",
+        out.u
+    );
     assert_eq!((out.u[1], out.u[5]), (0.0, 0.0));
 }
 
@@ -184,8 +198,8 @@ fn the_acceleration_moment_is_the_weight_moment_scaled_by_a_over_g_and_vanishes_
     // MRFA-1's CoM is 0.1732 m along +x from #4: m r_c × a ẑ = (0, −m x_c a, 0) about #4.
     let am = m.acceleration_moment(2.0);
     approx::assert_abs_diff_eq!(am[2], m.gravity_wrench()[2] * 2.0 / g, epsilon = 1e-12);
-    assert!((am[2] + 1.41 * 0.173_205 * 2.0).abs() < 1e-4, "{am}");
-    assert!(am[0] == 0.0 && am[3] == 0.0 && am[1].abs() < 1e-12);
+    assert!(approx::abs_diff_eq!(am[2], -(1.41 * 0.173_205 * 2.0), epsilon = 1e-4), "{am}");
+    assert!(am[0] == 0.0 && am[3] == 0.0 && approx::abs_diff_eq!(am[1], 0.0, epsilon = 1e-12));
     let about_com = a.model(ModelKind::Com).acceleration_moment(2.0);
     assert!(about_com.norm() < 1e-12, "{about_com}");
 }

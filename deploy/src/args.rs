@@ -1,5 +1,5 @@
 //! The `mrfa` binary's command line: every command and its arguments (clap). The dispatch is
-//! `main.rs`; the work is in the `mrfa` library.
+//! `main.rs` and `cmd/`; the work is in the `mrfa` library.
 
 use clap::{Parser, Subcommand};
 use mrfa_shared::transport::any::TransportArgs;
@@ -9,6 +9,9 @@ use mrfa_shared::{
     scenario::{ControllerKind, PlantKind},
 };
 use std::path::PathBuf;
+
+mod command_args;
+pub use command_args::*;
 
 #[derive(Parser)]
 #[command(
@@ -34,189 +37,19 @@ pub struct Cli {
 #[derive(Subcommand)]
 pub enum Command {
     /// Validate an array file and print its model: mass, inertia, B_e1, B_e2, hover inputs, rank, ACAI.
-    Check {
-        /// Array file or shipped name.
-        array: String,
-        /// Origin module to write the model about (default: the file's origin or the most central module).
-        #[arg(long)]
-        origin: Option<ModuleId>,
-        /// Model reference point: origin (the paper) or com (geometric centre of mass).
-        #[arg(long, value_enum, default_value = "origin")]
-        model: ModelArg,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Check(CheckArgs),
     /// Allocate a virtual input [Tz, τx, τy, τz] (total thrust N, moments N m) to the motors.
-    Alloc {
-        /// Array file or shipped name.
-        array: String,
-        /// Virtual input TZ,TX,TY,TZ (e.g. 13.8321,0,0,0 hovers MRFA-1).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, required = true)]
-        wrench: Vec<f64>,
-        /// Origin module.
-        #[arg(long)]
-        origin: Option<ModuleId>,
-        /// Dead motors: ID,ID,..
-        #[arg(long, value_delimiter = ',')]
-        failed: Vec<ModuleId>,
-        /// Stuck motors: ID=U,..
-        #[arg(long, value_delimiter = ',')]
-        stuck: Vec<String>,
-        /// Bounded allocation u ∈ [0,1] (default: the paper's unbounded pseudo-inverse (12)).
-        #[arg(long)]
-        bounded: bool,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Alloc(AllocArgs),
     /// Reach times of the reaching law (21) from the six initial states of Fig. 5, and the bound (22).
-    ReachingLaw {
-        #[arg(long, default_value_t = 2.0)]
-        k1: f64,
-        #[arg(long, default_value_t = 6.0)]
-        k2: f64,
-        #[arg(long, default_value_t = 2.0)]
-        k3: f64,
-        #[arg(long, default_value_t = 1.2)]
-        p: f64,
-        #[arg(long, default_value_t = 0.2)]
-        lambda: f64,
-        #[arg(long, default_value_t = 0.1)]
-        mu: f64,
-        /// Disturbance bound d̄ (the simulation uses d = sin(10t)).
-        #[arg(long, default_value_t = 1.0)]
-        dbar: f64,
-        /// Practical-lemma factor Δ of the bound (0.99 gives the paper's 1.489 s).
-        #[arg(long, default_value_t = 0.99)]
-        delta: f64,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    ReachingLaw(ReachingLawArgs),
     /// Simulate a scenario in one process (no transport) and write trajectory.csv and plots.
-    Sim {
-        /// Array file or shipped name (default: the scenario's).
-        #[arg(long)]
-        array: Option<String>,
-        /// Scenario file or shipped name (default: flyable; swarm with --swarm).
-        #[arg(long)]
-        scenario: Option<String>,
-        /// Control law (default: the scenario's).
-        #[arg(long, value_enum)]
-        controller: Option<ControllerArg>,
-        /// Seed (default: the scenario's).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Plant (default: the scenario's).
-        #[arg(long, value_enum)]
-        plant: Option<PlantArg>,
-        /// Coordinator model reference point (default: the scenario's).
-        #[arg(long, value_enum)]
-        model: Option<ModelArg>,
-        /// Online payload estimator (default: the scenario's `[control.estimator] enabled`).
-        #[arg(long, value_enum)]
-        estimator: Option<OnOff>,
-        /// Output folder.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Print JSON (and no progress bar).
-        #[arg(long)]
-        json: bool,
-        /// Deterministic swarm: every agent core, the network and the plant in one thread on
-        /// the mission clock, under the seed's schedule of kills, restarts, hangs, partitions,
-        /// drops and delays; judged on S1/S3/S4, crashes and the final leader.
-        #[arg(long)]
-        swarm: bool,
-        /// With --swarm: fly this many seeds from --seed (on every core) and list the failures.
-        #[arg(long, default_value_t = 1, requires = "swarm")]
-        count: u64,
-        /// With --swarm and one seed: print every event of the agents and the harness.
-        #[arg(long, requires = "swarm")]
-        trace: bool,
-    },
+    Sim(SimArgs),
     /// Open-loop run of the rigid plant with motor commands from a CSV (t,u_1..u_n, ascending id).
-    Plant {
-        /// Array file or shipped name.
-        array: String,
-        /// Command CSV.
-        #[arg(long)]
-        commands: PathBuf,
-        /// Duration [s].
-        #[arg(long)]
-        duration: f64,
-        /// Initial CoM height [m].
-        #[arg(long, default_value_t = 10.0)]
-        height: f64,
-        /// Motor time constant [s] (0 = ideal).
-        #[arg(long, default_value_t = 0.02)]
-        motor_tau: f64,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Plant(PlantArgs),
     /// Fly a scenario as real processes: plant-sim and one module-agent per module over iceoryx2 or Zenoh.
-    Fly {
-        /// Scenario file or shipped name.
-        #[arg(default_value = "flyable")]
-        scenario: String,
-        /// Array file or shipped name (default: the scenario's).
-        #[arg(long)]
-        array: Option<String>,
-        /// Instance name: the channel namespace (default: the array's name). Two arrays with different names fly side by side.
-        #[arg(long)]
-        name: Option<String>,
-        #[command(flatten)]
-        transport: TransportArgs,
-        /// Step the plant as soon as every setpoint is in (deterministic, faster than real time).
-        #[arg(long)]
-        lockstep: bool,
-        /// Seed (default: the scenario's).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Run folder (default: runs/NAME-SCENARIO).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Print summary.json on stdout.
-        #[arg(long)]
-        json: bool,
-        /// Do not tap the wire into flight.mcap (it then holds the plant's truth channels only):
-        /// the tap is one more process on the machine.
-        #[arg(long)]
-        no_record: bool,
-        /// Keep no coordinator journals (logs/*.journal, for `mrfa replay`): each leading agent
-        /// then writes nothing per tick.
-        #[arg(long)]
-        no_journal: bool,
-        /// Hosts file: where the plant and each module's agent run (multi-host layouts); or
-        /// `netns:K` (root): K computers simulated in network namespaces, removed afterwards.
-        #[arg(long)]
-        hosts: Option<PathBuf>,
-        #[command(flatten)]
-        realtime: RealtimeArg,
-        #[command(flatten)]
-        observe: ObserveArgs,
-    },
+    Fly(FlyArgs),
     /// Bring an array up and hover until Ctrl-C (same processes as `fly`, no scenario end).
-    Up {
-        /// Array file or shipped name.
-        array: String,
-        /// Scenario whose profile to fly (default: hover).
-        #[arg(long, default_value = "hover")]
-        scenario: String,
-        /// Instance name (default: the array's name).
-        #[arg(long)]
-        name: Option<String>,
-        #[command(flatten)]
-        transport: TransportArgs,
-        /// Run folder.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[command(flatten)]
-        realtime: RealtimeArg,
-        #[command(flatten)]
-        observe: ObserveArgs,
-    },
+    Up(UpArgs),
     /// Signal a module's agent process of a running array (KILL: it dies; STOP: it hangs; CONT: it resumes).
     Kill {
         /// Array instance name.
@@ -253,21 +86,7 @@ pub enum Command {
         transport: TransportArgs,
     },
     /// Dock a new module at a free adjacent cell and start its agent (the leader validates cell and id).
-    Attach {
-        /// Array instance name.
-        array: String,
-        /// New module id.
-        #[arg(long)]
-        id: ModuleId,
-        /// Cell Q,R (axial lattice coordinates, e.g. -1,1).
-        #[arg(long, allow_hyphen_values = true)]
-        cell: String,
-        /// Propeller handedness: cw or ccw.
-        #[arg(long)]
-        hand: String,
-        #[command(flatten)]
-        transport: TransportArgs,
-    },
+    Attach(AttachArgs),
     /// Graceful leave: the leader checks ACAI without the module, reallocates, the plant releases it, its agent exits.
     Detach {
         /// Array instance name.
@@ -299,19 +118,7 @@ pub enum Command {
     /// sensor readings, membership and health) and compare its commands with the recorded ones.
     /// Unchanged, a run replays bit-identical (exit status 2 if it does not); with --gains or
     /// --controller it says from which tick and by how much the commands differ.
-    Replay {
-        /// Run folder of `mrfa fly` (its logs/*.journal and commands.csv).
-        run_dir: PathBuf,
-        /// Gains file or shipped name in place of the recorded gains.
-        #[arg(long)]
-        gains: Option<String>,
-        /// Control law in place of the scenario's.
-        #[arg(long, value_enum)]
-        controller: Option<ControllerArg>,
-        /// Print the comparison as JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Replay(ReplayArgs),
     /// Record a running array's public channels to an MCAP file (Foxglove, Lichtblick, PlotJuggler).
     Record {
         /// Array instance name.
@@ -373,20 +180,7 @@ pub enum Command {
     },
     /// Generate the TLS certificates of a multi-host array: a CA, one per router (for its
     /// addresses), one per client name (module-N, plant, launcher, ground-station).
-    Certs {
-        /// Output folder (ca.pem, NAME.pem, NAME.key).
-        #[arg(long)]
-        out: PathBuf,
-        /// A router: NAME=ADDRESS,ADDRESS (repeatable), e.g. router-2=10.0.0.12,127.0.0.1.
-        #[arg(long)]
-        router: Vec<String>,
-        /// Module ids to make module-N certificates for, e.g. 1-6.
-        #[arg(long, default_value = "1-6")]
-        modules: String,
-        /// More client names (repeatable; default: plant, launcher, ground-station).
-        #[arg(long)]
-        client: Vec<String>,
-    },
+    Certs(CertsArgs),
     /// Print the Zenoh access-control section for a multi-host array (router.json5).
     ZenohAcl {
         /// Module ids, e.g. 1-6 or 1,2,7.

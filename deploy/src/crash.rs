@@ -189,7 +189,7 @@ mod tests {
             ["#2, #3 stale (no fresh setpoint for more than 50 ms)", "motors #1 saturated at 0 or 1", "#1 elected (spurious)"],
             "{seen:?}"
         );
-        assert!((seen[0].t_s - 10.001).abs() < 1e-9 && (seen[1].t_s - 10.2).abs() < 1e-9);
+        assert!(approx::abs_diff_eq!(seen[0].t_s, 10.001, epsilon = 1e-9) && approx::abs_diff_eq!(seen[1].t_s, 10.2, epsilon = 1e-9));
         assert!(reason.starts_with("first #2, #3 stale"), "{reason}");
         assert!(reason.ends_with("crashed t = 11.000 s: tilt 60.0 deg beyond 60 deg"), "{reason}");
     }

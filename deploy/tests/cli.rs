@@ -45,7 +45,11 @@ fn check_prints_the_model_of_mrfa1() {
     assert_eq!(v["modules"].as_array().unwrap().len(), 6);
     approx::assert_abs_diff_eq!(f(&v["mass_kg"]), 1.41, epsilon = 1e-12);
     let j = &v["inertia_about_origin"];
-    assert!((f(&j[0][0]) - 0.09635).abs() < 5e-6 && (f(&j[1][1]) - 0.18095).abs() < 5e-6 && (f(&j[2][2]) - 0.27730).abs() < 5e-6);
+    assert!(
+        approx::abs_diff_eq!(f(&j[0][0]), 0.09635, epsilon = 5e-6)
+            && approx::abs_diff_eq!(f(&j[1][1]), 0.18095, epsilon = 5e-6)
+            && approx::abs_diff_eq!(f(&j[2][2]), 0.27730, epsilon = 5e-6)
+    );
     assert_eq!(v["b_e1"].as_array().unwrap().len(), 4);
     assert_eq!(v["b_e1"][0].as_array().unwrap().len(), 6);
     assert_eq!(v["b_e2"][3], serde_json::json!([0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
@@ -90,7 +94,13 @@ fn alloc_hovers_and_finds_the_corner_without_2_and_6() {
     assert!(u.iter().all(|x| (0.0..=1.0).contains(x)), "{u:?}");
     assert_eq!((u[1], u[5]), (0.0, 0.0));
     let un: Vec<f64> = v["unattained"].as_array().unwrap().iter().map(f).collect();
-    assert!(un[0].abs() < 1e-9 && un[1].abs() < 1e-9 && un[2].abs() < 1e-9 && un[3].abs() > 1e-3, "{un:?}");
+    assert!(
+        approx::abs_diff_eq!(un[0], 0.0, epsilon = 1e-9)
+            && approx::abs_diff_eq!(un[1], 0.0, epsilon = 1e-9)
+            && approx::abs_diff_eq!(un[2], 0.0, epsilon = 1e-9)
+            && un[3].abs() > 1e-3,
+        "{un:?}"
+    );
     let v = json(&["alloc", "mrfa-1", "--wrench", "13.8321,0,0,0", "--stuck", "1=0.5", "--bounded", "--json"]);
     assert_eq!(f(&v["u"][0]), 0.5);
     let (ok, _, err) = mrfa(&["alloc", "mrfa-1", "--wrench", "1,0,0,0", "--failed", "9"]);
@@ -117,13 +127,13 @@ fn plant_runs_open_loop_from_a_command_csv() {
     std::fs::write(&csv, "t,u_1,u_2,u_3,u_4,u_5,u_6\n0,0.28816875,0.28816875,0.28816875,0.28816875,0.28816875,0.28816875\n").unwrap();
     let v = json(&["plant", "mrfa-1", "--commands", &csv, "--duration", "0.5", "--motor-tau", "0", "--json"]);
     let com = &v["com_in_array_m"];
-    assert!((f(&com[0]) - 0.17321).abs() < 1e-4 && f(&com[1]).abs() < 1e-12, "{com}");
+    assert!(approx::abs_diff_eq!(f(&com[0]), 0.17321, epsilon = 1e-4) && approx::abs_diff_eq!(f(&com[1]), 0.0, epsilon = 1e-12), "{com}");
     let first = &v["samples"][0];
     assert_eq!(first["com_pos_m"], serde_json::json!([0.0, 0.0, 10.0]), "starts with its CoM at (0, 0, height)");
     let samples = v["samples"].as_array().unwrap();
     assert_eq!(samples.len(), 51, "every 10 ms");
     let last = samples.last().unwrap();
-    assert!((f(&last["com_pos_m"][2]) - 10.0).abs() < 1e-6, "uniform hover holds height: {last}");
+    assert!(approx::abs_diff_eq!(f(&last["com_pos_m"][2]), 10.0, epsilon = 1e-6), "uniform hover holds height: {last}");
     approx::assert_abs_diff_eq!(f(&last["t"]), 0.5, epsilon = 1e-9);
     assert_eq!(last["quat_wxyz"].as_array().unwrap().len(), 4);
     std::fs::write(&csv, "t,u_1,u_2\n0,0.1,0.1\n").unwrap();
@@ -152,7 +162,7 @@ fn sim_writes_a_run_folder_and_prints_the_summary() {
     let rows = mrfa_shared::logs::read_trajectory(&PathBuf::from(&out).join("trajectory.csv")).unwrap();
     assert_eq!(rows.len(), 20_500, "one row per 1 ms tick");
     assert!(rows.iter().all(|r| r.u.len() == 6), "u_1 … u_6 per row");
-    assert!((rows[1000].t_s - 1.001).abs() < 1e-9 && rows[1000].armed, "{:?}", rows[1000]);
+    assert!(approx::abs_diff_eq!(rows[1000].t_s, 1.001, epsilon = 1e-9) && rows[1000].armed, "{:?}", rows[1000]);
     let (ok, _, err) = mrfa(&["sim", "--scenario", "paper-a1", "--controller", "ref29", "--plant", "paper", "--model", "com"]);
     assert!(ok, "{err}");
 }

@@ -209,9 +209,12 @@ mod tests {
         assert_eq!(off[0].1, MotorHealth::Dead);
         assert_eq!(off[0].0, 100 + FAST_OFF_SAMPLES - 1, "off is told in four samples: {off:?}");
         let stuck = run(|_, _| 0.4);
-        assert!(matches!(stuck[0].1, MotorHealth::Stuck(v) if (v - 0.4).abs() < 1e-9), "{stuck:?}");
+        assert!(matches!(stuck[0].1, MotorHealth::Stuck(v) if approx::abs_diff_eq!(v, 0.4, epsilon = 1e-9)), "{stuck:?}");
         let degraded = run(|w, _| 0.6 * w);
-        assert!(matches!(degraded.last().unwrap().1, MotorHealth::Degraded(e) if (e - 0.6).abs() < 0.02), "{degraded:?}");
+        assert!(
+            matches!(degraded.last().unwrap().1, MotorHealth::Degraded(e) if approx::abs_diff_eq!(e, 0.6, epsilon = 0.02)),
+            "{degraded:?}"
+        );
     }
 
     #[test]

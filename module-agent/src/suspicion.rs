@@ -153,9 +153,9 @@ mod tests {
     fn silences_peers_came_back_from_stretch_it_up_to_the_cap() {
         let mut s = Suspicion::default();
         both(&mut s, 5.0, 0.009);
-        assert!((s.timeout_s(5.1, T, CAP) - 0.022).abs() < 1e-12, "2 × 9 ms + 4 ms");
+        assert!(approx::abs_diff_eq!(s.timeout_s(5.1, T, CAP), 0.022, epsilon = 1e-12), "2 × 9 ms + 4 ms");
         both(&mut s, 5.2, 0.015);
-        assert!((s.timeout_s(5.3, T, CAP) - 0.034).abs() < 1e-12, "2 × 15 ms + 4 ms");
+        assert!(approx::abs_diff_eq!(s.timeout_s(5.3, T, CAP), 0.034, epsilon = 1e-12), "2 × 15 ms + 4 ms");
         both(&mut s, 5.4, 0.030);
         assert_eq!(s.timeout_s(5.5, T, CAP), CAP, "capped at three member timeouts");
         assert_eq!(s.timeout_s(5.5, T, T), T, "a cap of one member timeout turns it off");
@@ -168,7 +168,7 @@ mod tests {
             s.observe(0.1 + k as f64 * 0.005, 5, 0.030, CAP); // #5 behind a lossy link
         }
         s.observe(0.3, 3, 0.004, CAP);
-        assert!((s.recent_max_s(0.4) - 0.004).abs() < 1e-12, "the second peer's longest silence");
+        assert!(approx::abs_diff_eq!(s.recent_max_s(0.4), 0.004, epsilon = 1e-12), "the second peer's longest silence");
         assert_eq!(s.timeout_s(0.4, T, CAP), T);
         s.observe(0.5, 3, 0.014, CAP); // …until a second peer shows a long one too
         approx::assert_abs_diff_eq!(s.timeout_s(0.6, T, CAP), 0.032, epsilon = 1e-12);
@@ -204,15 +204,15 @@ mod tests {
     fn it_forgets_after_one_to_two_buckets() {
         let mut s = Suspicion::default();
         both(&mut s, 10.2, 0.015);
-        assert!((s.timeout_s(10.9, T, CAP) - 0.034).abs() < 1e-12, "same bucket");
-        assert!((s.timeout_s(11.8, T, CAP) - 0.034).abs() < 1e-12, "next bucket: still remembered");
+        assert!(approx::abs_diff_eq!(s.timeout_s(10.9, T, CAP), 0.034, epsilon = 1e-12), "same bucket");
+        assert!(approx::abs_diff_eq!(s.timeout_s(11.8, T, CAP), 0.034, epsilon = 1e-12), "next bucket: still remembered");
         assert_eq!(s.timeout_s(12.1, T, CAP), T, "two buckets later: forgotten");
         both(&mut s, 11.5, 0.008); // a later observation moves the buckets on
         approx::assert_abs_diff_eq!(s.recent_max_s(11.6), 0.015, epsilon = 1e-12);
         both(&mut s, 12.3, 0.004);
-        assert!((s.recent_max_s(12.4) - 0.008).abs() < 1e-12, "10.2's silence has aged out, 11.5's has not");
+        assert!(approx::abs_diff_eq!(s.recent_max_s(12.4), 0.008, epsilon = 1e-12), "10.2's silence has aged out, 11.5's has not");
         both(&mut s, 20.0, 0.005);
-        assert!((s.recent_max_s(20.0) - 0.005).abs() < 1e-12, "a jump of many buckets forgets everything");
+        assert!(approx::abs_diff_eq!(s.recent_max_s(20.0), 0.005, epsilon = 1e-12), "a jump of many buckets forgets everything");
     }
 
     #[test]

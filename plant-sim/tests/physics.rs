@@ -28,8 +28,8 @@ fn with_motors_off_it_falls_freely() {
     let mut p = RigidPlant::new(&a.modules, &a.params, ideal(), 0, 10.0, false);
     run(&mut p, &[0.0; 6], 1.0);
     let t = p.truth();
-    assert!((t.com_pos_m.z - (10.0 - 0.5 * 9.81)).abs() < 1e-9, "{}", t.com_pos_m.z);
-    assert!((t.com_vel_m_s.z + 9.81).abs() < 1e-9);
+    assert!(approx::abs_diff_eq!(t.com_pos_m.z, (10.0 - 0.5 * 9.81), epsilon = 1e-9), "{}", t.com_pos_m.z);
+    assert!(approx::abs_diff_eq!(t.com_vel_m_s.z, -9.81, epsilon = 1e-9));
 }
 
 #[test]
@@ -39,7 +39,7 @@ fn uniform_hover_input_holds_a_balanced_array_still() {
     let mut p = RigidPlant::new(&a.modules, &a.params, ideal(), 0, 10.0, false);
     run(&mut p, &[a.params.hover_u(); 6], 2.0);
     let t = p.truth();
-    assert!((t.com_pos_m.z - 10.0).abs() < 1e-9 && t.body_rate_rad_s.norm() < 1e-12, "{t:?}");
+    assert!(approx::abs_diff_eq!(t.com_pos_m.z, 10.0, epsilon = 1e-9) && t.body_rate_rad_s.norm() < 1e-12, "{t:?}");
 }
 
 #[test]
@@ -82,7 +82,7 @@ fn the_motor_lag_is_first_order_with_tau_m() {
     let mut p = RigidPlant::new(&a.modules, &a.params, env, 0, 10.0, false);
     run(&mut p, &[0.5; 6], 0.02);
     let w = p.truth().motor_output[0];
-    assert!((w - 0.5 * (1.0 - (-1.0f64).exp())).abs() < 1e-6, "after one τ: {w}");
+    assert!(approx::abs_diff_eq!(w, 0.5 * (1.0 - (-1.0f64).exp()), epsilon = 1e-6), "after one τ: {w}");
 }
 
 #[test]

@@ -109,7 +109,7 @@ mod tests {
         let o = Cell::new(0, 0);
         for n in o.neighbours() {
             let d = (n.centre_m(a) - o.centre_m(a)).norm();
-            assert!((d - 3f64.sqrt() * a).abs() < 1e-12, "{n}: {d}");
+            assert!(approx::abs_diff_eq!(d, 3f64.sqrt() * a, epsilon = 1e-12), "{n}: {d}");
             assert_eq!(o.distance(n), 1);
         }
     }

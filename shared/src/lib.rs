@@ -10,7 +10,7 @@
 //! use mrfa_shared::{array::ArrayConfig, model::{ArrayModel, ModelKind}};
 //! let array = ArrayConfig::from_str(include_str!("../../deploy/arrays/mrfa-1.toml"), "mrfa-1.toml").unwrap();
 //! let model = ArrayModel::new(&array.modules, &array.params, array.origin, ModelKind::Origin).unwrap();
-//! assert!((model.inertia_kg_m2[(0, 0)] - 0.09635).abs() < 1e-5);
+//! assert!(approx::abs_diff_eq!(model.inertia_kg_m2[(0, 0)], 0.09635, epsilon = 1e-5));
 //! ```
 #![warn(missing_docs)]
 

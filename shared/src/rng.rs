@@ -105,8 +105,8 @@ mod tests {
         let xs: Vec<f64> = (0..n).map(|_| r.normal()).collect();
         let mean = xs.iter().sum::<f64>() / n as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
-        assert!(mean.abs() < 0.01, "mean {mean}");
-        assert!((var - 1.0).abs() < 0.01, "variance {var}");
+        assert!(approx::abs_diff_eq!(mean, 0.0, epsilon = 0.01), "mean {mean}");
+        assert!(approx::abs_diff_eq!(var, 1.0, epsilon = 0.01), "variance {var}");
     }
 
     #[test]

@@ -28,9 +28,9 @@ fn paper_scenarios_converge_and_ftsmc_accumulates_less_height_and_yaw_error_than
         let r = fly(scenario, None, Some(ControllerKind::Ref29), None).summary;
         for s in [&f, &r] {
             let end = &s.final_state;
-            assert!((end.z_m - 5.0).abs() < 0.01, "{scenario} {:?}: final z {}", s.controller, end.z_m);
+            assert!(approx::abs_diff_eq!(end.z_m, 5.0, epsilon = 0.01), "{scenario} {:?}: final z {}", s.controller, end.z_m);
             for (name, a) in [("phi", end.phi_rad), ("theta", end.theta_rad), ("psi", end.psi_rad)] {
-                assert!(a.abs() < 1e-3, "{scenario} {:?}: final {name} {a}", s.controller);
+                assert!(approx::abs_diff_eq!(a, 0.0, epsilon = 1e-3), "{scenario} {:?}: final {name} {a}", s.controller);
             }
             assert!(!s.crashed);
         }
@@ -38,7 +38,10 @@ fn paper_scenarios_converge_and_ftsmc_accumulates_less_height_and_yaw_error_than
         assert!(ef.z < er.z, "{scenario}: E_z FTSMC {} vs [29] {}", ef.z, er.z);
         assert!(ef.psi < er.psi, "{scenario}: E_psi FTSMC {} vs [29] {}", ef.psi, er.psi);
         // MATH.md §11 reference (same equations, other noise realisation): E_z ≈ 1400, E_ψ ≈ 315.
-        assert!((ef.z - 1400.0).abs() < 50.0 && (ef.psi - 313.0).abs() < 20.0, "{scenario}: {ef:?}");
+        assert!(
+            approx::abs_diff_eq!(ef.z, 1400.0, epsilon = 50.0) && approx::abs_diff_eq!(ef.psi, 313.0, epsilon = 20.0),
+            "{scenario}: {ef:?}"
+        );
     }
 }
 
@@ -146,19 +149,22 @@ fn an_unknown_payload_is_learnt_and_flown_within_the_targets_and_without_the_est
     // Before the pick-up: the nominal model is right, and the estimate says so.
     let before = at(4.4);
     let (m, c) = before.estimated.expect("the scenario turns the estimator on");
-    assert!((m / before.true_mass_kg - 1.0).abs() < 0.02, "before: {m} kg vs {}", before.true_mass_kg);
+    assert!(approx::abs_diff_eq!(m / before.true_mass_kg, 1.0, epsilon = 0.02), "before: {m} kg vs {}", before.true_mass_kg);
     // 2 s after the pick-up: within 5 % of the true mass and 1 cm of the true CoM.
     let after = at(6.5);
     approx::assert_abs_diff_eq!(after.true_mass_kg, 1.3 * 1.41, epsilon = 1e-9);
     let (m, c_hat) = after.estimated.unwrap();
-    assert!((m / after.true_mass_kg - 1.0).abs() <= ESTIMATE_TARGET.0, "mass {m} vs {}", after.true_mass_kg);
+    assert!(approx::abs_diff_eq!(m / after.true_mass_kg, 1.0, epsilon = ESTIMATE_TARGET.0), "mass {m} vs {}", after.true_mass_kg);
     let miss = (c_hat[0] - after.true_com_m[0]).hypot(c_hat[1] - after.true_com_m[1]);
     assert!(miss <= ESTIMATE_TARGET.1, "CoM {c_hat:?} vs {:?}", after.true_com_m);
     assert!((c_hat[0] - c[0]).hypot(c_hat[1] - c[1]) > 0.05, "the CoM estimate moved towards module 2");
     // 2 s after the drop it is back at the nominal array.
     let dropped = at(24.5);
     let (m, c_hat) = dropped.estimated.unwrap();
-    assert!((m / dropped.true_mass_kg - 1.0).abs() <= ESTIMATE_TARGET.0 && (c_hat[0] - dropped.true_com_m[0]).abs() <= ESTIMATE_TARGET.1);
+    assert!(
+        approx::abs_diff_eq!(m / dropped.true_mass_kg, 1.0, epsilon = ESTIMATE_TARGET.0)
+            && approx::abs_diff_eq!(c_hat[0], dropped.true_com_m[0], epsilon = ESTIMATE_TARGET.1)
+    );
     // The flight: the bench's measures, with the estimator and without it.
     let on = bench_payload::measure("payload", ModelKind::Origin, true, 1).unwrap();
     assert!(on.meets_targets(), "{on:?}");

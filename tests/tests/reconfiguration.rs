@@ -160,9 +160,9 @@ on_each_transport! {
             .map(|e| (f(&e["t_s"]), f(&e["value"])))
             .collect();
         let before_drop = estimates.iter().rev().find(|e| e.0 < 22.5).expect("an estimate while carrying");
-        assert!((before_drop.1 / 1.833 - 1.0).abs() < 0.05, "carrying: {before_drop:?} of {estimates:?}");
+        assert!(approx::abs_diff_eq!(before_drop.1 / 1.833, 1.0, epsilon = 0.05), "carrying: {before_drop:?} of {estimates:?}");
         let last = estimates.last().unwrap();
-        assert!(last.0 > 22.5 && (last.1 / 1.41 - 1.0).abs() < 0.05, "after the drop: {last:?} of {estimates:?}");
+        assert!(last.0 > 22.5 && approx::abs_diff_eq!(last.1 / 1.41, 1.0, epsilon = 0.05), "after the drop: {last:?} of {estimates:?}");
     }
 }
 

@@ -78,7 +78,7 @@ mod tests {
         for delta in [1.0, 0.99, 0.9] {
             let a = reaching_tmax(&g, 1.0, delta, SplitVariant::Optimal);
             let b = reaching_tmax_closed_form(&g, 1.0, delta);
-            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+            assert!(approx::abs_diff_eq!(a, b, epsilon = 1e-12), "{a} vs {b}");
         }
     }
 }

@@ -266,15 +266,15 @@ mod tests {
         let g = SurfaceGains { c1: 2.0, alpha: 1.5, c2: 2.0, beta: 0.6, eps: 0.01 };
         for e in [-3.0, -0.5, -0.01, -0.004, 0.0, 1e-9, 0.003, 0.01, 0.2, 7.0] {
             let (s, gg) = g.s_and_g(e, 0.3);
-            assert!((s - g.s(e, 0.3)).abs() < 1e-12 * (1.0 + s.abs()), "s at {e}");
-            assert!((gg - g.g(e)).abs() < 1e-12 * (1.0 + gg.abs()), "g at {e}");
+            assert!(approx::abs_diff_eq!(s, g.s(e, 0.3), epsilon = 1e-12 * (1.0 + s.abs())), "s at {e}");
+            assert!(approx::abs_diff_eq!(gg, g.g(e), epsilon = 1e-12 * (1.0 + gg.abs())), "g at {e}");
         }
     }
 
     #[test]
     fn q_is_continuous_at_one_and_q_r_dominates_the_power() {
         let r = ReachingGains::theorem1_demo();
-        assert!((r.q(1.0 - 1e-12) - 1.0).abs() < 1e-9 && (r.q(1.0 + 1e-12) - 1.0).abs() < 1e-9);
+        assert!(approx::abs_diff_eq!(r.q(1.0 - 1e-12), 1.0, epsilon = 1e-9) && approx::abs_diff_eq!(r.q(1.0 + 1e-12), 1.0, epsilon = 1e-9));
         for i in 1..2000 {
             let x = i as f64 * 0.01;
             assert!(r.q(x) * r.r(x) >= x.powf(r.p) * (1.0 - 1e-12), "x = {x}");

@@ -125,7 +125,7 @@ fn a_leaving_member_keeps_its_mass_and_is_ramped_out_to_its_own_weight() {
     let mut last = c.u[5];
     for k in 2..=400 {
         let c = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.2 + k as f64 * 0.001).0.unwrap();
-        assert!((c.u[5] - last).abs() < 0.01, "tick {k}: a step from {last} to {}", c.u[5]);
+        assert!(approx::abs_diff_eq!(c.u[5], last, epsilon = 0.01), "tick {k}: a step from {last} to {}", c.u[5]);
         last = c.u[5];
     }
     approx::assert_abs_diff_eq!(last, own, epsilon = 1e-9); // it carries its own weight, then stays there
@@ -160,7 +160,7 @@ fn a_member_that_comes_back_is_ramped_in_and_a_lost_one_drops_out_at_once() {
     for k in 1..=((ramp_s + 0.05) * 1000.0) as usize {
         let t = 3.8 + k as f64 * 0.001;
         let u = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], t).0.unwrap().u[1];
-        assert!((u - last).abs() < 0.005, "t = {t}: a step from {last} to {u}");
+        assert!(approx::abs_diff_eq!(u, last, epsilon = 0.005), "t = {t}: a step from {last} to {u}");
         if (t - 3.8 - ramp_s / 2.0).abs() < 5e-4 {
             halfway = u;
         }
