@@ -2,7 +2,6 @@
 //! commands out. No I/O and no clock: the mission time is an argument.
 
 use crate::{
-    acai::acai,
     alloc::{AllocError, Allocation, Allocator, MotorHealth, Workspace},
     control::ftsmc::{ControlOutput, ControlState, Controller},
     estimator::{Estimate, EstimatorInput, Nominal, PayloadEstimator},
@@ -14,7 +13,14 @@ use mrfa_shared::{
     scenario::ControlOptions,
 };
 use nalgebra::{DVector, Vector2, Vector3, Vector4};
-use serde::Serialize;
+
+mod controllability;
+mod kinematics;
+mod ramp;
+
+pub use controllability::{Controllability, classify};
+pub use kinematics::{euler_rates, world_z_row};
+pub use ramp::{ColumnRamp, Ramp};
 
 /// What the coordinator's own module measures (its IMU and altimeter).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -48,56 +54,6 @@ pub struct TickOutput<'a> {
 /// Height below which the array counts as touched down once landing has begun: above the
 /// 3 mm altimeter noise, and low enough that cutting the motors drops it by a harmless 3 cm.
 pub const TOUCHDOWN_HEIGHT_M: f64 = 0.03;
-
-/// What the live motors can still do (MATH.md §13, §15).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case", tag = "class", content = "acai")]
-pub enum Controllability {
-    /// ACAI > 0: hover is attainable with margin on all four axes.
-    Full(f64),
-    /// ACAI ≤ 0, but thrust, roll and pitch of hover are still attainable (perhaps only at a
-    /// corner of the box): yaw is given up and the array lands.
-    YawLost(f64),
-    /// Hover thrust, roll and pitch are not attainable together: the array descends keeping
-    /// attitude first, as well as it can.
-    Uncontrollable(f64),
-}
-
-impl Controllability {
-    /// The ACAI value.
-    pub fn acai(self) -> f64 {
-        match self {
-            Self::Full(a) | Self::YawLost(a) | Self::Uncontrollable(a) => a,
-        }
-    }
-    /// One phrase for logs.
-    pub fn describe(self) -> &'static str {
-        match self {
-            Self::Full(_) => "full control",
-            Self::YawLost(_) => "yaw lost, landing",
-            Self::Uncontrollable(_) => "uncontrollable, descending attitude-first",
-        }
-    }
-}
-
-/// Classifies `model` with `health`: ACAI first; where it is ≤ 0, the exact allocator tells
-/// whether hover thrust, roll and pitch can still be met (the corner cases of MATH.md §15 are
-/// found only by an exact solver, so this asks the allocator itself, not a heuristic).
-pub fn classify(model: &ArrayModel, health: &[MotorHealth]) -> Controllability {
-    let margin = acai(model, health).unwrap_or(f64::NEG_INFINITY);
-    if margin > 0.0 {
-        return Controllability::Full(margin);
-    }
-    let Ok(allocator) = Allocator::best_effort(model, health) else { return Controllability::Uncontrollable(margin) };
-    let hover = model.hover_motor_wrench();
-    let a = allocator.bounded(&hover);
-    let tol = 1e-6 * (1.0 + hover.norm());
-    if a.unattained.iter().take(3).all(|x| x.abs() <= tol) {
-        Controllability::YawLost(margin)
-    } else {
-        Controllability::Uncontrollable(margin)
-    }
-}
 
 /// How much a seeded payload estimate (a new leader's, from its predecessor) weighs, in seconds
 /// of data: half the flown window, so that the new leader's own data take over within a second.
@@ -144,58 +100,6 @@ pub struct Coordinator {
     idle_u: DVector<f64>,
 }
 
-/// Which way a column ramps (docs/control.md, "Ramped joins and leaves").
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Ramp {
-    /// Joining, restarted or recovered: its share goes from 0 to what the allocation gives it.
-    In,
-    /// Leaving gracefully: its share goes from what the allocation gives it to `to_u` (the PWM
-    /// that carries its own weight), and stays there until the plant releases it.
-    Out {
-        /// Final PWM.
-        to_u: f64,
-    },
-}
-
-/// One column's ramp: module index in the model, direction, start and length [s].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ColumnRamp {
-    /// Column (model index).
-    pub index: usize,
-    /// Direction.
-    pub ramp: Ramp,
-    /// Mission time the ramp began [s].
-    pub since_s: f64,
-    /// Its length [s].
-    pub duration_s: f64,
-}
-
-impl ColumnRamp {
-    /// Progress w ∈ [0, 1] at `t_s`: a smoothstep 3x² − 2x³ (no step in the slope at either end).
-    pub fn weight(&self, t_s: f64) -> f64 {
-        if self.duration_s <= 0.0 {
-            return 1.0;
-        }
-        let x = ((t_s - self.since_s) / self.duration_s).clamp(0.0, 1.0);
-        x * x * (3.0 - 2.0 * x)
-    }
-
-    /// The PWM the column is held at, given what the unramped allocation gives it.
-    pub fn pwm(&self, t_s: f64, allocated_u: f64) -> f64 {
-        let w = self.weight(t_s);
-        let u = match self.ramp {
-            Ramp::In => w * allocated_u,
-            Ramp::Out { to_u } => (1.0 - w) * allocated_u + w * to_u,
-        };
-        u.clamp(0.0, 1.0)
-    }
-
-    /// True while it changes anything at `t_s` (an in-ramp ends; an out-ramp holds).
-    pub fn active(&self, t_s: f64) -> bool {
-        matches!(self.ramp, Ramp::Out { .. }) || self.weight(t_s) < 1.0
-    }
-}
-
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Landing {
     /// Flying the scenario's profile.
@@ -216,21 +120,6 @@ pub struct LandingPlan {
     pub from_z_m: f64,
     /// Yaw held all the way down [rad].
     pub yaw_rad: f64,
-}
-
-/// ZYX Euler-angle rates from body rates.
-pub fn euler_rates(euler: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
-    let (sphi, cphi) = euler[0].sin_cos();
-    let cth = euler[1].cos().max(1e-6);
-    let tth = euler[1].sin() / cth;
-    Vector3::new(w[0] + (w[1] * sphi + w[2] * cphi) * tth, w[1] * cphi - w[2] * sphi, (w[1] * sphi + w[2] * cphi) / cth)
-}
-
-/// Third row of world_from_body for ZYX Euler angles: how a body vector projects on z.
-pub fn world_z_row(euler: &Vector3<f64>) -> Vector3<f64> {
-    let (sphi, cphi) = euler[0].sin_cos();
-    let (sth, cth) = euler[1].sin_cos();
-    Vector3::new(-sth, cth * sphi, cth * cphi)
 }
 
 impl Coordinator {
