@@ -201,6 +201,12 @@ pub enum Command {
     /// Run the plant-sim process (what the `plant-sim` binary runs).
     #[command(hide = true, name = "plant-sim")]
     PlantSim(plant_sim::cli::Args),
+    /// The plant side of `mrfa bench loop`'s bare-transport floor.
+    #[command(hide = true, name = "floor-plant")]
+    FloorPlant(mrfa::floor::PlantArgs),
+    /// The agent side of `mrfa bench loop`'s bare-transport floor.
+    #[command(hide = true, name = "floor-agent")]
+    FloorAgent(mrfa::floor::AgentArgs),
     /// Re-check a run folder's safety invariants (S1–S4) from its logs alone; exits non-zero
     /// when one is broken.
     Verify {

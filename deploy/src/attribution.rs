@@ -7,7 +7,7 @@ use crate::{plant_logs::CommandRow, supervisor::ActionRecord};
 use mrfa_shared::{
     ModuleId,
     events::FaultSpec,
-    wire::agent_to_all::{Event, HealthCode, event_kind},
+    wire::agent_to_all::{Event, EventKind, HealthCode},
 };
 use serde::Serialize;
 
@@ -81,8 +81,7 @@ fn cause_of(kind: &str) -> Option<Cause> {
 /// (over Zenoh an event published before the launcher's subscription reached the publisher is
 /// lost: a leader elected before the mission started). In epoch order, one per epoch.
 pub fn claims(events: &[Event], commands: &[CommandRow], dt: f64) -> Vec<(f64, ModuleId, u64)> {
-    let mut out: Vec<(f64, ModuleId, u64)> =
-        events.iter().filter(|e| e.kind == event_kind::ELECTED).map(|e| (e.t_s, e.id, e.epoch)).collect();
+    let mut out: Vec<(f64, ModuleId, u64)> = events.iter().filter(|e| e.is(EventKind::Elected)).map(|e| (e.t_s, e.id, e.epoch)).collect();
     for c in commands {
         if !out.iter().any(|&(_, _, epoch)| epoch == c.epoch) {
             out.push((c.tick as f64 * dt, c.leader, c.epoch));
@@ -153,7 +152,7 @@ fn verdict_name(code: f64) -> &'static str {
 pub fn motor_verdicts(events: &[Event], actions: &[ActionRecord]) -> Vec<MotorVerdict> {
     events
         .iter()
-        .filter(|e| e.kind == event_kind::HEALTH)
+        .filter(|e| e.is(EventKind::Health))
         .map(|e| {
             // The last executed fault action on this motor before the verdict (actions are in
             // mission-time order); `clear` undoes it.
@@ -175,10 +174,10 @@ mod tests {
     use mrfa_shared::wire::{Header, epoch_of};
 
     fn elected(t_s: f64, id: ModuleId, term: u64) -> Event {
-        Event::new(Header::new(1, id, 0), t_s, event_kind::ELECTED, id, id, epoch_of(term, id), 0.0, "")
+        Event::new(Header::new(1, id, 0), t_s, EventKind::Elected, id, id, epoch_of(term, id), 0.0, "")
     }
     fn health(t_s: f64, id: ModuleId, code: HealthCode) -> Event {
-        Event::new(Header::new(1, id, 0), t_s, event_kind::HEALTH, id, 0, 0, f64::from(code as u8), "module: motor")
+        Event::new(Header::new(1, id, 0), t_s, EventKind::Health, id, 0, 0, f64::from(code as u8), "module: motor")
     }
     fn action(t_s: f64, kind: &str, id: ModuleId, message: &str) -> ActionRecord {
         let fault = match (kind, message) {

@@ -3,29 +3,17 @@
 //! (iceoryx2, or Zenoh through the same hub) with the same processes and payload sizes (the
 //! physical floor); CPU time of all processes.
 
-use crate::{
-    files, launcher,
-    mesh::{FlightTransport, Slot},
-    process,
-};
+use crate::{files, launcher};
 use anyhow::{Context, Result, bail};
-use mrfa_shared::{
-    Hand, ModuleSpec,
-    model::ArrayModel,
-    params::ModuleParams,
-    transport::{
-        any::{TransportArgs, TransportKind},
-        iceoryx,
-    },
-};
+use mrfa_shared::{Hand, ModuleSpec, model::ArrayModel, params::ModuleParams, transport::any::TransportArgs};
 use nix::sys::resource::{UsageWho, getrusage};
 use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::{
     path::{Path, PathBuf},
-    sync::{Arc, atomic::AtomicBool, mpsc},
-    time::{Duration, Instant},
+    sync::{Arc, atomic::AtomicBool},
+    time::Instant,
 };
 
 /// Percentiles [µs] over every tick, ticks never answered ranked infinitely late
@@ -120,59 +108,57 @@ fn blob_array(n: usize) -> Result<String> {
     Ok(t)
 }
 
-struct FloorSetup<'a> {
-    array: &'a Path,
-    scenario: &'a Path,
-    gains: &'a Path,
-    modules: usize,
-    leader: u16,
-    transport: &'a TransportArgs,
-    realtime: mrfa_shared::realtime::RealtimeMode,
+/// Writes the array (MRFA-1, hex-19 or a generated blob of `modules`) and the hover scenario at
+/// `rate` for `ticks` into `dir`; returns their paths.
+fn write_inputs(dir: &Path, modules: usize, rate: f64, ticks: u64) -> Result<(PathBuf, PathBuf)> {
+    std::fs::create_dir_all(dir)?;
+    let array_text = match modules {
+        6 => files::ARRAYS.iter().find(|a| a.0 == "mrfa-1").unwrap().1.to_string(),
+        19 => files::ARRAYS.iter().find(|a| a.0 == "hex-19").unwrap().1.to_string(),
+        n => blob_array(n)?,
+    };
+    let array = dir.join("array.toml");
+    std::fs::write(&array, array_text)?;
+    let duration = ticks as f64 / rate;
+    let hover = files::SCENARIOS.iter().find(|s| s.0 == "hover").unwrap().1;
+    let scenario_text = files::edit_scenario(hover, &[(&["duration_s"], duration.into()), (&["control", "rate_hz"], rate.into())])?;
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(&scenario, scenario_text)?;
+    Ok((array, scenario))
 }
 
-fn floor_run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
-    let FloorSetup { array, scenario, gains, modules: n, leader, .. } = *setup;
-    std::fs::create_dir_all(dir.join("logs"))?;
-    let mesh = FlightTransport::new(setup.transport, false)?;
-    // Agents start first and dial the lower ids; the plant comes last and dials them all.
-    let all: Vec<Slot> = (1..=n as u16).map(Slot::Agent).collect();
-    let lower = |id: u16| -> Vec<Slot> { (1..id).map(Slot::Agent).collect() };
-    let (tx, rx) = mpsc::channel();
-    let plant_launch = process::launch_of("plant-sim")?;
-    let agent_launch = process::launch_of("module-agent")?;
-    let mut children = Vec::new();
-    let result = (|| -> Result<()> {
-        let ids: Vec<u16> = (1..=n as u16).collect();
-        for id in &ids {
-            let mut c = process::role_command(&agent_launch, "module-agent");
-            c.arg("--array").arg(array).args(["--id", &id.to_string()]).arg("--scenario").arg(scenario).arg("--gains").arg(gains);
-            c.args(["--instance", instance, "--floor-leader", &leader.to_string(), "--realtime", &setup.realtime.to_string()])
-                .args(mesh.args_for(Slot::Agent(*id), &lower(*id)).to_args());
-            children.push(process::spawn(c, "module-agent", Some(*id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
-        }
-        for _ in 0..n {
-            rx.recv_timeout(Duration::from_secs(20)).context("floor agents did not start")?;
-        }
-        let mut c = process::role_command(&plant_launch, "plant-sim");
-        c.arg("--array").arg(array).arg("--scenario").arg(scenario).args(["--instance", instance, "--out"]).arg(dir);
-        c.args(["--floor-modules", &n.to_string(), "--realtime", &setup.realtime.to_string()])
-            .args(mesh.args_for(Slot::Plant, &all).to_args());
-        children.insert(0, process::spawn(c, "plant-sim", None, &dir.join("logs/plant-sim.log"), tx.clone())?);
-        let status = children[0].child.wait()?;
-        if !status.success() {
-            bail!("floor plant-sim failed: {status}");
-        }
-        Ok(())
-    })();
-    process::stop_all(&mut children);
-    if setup.transport.transport == TransportKind::Iceoryx2 {
-        iceoryx::remove_namespace(instance)?;
-    }
-    result?;
-    Ok(serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?)
+/// The report as a table for people.
+fn describe(r: &LoopReport, dir: &Path) -> String {
+    use std::fmt::Write as _;
+    let mut t = String::new();
+    writeln!(t, "| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks)
+        .expect("writing to a String");
+    writeln!(t, "|---|---|---|---|").expect("writing to a String");
+    let row = |label: &str, p: &Percentiles| format!("| {label} | {} | {} | {} |", fmt_us(p.p50), fmt_us(p.p99), fmt_us(p.max));
+    writeln!(t, "{}", row("runtime (plant → agents → leader → agents → plant)", &r.tick_latency_us)).expect("writing to a String");
+    writeln!(t, "{}", row(&format!("bare {} floor, same hops and payloads", r.transport), &r.floor_latency_us))
+        .expect("writing to a String");
+    writeln!(
+        t,
+        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); realtime {}; folder {}",
+        r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
+        r.deadline_misses,
+        100.0 * r.deadline_miss_fraction,
+        r.ticks_unanswered,
+        100.0 * r.floor_deadline_miss_fraction,
+        r.cpu_cores,
+        r.floor_cpu_cores,
+        r.realtime.join(" / "),
+        dir.display()
+    ).expect("writing to a String");
+    let allocs: Vec<String> = r.allocations_per_tick.iter().map(|(role, v)| format!("{role} {v:.2}")).collect();
+    writeln!(t, "heap allocations per tick and process after 500 ticks (transport threads included): {}", allocs.join(", "))
+        .expect("writing to a String");
+    t
 }
 
-/// Runs the benchmark and prints the report.
+/// Runs the benchmark and prints the report (~80 lines: the runtime run, the floor run and
+/// the report that compares them).
 pub fn bench_loop(
     modules: usize,
     rate: f64,
@@ -188,21 +174,7 @@ pub fn bench_loop(
         bail!("--rate {rate}: the control period must be a multiple of the 0.5 ms physics step");
     }
     let dir = PathBuf::from(format!("runs/bench-loop-{modules}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let array_text = match modules {
-        6 => files::ARRAYS.iter().find(|a| a.0 == "mrfa-1").unwrap().1.to_string(),
-        19 => files::ARRAYS.iter().find(|a| a.0 == "hex-19").unwrap().1.to_string(),
-        n => blob_array(n)?,
-    };
-    let array = dir.join("array.toml");
-    std::fs::write(&array, array_text)?;
-    let duration = ticks as f64 / rate;
-    let hover = files::SCENARIOS.iter().find(|s| s.0 == "hover").unwrap().1;
-    let scenario_text = files::edit_scenario(hover, &[(&["duration_s"], duration.into()), (&["control", "rate_hz"], rate.into())])?;
-    let scenario = dir.join("scenario.toml");
-    std::fs::write(&scenario, scenario_text)?;
-    let gains = dir.join("gains.toml");
-    std::fs::write(&gains, files::GAINS.iter().find(|g| g.0 == "fly").unwrap().1)?;
+    let (array, scenario) = write_inputs(&dir, modules, rate, ticks)?;
     let instance = format!("bench{}", std::process::id());
     if !json {
         let t = transport.transport.as_str();
@@ -232,9 +204,9 @@ pub fn bench_loop(
     let plant: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.out.join("plant.json"))?)?;
     let cpu1 = children_cpu_s();
     let t_floor = Instant::now();
-    let leader = run.events.iter().find(|e| e.kind == mrfa_shared::wire::agent_to_all::event_kind::ELECTED).map(|e| e.id).unwrap_or(1);
-    let setup = FloorSetup { array: &array, scenario: &scenario, gains: &gains, modules, leader, transport, realtime };
-    let floor = floor_run(&dir.join("floor"), &format!("{instance}f"), &setup)?;
+    let leader = run.events.iter().find(|e| e.is(mrfa_shared::wire::agent_to_all::EventKind::Elected)).map(|e| e.id).unwrap_or(1);
+    let setup = crate::floor::FloorSetup { modules, leader, rate_hz: rate, ticks, transport, realtime };
+    let floor = crate::floor::run(&dir.join("floor"), &format!("{instance}f"), &setup)?;
     let cpu_floor = children_cpu_s() - cpu1;
     let floor_wall = t_floor.elapsed().as_secs_f64();
     let misses = plant["deadline_misses"].as_u64().unwrap_or(0);
@@ -266,36 +238,7 @@ pub fn bench_loop(
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        let r = &report;
-        println!("| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks);
-        println!("|---|---|---|---|");
-        println!(
-            "| runtime (plant → agents → leader → agents → plant) | {} | {} | {} |",
-            fmt_us(r.tick_latency_us.p50),
-            fmt_us(r.tick_latency_us.p99),
-            fmt_us(r.tick_latency_us.max)
-        );
-        println!(
-            "| bare {} floor, same hops and payloads | {} | {} | {} |",
-            r.transport,
-            fmt_us(r.floor_latency_us.p50),
-            fmt_us(r.floor_latency_us.p99),
-            fmt_us(r.floor_latency_us.max)
-        );
-        println!(
-            "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); realtime {}; folder {}",
-            r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
-            r.deadline_misses,
-            100.0 * r.deadline_miss_fraction,
-            r.ticks_unanswered,
-            100.0 * r.floor_deadline_miss_fraction,
-            r.cpu_cores,
-            r.floor_cpu_cores,
-            r.realtime.join(" / "),
-            dir.display()
-        );
-        let allocs: Vec<String> = r.allocations_per_tick.iter().map(|(role, v)| format!("{role} {v:.2}")).collect();
-        println!("heap allocations per tick and process after 500 ticks (transport threads included): {}", allocs.join(", "));
+        print!("{}", describe(&report, &dir));
     }
     Ok(())
 }

@@ -23,7 +23,7 @@ use mrfa_shared::{
     },
     wire::{
         Header,
-        agent_to_all::{Event, event_kind},
+        agent_to_all::{Event, EventKind},
         agent_to_plant::{Hold, MotorSetpoint},
         coordinator_to_agent::ArrayCommand,
         name_hash,
@@ -202,7 +202,7 @@ fn time_one(p: &mut Probe, leader: ModuleId, old_epoch: u64, live: &BTreeSet<Mod
         p.inbox.wait(Duration::from_millis(1))?;
         let now = Instant::now();
         while let Some(e) = p.events.try_recv()? {
-            if e.header.array_hash == p.hash && e.kind == event_kind::ELECTED && e.epoch > old_epoch && t.claim.is_none() {
+            if e.header.array_hash == p.hash && e.is(EventKind::Elected) && e.epoch > old_epoch && t.claim.is_none() {
                 t.claim = Some(ms(now));
             }
         }

@@ -5,7 +5,7 @@
 use crate::supervisor::ActionRecord;
 use mrfa_shared::{
     ModuleId,
-    wire::agent_to_all::{Event, event_kind},
+    wire::agent_to_all::{Event, EventKind},
 };
 use serde::Serialize;
 
@@ -54,7 +54,8 @@ pub type ErrorRow = (f64, f64, f64, f64, f64);
 /// First applied (t_s, epoch) rows, in order.
 pub type AppliedRow = (f64, u64);
 
-/// Computes the metrics of every action.
+/// Computes the metrics of every action. One function (~90 lines): one match arm per action
+/// kind, each naming the event that ends its measurement.
 pub fn metrics(
     actions: &[ActionRecord],
     events: &[Event],
@@ -78,26 +79,22 @@ pub fn metrics(
             let detection_ms = if !a.ok {
                 None
             } else if leader_lost {
-                events.iter().filter(after).find(|e| e.kind == event_kind::ELECTED).map(|e| ms(e.t_s))
+                events.iter().filter(after).find(|e| e.is(EventKind::Elected)).map(|e| ms(e.t_s))
             } else {
                 match a.kind.as_str() {
-                    "kill" | "hang" => {
-                        events.iter().filter(after).find(|e| e.kind == event_kind::MEMBER_LOST && e.id == a.id).map(|e| ms(e.t_s))
-                    }
-                    "fault" => events.iter().filter(after).find(|e| e.kind == event_kind::HEALTH && e.id == a.id).map(|e| ms(e.t_s)),
+                    "kill" | "hang" => events.iter().filter(after).find(|e| e.is(EventKind::MemberLost) && e.id == a.id).map(|e| ms(e.t_s)),
+                    "fault" => events.iter().filter(after).find(|e| e.is(EventKind::Health) && e.id == a.id).map(|e| ms(e.t_s)),
                     "attach" | "restart" | "resume" => {
-                        events.iter().filter(after).find(|e| e.kind == event_kind::MEMBER_JOINED && e.id == a.id).map(|e| ms(e.t_s))
+                        events.iter().filter(after).find(|e| e.is(EventKind::MemberJoined) && e.id == a.id).map(|e| ms(e.t_s))
                     }
                     // A host: the first of its modules the leader loses (cut) or takes back (heal).
-                    "cut" => events
-                        .iter()
-                        .filter(after)
-                        .find(|e| e.kind == event_kind::MEMBER_LOST && cut_modules.contains(&e.id))
-                        .map(|e| ms(e.t_s)),
+                    "cut" => {
+                        events.iter().filter(after).find(|e| e.is(EventKind::MemberLost) && cut_modules.contains(&e.id)).map(|e| ms(e.t_s))
+                    }
                     "heal" => events
                         .iter()
                         .filter(after)
-                        .find(|e| e.kind == event_kind::MEMBER_JOINED && cut_modules.contains(&e.id))
+                        .find(|e| e.is(EventKind::MemberJoined) && cut_modules.contains(&e.id))
                         .map(|e| ms(e.t_s)),
                     _ => None,
                 }
@@ -128,7 +125,7 @@ pub fn metrics(
                 .iter()
                 .filter(|_| a.ok)
                 .rev()
-                .find(|e| e.t_s >= t0 - 1e-9 && e.t_s <= t0 + EXCURSION_WINDOW_S && e.kind == event_kind::CONTROL)
+                .find(|e| e.t_s >= t0 - 1e-9 && e.t_s <= t0 + EXCURSION_WINDOW_S && e.is(EventKind::Control))
                 .map(|e| e.text().to_string());
             EventMetrics {
                 t_s: t0,

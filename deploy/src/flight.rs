@@ -223,6 +223,64 @@ pub fn first_leader_centre(array: &mrfa_shared::array::ArrayConfig, elections: &
     array.module(leader).map(|m| m.cell.centre_m(array.params.side_m)).unwrap_or_default()
 }
 
+/// The tracking of a flight, from truth.csv: sums and in-flight maxima of the error per
+/// channel, the in-flight error rows, and the flown and reference series (z in m, angles in
+/// degrees) for the plot.
+struct Track {
+    accumulated: [f64; 4],
+    max_in_flight: [f64; 4],
+    errors: Vec<event_metrics::ErrorRow>,
+    series: [Vec<(f64, f64)>; 4],
+    refs: [Vec<(f64, f64)>; 4],
+}
+
+fn track(truth: &[TruthRow], scenario: &Scenario, centre: Vector3<f64>) -> Track {
+    let mut tr =
+        Track { accumulated: [0.0; 4], max_in_flight: [0.0; 4], errors: Vec::new(), series: Default::default(), refs: Default::default() };
+    for t in tracked(truth, scenario, centre) {
+        for c in 0..4 {
+            tr.accumulated[c] += t.error[c];
+            if t.in_flight {
+                tr.max_in_flight[c] = tr.max_in_flight[c].max(t.error[c]);
+            }
+            let k = if c == 0 { 1.0 } else { 57.29577951308232 };
+            tr.series[c].push((t.t_s, t.actual[c] * k));
+            tr.refs[c].push((t.t_s, t.reference[c] * k));
+        }
+        if t.in_flight {
+            tr.errors.push((t.t_s, t.error[0], t.error[1].to_degrees(), t.error[2].to_degrees(), t.error[3].to_degrees()));
+        }
+    }
+    tr
+}
+
+/// tracking.png: flown and reference, one panel per channel.
+fn draw_tracking(run: &FlightRun, scenario: &Scenario, mut series: [Vec<(f64, f64)>; 4], mut refs: [Vec<(f64, f64)>; 4]) -> Result<()> {
+    let names = [("height z of the leader's module", "z [m]"), ("roll φ", "φ [deg]"), ("pitch θ", "θ [deg]"), ("yaw ψ", "ψ [deg]")];
+    let panels: Vec<plots::Panel> = (0..4)
+        .map(|c| plots::Panel {
+            title: names[c].0.into(),
+            y_label: names[c].1.into(),
+            series: vec![
+                plots::Series { label: "flown".into(), points: std::mem::take(&mut series[c]), color: plots::color(0), dashed: false },
+                plots::Series {
+                    label: "reference".into(),
+                    points: std::mem::take(&mut refs[c]),
+                    color: plotters::style::BLACK,
+                    dashed: true,
+                },
+            ],
+        })
+        .collect();
+    plots::draw(
+        &run.out.join("tracking.png"),
+        &format!("{} on {} ({} processes, {})", scenario.name, run.instance, run.processes.len(), run.transport),
+        "t [s]",
+        &panels,
+    )?;
+    Ok(())
+}
+
 /// Builds summary.json and the plots for a finished flight.
 pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result<FlySummary> {
     let plant: serde_json::Value = serde_json::from_str(
@@ -235,28 +293,11 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
     let motor_verdicts = crate::attribution::motor_verdicts(&run.events, &run.actions);
     let centre = first_leader_centre(&array, &elections);
     let recording = crate::recording::record::finish_flight(&run.out, &truth, scenario, centre)?;
-    let (mut acc, mut max) = ([0.0; 4], [0.0f64; 4]);
-    let mut errors: Vec<event_metrics::ErrorRow> = Vec::new();
-    let mut series: [Vec<(f64, f64)>; 4] = Default::default();
-    let mut refs: [Vec<(f64, f64)>; 4] = Default::default();
-    for t in tracked(&truth, scenario, centre) {
-        for c in 0..4 {
-            acc[c] += t.error[c];
-            if t.in_flight {
-                max[c] = max[c].max(t.error[c]);
-            }
-            let k = if c == 0 { 1.0 } else { 57.29577951308232 };
-            series[c].push((t.t_s, t.actual[c] * k));
-            refs[c].push((t.t_s, t.reference[c] * k));
-        }
-        if t.in_flight {
-            errors.push((t.t_s, t.error[0], t.error[1].to_degrees(), t.error[2].to_degrees(), t.error[3].to_degrees()));
-        }
-    }
+    let tr = track(&truth, scenario, centre);
     let dt = scenario.control_dt_s();
     let applied_rows = crate::plant_logs::read_applied(&run.out)?;
     let applied: Vec<event_metrics::AppliedRow> = applied_rows.iter().map(|a| (a.tick as f64 * dt, a.epoch)).collect();
-    let events = event_metrics::metrics(&run.actions, &run.events, &commands, &applied, &errors, dt);
+    let events = event_metrics::metrics(&run.actions, &run.events, &commands, &applied, &tr.errors, dt);
     let ch = |a: [f64; 4]| Channels { z: a[0], phi: a[1], theta: a[2], psi: a[3] };
     let get = |k: &str| plant[k].as_f64().unwrap_or(0.0);
     let crash = plant["crash"].as_str().map(str::to_string);
@@ -277,7 +318,7 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         ticks: plant["ticks"].as_u64().unwrap_or(0),
         sim_time_s: get("sim_time_s"),
         wall_time_s: run.wall_time_s,
-        tracking: Tracking { accumulated_error: ch(acc), max_abs_error: ch(max) },
+        tracking: Tracking { accumulated_error: ch(tr.accumulated), max_abs_error: ch(tr.max_in_flight) },
         seed: run.seed,
         actions: run.actions.clone(),
         spurious_elections: elections.iter().filter(|e| e.cause == Cause::Spurious).count() as u64,
@@ -306,32 +347,11 @@ pub fn summarize(run: &FlightRun, scenario: &Scenario, lockstep: bool) -> Result
         recording,
     };
     std::fs::write(run.out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
-    let names = [("height z of the leader's module", "z [m]"), ("roll φ", "φ [deg]"), ("pitch θ", "θ [deg]"), ("yaw ψ", "ψ [deg]")];
-    let panels: Vec<plots::Panel> = (0..4)
-        .map(|c| plots::Panel {
-            title: names[c].0.into(),
-            y_label: names[c].1.into(),
-            series: vec![
-                plots::Series { label: "flown".into(), points: std::mem::take(&mut series[c]), color: plots::color(0), dashed: false },
-                plots::Series {
-                    label: "reference".into(),
-                    points: std::mem::take(&mut refs[c]),
-                    color: plotters::style::BLACK,
-                    dashed: true,
-                },
-            ],
-        })
-        .collect();
-    plots::draw(
-        &run.out.join("tracking.png"),
-        &format!("{} on {} ({} processes, {})", scenario.name, run.instance, run.processes.len(), run.transport),
-        "t [s]",
-        &panels,
-    )?;
+    draw_tracking(run, scenario, tr.series, tr.refs)?;
     Ok(summary)
 }
 
-/// Human-readable flight summary.
+/// Human-readable flight summary (~85 lines: one statement per line of the text).
 pub fn describe(s: &FlySummary, out: &Path) -> String {
     let e = &s.tracking.max_abs_error;
     let agents = s.processes.iter().filter(|p| p.role == "module-agent").count();

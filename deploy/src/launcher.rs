@@ -22,7 +22,7 @@ use mrfa_shared::{
         iceoryx,
     },
     wire::{
-        agent_to_all::{Event, event_kind},
+        agent_to_all::{Event, EventKind},
         name_hash,
         world::{RequestKind, WorldRequest, WorldResponse},
     },
@@ -152,7 +152,7 @@ fn open_ground(opts: &FlyOptions, mesh: &FlightTransport, air: &AnyTransport, in
     let up_default = opts.duration_s == Some(f64::INFINITY) && opts.transport.zenoh_listen.is_empty();
     let (listen, _reserved) = match &opts.ground_listen {
         Some(ep) => (ep.clone(), None),
-        // `mrfa up` on 7447: its ground beside it, as deploy/zenoh/ground/relay.json5 says.
+        // `mrfa up` on 7447: its ground beside it, as shared/zenoh/ground/relay.json5 says.
         None if up_default => ("tcp/127.0.0.1:7446".to_string(), None),
         None => {
             let r = mrfa_shared::transport::ports::reserve_loopback_port()?;
@@ -435,7 +435,7 @@ fn execute_due_events(sup: &mut Supervisor, schedule: &[TimedEvent], mut scanned
     while scanned < sup.events.len() {
         let e = sup.events[scanned];
         scanned += 1;
-        if e.kind != event_kind::EVENT_DUE || e.header.sender != 0 {
+        if !e.is(EventKind::EventDue) || e.header.sender != 0 {
             continue;
         }
         sup.paused = true;
@@ -453,7 +453,7 @@ fn execute_due_events(sup: &mut Supervisor, schedule: &[TimedEvent], mut scanned
 }
 
 fn print_progress(sup: &Supervisor, total_s: f64) {
-    let leader = sup.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map(|e| e.id).unwrap_or(0);
+    let leader = sup.events.iter().rev().find(|e| e.is(EventKind::Elected)).map(|e| e.id).unwrap_or(0);
     let total_txt = if total_s.is_finite() { format!("{total_s:.1}") } else { "∞".into() };
     let running = sup.children.iter().filter(|c| !c.exited).count();
     eprint!("\r  t = {:6.2} / {total_txt} s   leader #{leader}   {running} processes   ", sup.t_s);

@@ -18,6 +18,7 @@ pub mod event_log;
 pub mod event_metrics;
 pub mod files;
 pub mod flight;
+pub mod floor;
 pub mod hosts;
 pub mod launcher;
 pub mod live;

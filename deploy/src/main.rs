@@ -51,6 +51,8 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::ZenohAcl { modules, hosts }) => cmd::network::zenoh_acl(&modules, hosts),
         Some(Command::Agent(args)) => module_agent::cli::run(args),
         Some(Command::PlantSim(args)) => plant_sim::cli::run(args),
+        Some(Command::FloorPlant(args)) => mrfa::floor::run_plant(args),
+        Some(Command::FloorAgent(args)) => mrfa::floor::run_agent(args),
         Some(Command::Check(a)) => cmd::analysis::check(a),
         Some(Command::Alloc(a)) => cmd::analysis::alloc(a),
         Some(Command::ReachingLaw(a)) => cmd::analysis::reaching_law(a),

@@ -18,7 +18,7 @@ use anyhow::{Context, Result, bail};
 use std::{
     path::{Path, PathBuf},
     process::{Child, Command, Stdio},
-    sync::atomic::Ordering,
+    sync::atomic::{AtomicBool, Ordering},
     time::{Duration, Instant},
 };
 
@@ -238,6 +238,66 @@ fn hosts_file(lab: &Lab, client: &Path, pki: &Pki, layout: &[Vec<u16>]) -> Strin
     s
 }
 
+/// Runs `mrfa fly` inside h0 with the lab's hosts file and the launcher's certificate; returns
+/// its exit status.
+#[allow(clippy::too_many_arguments)] // the lab's parts, each needed once by the command line
+fn fly_inside(
+    lab: &Lab,
+    mrfa: &Path,
+    opts: &FlyOptions,
+    instance: &str,
+    out: &Path,
+    hosts_path: &Path,
+    client_cfg: &Path,
+    pki: &Pki,
+    json: bool,
+    shutdown: &AtomicBool,
+) -> Result<std::process::ExitStatus> {
+    // The flight runs inside h0; Ctrl-C reaches it directly (same process group), a SIGTERM
+    // of this process is passed on. The lab goes when it has finished.
+    let mut fly = Command::new("ip");
+    fly.args(["netns", "exec", &lab.ns(0)]).arg(mrfa).arg("fly").arg(&opts.scenario);
+    fly.arg("--hosts").arg(hosts_path).arg("--out").arg(out).args(["--name", instance]);
+    fly.args(["--realtime", &opts.realtime.to_string()]);
+    if let Some(a) = &opts.array {
+        fly.args(["--array", a]);
+    }
+    if opts.lockstep {
+        fly.arg("--lockstep");
+    }
+    if let Some(s) = opts.seed {
+        fly.args(["--seed", &s.to_string()]);
+    }
+    if json {
+        fly.arg("--json");
+    }
+    if !opts.record {
+        fly.arg("--no-record");
+    }
+    fly.args(client_args(client_cfg, pki, "launcher"));
+    let mut child = fly.spawn().context("cannot start the flight inside the lab")?;
+    let mut forwarded: Option<Instant> = None;
+    Ok(loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        if shutdown.load(Ordering::Relaxed) {
+            let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+            match forwarded {
+                None => {
+                    let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT);
+                    forwarded = Some(Instant::now());
+                }
+                Some(t) if t.elapsed() > Duration::from_secs(20) => {
+                    let _ = child.kill();
+                }
+                Some(_) => {}
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    })
+}
+
 /// Flies `opts` across a lab of `hosts` module computers; returns the flight's exit status.
 pub fn fly(opts: &FlyOptions, hosts: usize, json: bool) -> Result<()> {
     if let Some(why) = missing_privileges() {
@@ -285,49 +345,7 @@ pub fn fly(opts: &FlyOptions, hosts: usize, json: bool) -> Result<()> {
         let placed: Vec<String> = layout_with_attached.iter().enumerate().map(|(h, m)| format!("h{} {m:?}", h + 1)).collect();
         eprintln!("network lab: plant-sim and the launcher on h0, modules on {} (hosts file {})", placed.join(", "), hosts_path.display());
     }
-    // The flight runs inside h0; Ctrl-C reaches it directly (same process group), a SIGTERM
-    // of this process is passed on. The lab goes when it has finished.
-    let mut fly = Command::new("ip");
-    fly.args(["netns", "exec", &lab.ns(0)]).arg(&mrfa).arg("fly").arg(&opts.scenario);
-    fly.arg("--hosts").arg(&hosts_path).arg("--out").arg(&out).args(["--name", &instance]);
-    fly.args(["--realtime", &opts.realtime.to_string()]);
-    if let Some(a) = &opts.array {
-        fly.args(["--array", a]);
-    }
-    if opts.lockstep {
-        fly.arg("--lockstep");
-    }
-    if let Some(s) = opts.seed {
-        fly.args(["--seed", &s.to_string()]);
-    }
-    if json {
-        fly.arg("--json");
-    }
-    if !opts.record {
-        fly.arg("--no-record");
-    }
-    fly.args(client_args(&client_cfg, &pki, "launcher"));
-    let mut child = fly.spawn().context("cannot start the flight inside the lab")?;
-    let mut forwarded: Option<Instant> = None;
-    let status = loop {
-        if let Some(s) = child.try_wait()? {
-            break s;
-        }
-        if shutdown.load(Ordering::Relaxed) {
-            let pid = nix::unistd::Pid::from_raw(child.id() as i32);
-            match forwarded {
-                None => {
-                    let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT);
-                    forwarded = Some(Instant::now());
-                }
-                Some(t) if t.elapsed() > Duration::from_secs(20) => {
-                    let _ = child.kill();
-                }
-                Some(_) => {}
-            }
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = fly_inside(&lab, &mrfa, opts, &instance, &out, &hosts_path, &client_cfg, &pki, json, &shutdown)?;
     drop(lab);
     if !status.success() {
         bail!("the flight across the lab failed ({status}); logs in {}", out.display());

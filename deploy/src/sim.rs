@@ -9,7 +9,7 @@ use array_coordinator::{
 };
 use mrfa_shared::{
     array::ArrayConfig,
-    model::ModelKind,
+    model::{ArrayModel, ModelKind},
     scenario::{ControllerKind, PlantKind, Scenario},
 };
 use nalgebra::Vector3;
@@ -204,38 +204,16 @@ impl SimSetup {
 /// Runs the scenario; `progress` is called with the tick count every 100 ticks.
 pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let sc = &setup.scenario;
-    let array = &setup.array;
-    let model = array.model(setup.model);
-    let n = model.len();
-    let initial_euler = Vector3::new(sc.initial.roll_deg.to_radians(), sc.initial.pitch_deg.to_radians(), sc.initial.yaw_deg.to_radians());
-    let mut world: Box<dyn World> = match setup.plant {
-        PlantKind::Paper => {
-            let paper_model = array.model(ModelKind::Origin);
-            Box::new(PaperPlant::new(paper_model, sc.disturbance.clone(), setup.seed, sc.initial.z_m, initial_euler))
-        }
-        PlantKind::Rigid => {
-            let mut p =
-                RigidPlant::new(&array.modules, &array.params, sc.environment.clone(), setup.seed, sc.initial.z_m, sc.initial.on_ground);
-            p.set_euler(initial_euler);
-            Box::new(p)
-        }
-    };
-    let controller = Controller::new(setup.gains.clone(), setup.controller);
-    let mut options = sc.control.clone();
-    options.model = setup.model;
-    let own = array.origin;
-    let own_index = model.index_of(own).context("origin not in model")?;
-    let reference_point = model.reference_in_lattice_m;
-    let mut coordinator = Coordinator::new(model.clone(), vec![MotorHealth::Healthy; n], controller, sc.profile.clone(), options, own)
-        .context("failed to prepare the coordinator")?;
+    let model = setup.array.model(setup.model);
+    let mut world = build_world(setup);
+    let own_index = model.index_of(setup.array.origin).context("origin not in model")?;
+    let mut coordinator = build_coordinator(setup, &model)?;
     let dt = sc.control_dt_s();
     let physics_dt = if setup.plant == PlantKind::Paper { sc.environment.physics_dt_s.min(dt) } else { sc.environment.physics_dt_s };
     let substeps = (dt / physics_dt).round().max(1.0) as usize;
     let ticks = sc.ticks();
     let mut samples = Vec::with_capacity(ticks as usize);
-    let (mut acc, mut max_err) = ([0.0; 4], [0.0f64; 4]);
-    let (mut u_min, mut u_max) = (f64::INFINITY, f64::NEG_INFINITY);
-    let (mut armed_ticks, mut saturated, mut unattained) = (0u64, 0u64, 0u64);
+    let mut tally = Tally::new();
     let schedule = sc.schedule(setup.seed, &model.ids);
     let mut due = schedule.iter().peekable();
     let mut events = Vec::with_capacity(schedule.len());
@@ -265,38 +243,22 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         let t_next = (k + 1) as f64 * dt;
         let refs = sc.profile.at(t_next);
         let euler = truth.euler_rad();
-        let actual = [truth.point_m(&reference_point).z, euler[0], euler[1], euler[2]];
+        let actual = [truth.point_m(&model.reference_in_lattice_m).z, euler[0], euler[1], euler[2]];
         let reference = [refs[0].value, refs[1].value, refs[2].value, refs[3].value];
-        let error = crate::flight::tracking_error(actual, reference);
-        for c in 0..4 {
-            acc[c] += error[c];
-            if !truth.grounded && out.armed {
-                max_err[c] = max_err[c].max(error[c]);
-            }
-        }
-        let (sat, unatt) = match &out.allocation {
+        let (saturated, unattained) = match &out.allocation {
             Some(a) => (a.saturated, a.unattained.norm() > 1e-6 * (1.0 + out.control.tau.norm())),
             None => (false, false),
         };
-        if out.armed {
-            armed_ticks += 1;
-            saturated += sat as u64;
-            unattained += unatt as u64;
-            for &x in &u {
-                u_min = u_min.min(x);
-                u_max = u_max.max(x);
-            }
-        }
-        samples.push(Sample {
+        let sample = Sample {
             t_s: t_next,
             reference,
             actual,
             tau: [out.control.tau[0], out.control.tau[1], out.control.tau[2], out.control.tau[3]],
-            thrust_sum_n: u.iter().sum::<f64>() * array.params.kf_n,
+            thrust_sum_n: u.iter().sum::<f64>() * setup.array.params.kf_n,
             u,
             armed: out.armed,
-            saturated: sat,
-            unattained: unatt,
+            saturated,
+            unattained,
             grounded: truth.grounded,
             com_pos_m: truth.com_pos_m.into(),
             quat_wxyz: {
@@ -307,30 +269,121 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             true_mass_kg: truth.mass_kg,
             true_com_m: [truth.com_in_lattice_m.x, truth.com_in_lattice_m.y],
             estimated: estimated(&coordinator),
-        });
+        };
+        tally.add(&sample);
+        samples.push(sample);
         if k.is_multiple_of(100) {
             progress(k);
         }
     }
+    let summary = summarize(setup, &model.reference_in_lattice_m, world.as_ref(), &tally, events, &coordinator);
+    Ok(SimRun { summary, samples, ids: model.ids.clone(), mass_kg: model.mass_kg })
+}
+
+/// The plant the setup names, at the scenario's initial state.
+fn build_world(setup: &SimSetup) -> Box<dyn World> {
+    let (sc, array) = (&setup.scenario, &setup.array);
+    let initial_euler = Vector3::new(sc.initial.roll_deg.to_radians(), sc.initial.pitch_deg.to_radians(), sc.initial.yaw_deg.to_radians());
+    match setup.plant {
+        PlantKind::Paper => {
+            let paper_model = array.model(ModelKind::Origin);
+            Box::new(PaperPlant::new(paper_model, sc.disturbance.clone(), setup.seed, sc.initial.z_m, initial_euler))
+        }
+        PlantKind::Rigid => {
+            let mut p =
+                RigidPlant::new(&array.modules, &array.params, sc.environment.clone(), setup.seed, sc.initial.z_m, sc.initial.on_ground);
+            p.set_euler(initial_euler);
+            Box::new(p)
+        }
+    }
+}
+
+/// The origin module's coordinator over `model`, every motor healthy.
+fn build_coordinator(setup: &SimSetup, model: &ArrayModel) -> Result<Coordinator> {
+    let sc = &setup.scenario;
+    let controller = Controller::new(setup.gains.clone(), setup.controller);
+    let mut options = sc.control.clone();
+    options.model = setup.model;
+    Coordinator::new(model.clone(), vec![MotorHealth::Healthy; model.len()], controller, sc.profile.clone(), options, setup.array.origin)
+        .context("failed to prepare the coordinator")
+}
+
+/// What the summary accumulates tick by tick.
+struct Tally {
+    accumulated: [f64; 4],
+    max_in_flight: [f64; 4],
+    u_min: f64,
+    u_max: f64,
+    armed_ticks: u64,
+    saturated: u64,
+    unattained: u64,
+}
+
+impl Tally {
+    fn new() -> Self {
+        Self {
+            accumulated: [0.0; 4],
+            max_in_flight: [0.0; 4],
+            u_min: f64::INFINITY,
+            u_max: f64::NEG_INFINITY,
+            armed_ticks: 0,
+            saturated: 0,
+            unattained: 0,
+        }
+    }
+
+    fn add(&mut self, s: &Sample) {
+        let error = crate::flight::tracking_error(s.actual, s.reference);
+        let in_flight = !s.grounded && s.armed;
+        for ((acc, max), e) in self.accumulated.iter_mut().zip(&mut self.max_in_flight).zip(error) {
+            *acc += e;
+            if in_flight {
+                *max = max.max(e);
+            }
+        }
+        if s.armed {
+            self.armed_ticks += 1;
+            self.saturated += s.saturated as u64;
+            self.unattained += s.unattained as u64;
+            for &x in &s.u {
+                self.u_min = self.u_min.min(x);
+                self.u_max = self.u_max.max(x);
+            }
+        }
+    }
+
+    /// The fraction of armed ticks `x` is.
+    fn of_armed(&self, x: u64) -> f64 {
+        if self.armed_ticks == 0 { 0.0 } else { x as f64 / self.armed_ticks as f64 }
+    }
+}
+
+/// The summary of a finished run.
+fn summarize(
+    setup: &SimSetup,
+    reference_point: &Vector3<f64>,
+    world: &dyn World,
+    tally: &Tally,
+    events: Vec<SimEvent>,
+    coordinator: &Coordinator,
+) -> Summary {
     let truth = world.truth();
     let euler = truth.euler_rad();
-    let frac = |x: u64| {
-        if armed_ticks == 0 { 0.0 } else { x as f64 / armed_ticks as f64 }
-    };
-    let summary = Summary {
-        array: array.name.clone(),
-        scenario: sc.name.clone(),
+    let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
+    Summary {
+        array: setup.array.name.clone(),
+        scenario: setup.scenario.name.clone(),
         controller: setup.controller,
         plant: setup.plant,
         model: setup.model,
         seed: setup.seed,
-        dt_s: dt,
-        ticks,
-        accumulated_error: Channels::from(acc),
-        max_abs_error: Channels::from(max_err),
+        dt_s: setup.scenario.control_dt_s(),
+        ticks: setup.scenario.ticks(),
+        accumulated_error: Channels::from(tally.accumulated),
+        max_abs_error: Channels::from(tally.max_in_flight),
         final_state: FinalState {
             t_s: truth.t_s,
-            z_m: truth.point_m(&reference_point).z,
+            z_m: truth.point_m(reference_point).z,
             phi_rad: euler[0],
             theta_rad: euler[1],
             psi_rad: euler[2],
@@ -338,17 +391,16 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             com_vel_m_s: truth.com_vel_m_s.into(),
             grounded: truth.grounded,
         },
-        u_min: if u_min.is_finite() { u_min } else { 0.0 },
-        u_max: if u_max.is_finite() { u_max } else { 0.0 },
-        saturated_fraction: frac(saturated),
-        unattained_fraction: frac(unattained),
+        u_min: finite_or_zero(tally.u_min),
+        u_max: finite_or_zero(tally.u_max),
+        saturated_fraction: tally.of_armed(tally.saturated),
+        unattained_fraction: tally.of_armed(tally.unattained),
         crashed: truth.crash.is_some(),
         crash_reason: truth.crash.map(|(t, why)| format!("t = {t:.3} s: {why}")),
         events,
-        final_estimate: estimated(&coordinator),
+        final_estimate: estimated(coordinator),
         estimator_changes: coordinator.estimator().map(|e| e.changes()),
-    };
-    Ok(SimRun { summary, samples, ids: model.ids.clone(), mass_kg: model.mass_kg })
+    }
 }
 
 /// Writes `estimate.csv` (nothing when the estimator was off).

@@ -21,7 +21,7 @@ use mrfa_shared::{
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
         Header,
-        agent_to_all::{Event, Presence, event_kind},
+        agent_to_all::{Event, EventKind, Presence},
         plant_to_agent::SensorFrame,
         world::{AdminKind, Answer, RequestKind, WorldRequest, WorldResponse},
     },
@@ -438,7 +438,7 @@ impl Supervisor {
         let ev = Event::new(
             Header::new(self.hash, 0, 0),
             t_s,
-            event_kind::ACTION,
+            EventKind::Action,
             action.id(),
             0,
             0,

@@ -79,7 +79,18 @@ pub struct Verdict {
 /// Checks the invariants on the rows of one run.
 pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
     let mut violations = Vec::new();
-    // S1: per motor, epochs never decrease.
+    check_s1(applied, &mut violations);
+    let unlogged_commands = check_s3(applied, commands, &mut violations);
+    check_s4(applied, &mut violations);
+    check_s2(applied, commands, &mut violations);
+    let stale_epoch_commands = stale_epoch_commands(commands);
+    let holds = |inv: &str| violations.iter().all(|v| v.invariant != inv);
+    let invariants = Holds { s1: holds("S1"), s2: holds("S2"), s3: holds("S3"), s4: holds("S4") };
+    Verdict { ok: violations.is_empty(), invariants, violations, stale_epoch_commands, unlogged_commands }
+}
+
+/// S1: per motor, epochs never decrease.
+fn check_s1(applied: &[AppliedRow], violations: &mut Vec<Violation>) {
     let mut last: BTreeMap<ModuleId, &AppliedRow> = BTreeMap::new();
     for a in applied {
         if let Some(prev) = last.get(&a.id)
@@ -95,10 +106,14 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
         }
         last.insert(a.id, a);
     }
-    // S3: a setpoint of epoch e (not a hold before any command: e = 0) applies a command of
-    // (e, its leader) at its command tick that names the module.
-    // Within one (epoch, leader) a membership version names one membership: when the exact
-    // command is not in the log, another of its version says whom it named.
+}
+
+/// S3: a setpoint of epoch e (not a hold before any command: e = 0) applies a command of
+/// (e, its leader) at its command tick that names the module.
+/// Within one (epoch, leader) a membership version names one membership: when the exact
+/// command is not in the log, another of its version says whom it named.
+/// Returns how many commands named by setpoints are not in the log.
+fn check_s3(applied: &[AppliedRow], commands: &[CommandRow], violations: &mut Vec<Violation>) -> u64 {
     let mut named: BTreeMap<(u64, ModuleId, u64), &CommandRow> = BTreeMap::new();
     let mut by_version: BTreeMap<(u64, ModuleId, u64), &CommandRow> = BTreeMap::new();
     for c in commands {
@@ -135,7 +150,11 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
             });
         }
     }
-    // S4: fresh setpoints of one tick come from one epoch, but in a handover.
+    unlogged.len() as u64
+}
+
+/// S4: fresh setpoints of one tick come from one epoch, but in a handover.
+fn check_s4(applied: &[AppliedRow], violations: &mut Vec<Violation>) {
     let mut first_tick: BTreeMap<u64, u64> = BTreeMap::new();
     let mut i = 0;
     while i < applied.len() {
@@ -168,7 +187,10 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
         }
         i = j;
     }
-    // S2: one leader per epoch, from both logs.
+}
+
+/// S2: one leader per epoch, from both logs.
+fn check_s2(applied: &[AppliedRow], commands: &[CommandRow], violations: &mut Vec<Violation>) {
     let mut leaders: BTreeMap<u64, BTreeSet<ModuleId>> = BTreeMap::new();
     for (epoch, leader) in commands.iter().map(|c| (c.epoch, c.leader)).chain(applied.iter().map(|a| (a.epoch, a.leader))) {
         if epoch != 0 {
@@ -184,10 +206,13 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
             detail: format!("epoch {epoch} has leaders {ids:?}"),
         });
     }
-    // A command is stale when a newer epoch was already commanding at its tick (mission time:
-    // the tick a command is computed for is when it was published). Arrival order at the plant
-    // would not do over Zenoh: a command computed before a takeover can arrive after the new
-    // leader's first ones (a leader stopped inside its publish call delivered one 300 ms late).
+}
+
+/// A command is stale when a newer epoch was already commanding at its tick (mission time:
+/// the tick a command is computed for is when it was published). Arrival order at the plant
+/// would not do over Zenoh: a command computed before a takeover can arrive after the new
+/// leader's first ones (a leader stopped inside its publish call delivered one 300 ms late).
+fn stale_epoch_commands(commands: &[CommandRow]) -> u64 {
     let mut first_tick: BTreeMap<u64, u64> = BTreeMap::new();
     for c in commands {
         let t = first_tick.entry(c.epoch).or_insert(c.tick);
@@ -199,10 +224,7 @@ pub fn check(applied: &[AppliedRow], commands: &[CommandRow]) -> Verdict {
         newer_from.insert(epoch, earliest);
         earliest = earliest.min(tick);
     }
-    let stale_epoch_commands = commands.iter().filter(|c| newer_from[&c.epoch] < c.tick).count() as u64;
-    let holds = |inv: &str| violations.iter().all(|v| v.invariant != inv);
-    let invariants = Holds { s1: holds("S1"), s2: holds("S2"), s3: holds("S3"), s4: holds("S4") };
-    Verdict { ok: violations.is_empty(), invariants, violations, stale_epoch_commands, unlogged_commands: unlogged.len() as u64 }
+    commands.iter().filter(|c| newer_from[&c.epoch] < c.tick).count() as u64
 }
 
 /// Checks a run folder.

@@ -29,10 +29,6 @@ pub struct Args {
     /// Array instance name: the namespace of the channels (default: the array's name).
     #[arg(long)]
     pub instance: Option<String>,
-    /// Floor mode for `mrfa bench loop`: relay bare frames, with this module id as the one that
-    /// answers sensor frames with commands (no election, control or allocation).
-    #[arg(long)]
-    pub floor_leader: Option<u16>,
     /// The plant runs in lockstep: over a transport that is not causal (Zenoh) the agent
     /// keeps in step with its peers' presences so that lockstep stays exact (see `barrier`).
     #[arg(long)]
@@ -93,9 +89,6 @@ pub fn run(args: Args) -> Result<()> {
     let tuning = AgentTuning { member_timeout_s: args.member_timeout_ms / 1e3, ..AgentTuning::default() };
     let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
     let transport = args.transport.open(&instance, &node_name("agent", me.id))?;
-    if let Some(leader) = args.floor_leader {
-        return crate::floor::run(&instance, me.id, leader, &transport, &shutdown);
-    }
     let journal = match &args.journal {
         // A journal is a record, not a flight function: one that cannot be created costs the
         // replay of this process, never its flight.

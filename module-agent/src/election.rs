@@ -318,7 +318,8 @@ impl Election {
         self.trust_reports_until_s = now_s + TRUST_REPORTS_TIMEOUTS * timeout_s;
     }
 
-    /// One election round; returns the change of own leadership, if any.
+    /// One election round; returns the change of own leadership, if any. One function (~80
+    /// lines): the round's rules in their order of precedence, read as one decision.
     pub fn decide(&mut self, v: &View) -> Option<Transition> {
         self.lease_s = v.timeout_s;
         let followed = self.fencing.leader;

@@ -2,7 +2,6 @@
 //! slot), rebuilding the model and reallocating when a slot changes, and the command of each
 //! tick. Pure: the agent's roster and mission time in, a command and notes out.
 
-use crate::{docking::predicted_output, membership::Member};
 use array_coordinator::{
     alloc::MotorHealth,
     control::{ftsmc::Controller, gains::GainSet},
@@ -15,7 +14,7 @@ use mrfa_shared::{
     scenario::Scenario,
     wire::{
         MAX_MODULES,
-        agent_to_all::event_kind,
+        agent_to_all::EventKind,
         coordinator_to_agent::{ArrayCommand, MAX_RAMPS, RampEntry},
         plant_to_agent::ModuleReading,
     },
@@ -23,81 +22,14 @@ use mrfa_shared::{
 use nalgebra::Vector3;
 use std::collections::{BTreeMap, BTreeSet};
 
-/// How a docked module enters the leader's model (its key decides when to rebuild).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Slot {
-    /// Live, reporting this motor health.
-    Live(MotorHealth),
-    /// Graceful detach accepted: mass kept, its share ramped out to its own weight (at this
-    /// motor health: a degraded motor needs more PWM for it).
-    Leaving(MotorHealth),
-    /// Agent lost: mass kept, column replaced by the predicted output of its ESC.
-    Lost,
-}
-
-/// What the agent knows of the array at one moment, as the role needs it.
-#[derive(Debug, Clone, Copy)]
-pub struct Roster<'a> {
-    /// Mission time [s].
-    pub now_s: f64,
-    /// What this agent believes is docked.
-    pub docked: &'a BTreeMap<ModuleId, ModuleSpec>,
-    /// Docked members whose presence is fresh and whom the transport does not report dead.
-    pub live: &'a [Member],
-    /// Detaches accepted by the leader (share ramped out to the own weight).
-    pub leaving: &'a BTreeSet<ModuleId>,
-    /// Last commanded PWM per module and when it was commanded (t_s, u).
-    pub last_u: &'a BTreeMap<ModuleId, (f64, f64)>,
-}
-
-impl Roster<'_> {
-    fn is_leaving(&self, m: &Member) -> bool {
-        m.leaving || self.leaving.contains(&m.spec.id)
-    }
-
-    /// The model slot of each docked module, ascending id.
-    pub fn slots(&self) -> Vec<(ModuleSpec, Slot)> {
-        let mut v = Vec::new();
-        self.slots_into(&mut v);
-        v
-    }
-
-    /// [`Self::slots`] into a kept buffer (the tick path allocates nothing).
-    pub fn slots_into(&self, out: &mut Vec<(ModuleSpec, Slot)>) {
-        out.clear();
-        out.extend(self.docked.values().map(|spec| {
-            let slot = match self.live.iter().find(|m| m.spec.id == spec.id) {
-                Some(m) if self.is_leaving(m) => Slot::Leaving(m.health),
-                Some(m) => Slot::Live(m.health),
-                None if self.leaving.contains(&spec.id) => Slot::Leaving(MotorHealth::Healthy),
-                None => Slot::Lost,
-            };
-            (*spec, slot)
-        }));
-    }
-
-    /// Motor health of a slot as the allocator sees it now: a lost motor is stuck at the output
-    /// its ESC is predicted to hold ([`predicted_output`]), dead once that has timed out.
-    pub fn slot_health(&self, id: ModuleId, slot: Slot, esc_timeout_s: f64, motor_tau_s: f64) -> MotorHealth {
-        match slot {
-            Slot::Live(h) => h,
-            // Driven: the allocation's share is where its out-ramp starts.
-            Slot::Leaving(MotorHealth::Degraded(eta)) => MotorHealth::Degraded(eta),
-            Slot::Leaving(_) => MotorHealth::Healthy,
-            Slot::Lost => self
-                .last_u
-                .get(&id)
-                .and_then(|&(t, u)| predicted_output(u, t, self.now_s, esc_timeout_s, motor_tau_s))
-                .map_or(MotorHealth::Dead, MotorHealth::Stuck),
-        }
-    }
-}
+mod roster;
+pub use roster::{Roster, Slot};
 
 /// Something the role did that the agent logs as an event (kind, value, text, module concerned).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Note {
-    /// [`event_kind`].
-    pub kind: u16,
+    /// What the event reports.
+    pub kind: EventKind,
     /// The event's value.
     pub value: f64,
     /// Human-readable text.
@@ -107,7 +39,7 @@ pub struct Note {
 }
 
 impl Note {
-    fn new(kind: u16, value: f64, text: impl Into<String>) -> Self {
+    fn new(kind: EventKind, value: f64, text: impl Into<String>) -> Self {
         Self { kind, value, text: text.into(), about: 0 }
     }
 }
@@ -195,7 +127,7 @@ fn estimate_note(c: &Coordinator, t_s: f64, reported: &mut Option<(f64, f64, [f6
         com[0] * 1e3,
         com[1] * 1e3
     );
-    Some(Note::new(event_kind::ESTIMATE, mass, text))
+    Some(Note::new(EventKind::Estimate, mass, text))
 }
 
 /// True when a slot's motor takes a share of the allocation.
@@ -265,10 +197,10 @@ impl LeaderRole {
         for &id in prev.iter().filter(|id| !live_ids.contains(id)) {
             let dead = transport_dead.contains(&id);
             let how = if dead { "the transport reports its process dead" } else { "its presence is stale" };
-            notes.push(Note { about: id, ..Note::new(event_kind::MEMBER_LOST, dead as u8 as f64, format!("module {id} lost: {how}")) });
+            notes.push(Note { about: id, ..Note::new(EventKind::MemberLost, dead as u8 as f64, format!("module {id} lost: {how}")) });
         }
         for &id in live_ids.iter().filter(|id| !prev.contains(id)) {
-            notes.push(Note { about: id, ..Note::new(event_kind::MEMBER_JOINED, 0.0, format!("module {id} is live")) });
+            notes.push(Note { about: id, ..Note::new(EventKind::MemberJoined, 0.0, format!("module {id} is live")) });
         }
     }
 
@@ -288,6 +220,8 @@ impl LeaderRole {
         result
     }
 
+    // One function (~85 lines): the rebuild decision and the rebuild share the new key, the
+    // previous model and the notes; the helpers it needs are already apart.
     fn refresh_with(
         &mut self,
         setup: &RoleSetup,
@@ -350,7 +284,7 @@ impl LeaderRole {
             }
         };
         if let Err(why) = result {
-            notes.push(Note::new(event_kind::REALLOCATED, -1.0, format!("cannot build a model: {why}")));
+            notes.push(Note::new(EventKind::Reallocated, -1.0, format!("cannot build a model: {why}")));
             return self.built.is_some();
         }
         self.membership_version += 1;
@@ -364,12 +298,12 @@ impl LeaderRole {
         b.coordinator.set_ramps(column_ramps(&self.ramps, &b.ids, ramp_s));
         let version = self.membership_version as f64;
         if switching {
-            notes.push(Note::new(event_kind::REALLOCATED, version, "landing on the CoM-aware model"));
+            notes.push(Note::new(EventKind::Reallocated, version, "landing on the CoM-aware model"));
         }
         let live_motors = health.iter().filter(|h| !matches!(h, MotorHealth::Dead | MotorHealth::Stuck(_))).count();
         let text = format!("model of {} modules about module {}, {live_motors} driven motors", slots.len(), setup.me);
-        notes.push(Note::new(event_kind::REALLOCATED, version, text));
-        notes.push(Note::new(event_kind::CONTROL, class.acai(), format!("{} (ACAI {:.4})", class.describe(), class.acai())));
+        notes.push(Note::new(EventKind::Reallocated, version, text));
+        notes.push(Note::new(EventKind::Control, class.acai(), format!("{} (ACAI {:.4})", class.describe(), class.acai())));
         true
     }
 
@@ -409,7 +343,7 @@ impl LeaderRole {
                     notes.push(Note {
                         about: id,
                         ..Note::new(
-                            event_kind::REALLOCATED,
+                            EventKind::Reallocated,
                             own_weight_u,
                             format!("module {id} ramps out to its own weight (PWM {own_weight_u:.3})"),
                         )
@@ -417,7 +351,7 @@ impl LeaderRole {
                 }
             } else if driven(slot) && previous.is_some() && !before.is_some_and(driven) {
                 self.ramps.insert(id, (Ramp::In, now_s));
-                notes.push(Note { about: id, ..Note::new(event_kind::REALLOCATED, 0.0, format!("module {id} ramps into the allocation")) });
+                notes.push(Note { about: id, ..Note::new(EventKind::Reallocated, 0.0, format!("module {id} ramps into the allocation")) });
             }
         }
     }

@@ -14,7 +14,6 @@ pub mod cli;
 pub mod docking;
 pub mod election;
 pub mod fault_detect;
-pub mod floor;
 pub mod hold;
 pub mod hold_log;
 pub mod io;

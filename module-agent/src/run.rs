@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use mrfa_shared::{
     alloc_count::{TickAllocations, allocations},
     channels::{Channel, Inbox},
-    transport::{Subscriber, Transport},
+    transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
         agent_to_all::{Event, Presence},
         coordinator_to_agent::ArrayCommand,
@@ -49,9 +49,6 @@ const BARRIER_POLL: Duration = Duration::from_micros(50);
 /// A stall this long is logged (whatever the transport; over Zenoh the links are drained too).
 const LONG_STALL: Duration = Duration::from_millis(50);
 
-/// Runs an agent until `shutdown` is set. Prints `ready` on stdout once its ports are open.
-/// `lockstep`: the plant runs in lockstep (over a non-causal transport the agent then follows
-/// its peers' presences, [`crate::barrier`]).
 /// Ticks before the allocation count starts (start-up, election and first model built).
 const ALLOC_WARMUP_TICKS: u64 = 500;
 
@@ -64,7 +61,78 @@ pub struct RoleAllocations {
     pub follower: TickAllocations,
 }
 
+/// The process's ports, opened once.
+struct Ports {
+    presence_pub: Box<dyn Publisher<Presence>>,
+    presence_sub: Box<dyn Subscriber<Presence>>,
+    command_pub: Box<dyn Publisher<ArrayCommand>>,
+    command_sub: Box<dyn Subscriber<ArrayCommand>>,
+    events: Box<dyn Publisher<Event>>,
+    wake_agents: Box<dyn Notifier>,
+    admin_sub: Box<dyn Subscriber<WorldRequest>>,
+    admin_replies: Box<dyn Publisher<WorldResponse>>,
+    admin_seen: Box<dyn Subscriber<WorldResponse>>,
+    wake_monitor: Box<dyn Notifier>,
+    inbox: Box<dyn Listener>,
+    motor: SimMotor,
+    sensors: SimSensors,
+}
+
+impl Ports {
+    fn open(transport: &impl Transport) -> Result<Self> {
+        Ok(Self {
+            presence_pub: transport.publisher(Channel::Presence).context("failed to open presence")?,
+            presence_sub: transport.subscriber(Channel::Presence)?,
+            command_pub: transport.publisher(Channel::Command)?,
+            command_sub: transport.subscriber(Channel::Command)?,
+            events: transport.publisher(Channel::Events)?,
+            wake_agents: transport.notifier(Inbox::Agents)?,
+            admin_sub: transport.subscriber(Channel::Admin)?,
+            admin_replies: transport.publisher(Channel::AdminReply)?,
+            admin_seen: transport.subscriber(Channel::AdminReply)?,
+            wake_monitor: transport.notifier(Inbox::Monitor)?,
+            // Every agent wakes on sensor frames and on commands. Waking followers on commands
+            // only halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare
+            // floor, N = 6): a follower woken by the sensor frame is usually still running when
+            // the command lands.
+            inbox: transport.listeners(&[Inbox::Sensors, Inbox::Agents])?,
+            motor: SimMotor::open(transport)?,
+            sensors: SimSensors::open(transport)?,
+        })
+    }
+
+    /// Publishes what the core produced: presence, command (waking the agents), setpoints to
+    /// the motor, events.
+    fn flush(&mut self, out: &mut Outbox) -> Result<()> {
+        if let Some(p) = out.presence.take() {
+            self.presence_pub.publish(&p)?;
+        }
+        if let Some(c) = out.command.take() {
+            self.command_pub.publish(&c)?;
+            self.wake_agents.notify()?;
+        }
+        for sp in out.setpoints.drain(..) {
+            self.motor.apply(&sp)?;
+        }
+        for e in out.events.drain(..) {
+            self.events.publish(&e)?;
+        }
+        Ok(())
+    }
+}
+
+/// Before the mission: when this agent last announced itself and last heard of a new module.
+struct Discovery {
+    known: usize,
+    discovered: Instant,
+    last_idle: Instant,
+    idle_every: Duration,
+    mission_running: bool,
+}
+
 /// Runs the agent until shutdown or a committed detach; returns its core and its allocations.
+/// Prints `ready` on stdout once its ports are open. `lockstep`: the plant runs in lockstep
+/// (over a non-causal transport the agent then follows its peers' presences, [`crate::barrier`]).
 /// `journal`: keep a coordinator journal ([`crate::journal`]) in this file, each tick's
 /// records written before its command is published (a kill loses no published command).
 pub fn run(
@@ -74,24 +142,9 @@ pub fn run(
     journal: Option<(crate::journal::Header, std::fs::File)>,
     shutdown: &AtomicBool,
 ) -> Result<(AgentCore, RoleAllocations)> {
-    let mut presence_pub = transport.publisher::<Presence>(Channel::Presence).context("failed to open presence")?;
-    let mut presence_sub = transport.subscriber::<Presence>(Channel::Presence)?;
-    let mut command_pub = transport.publisher::<ArrayCommand>(Channel::Command)?;
-    let mut command_sub = transport.subscriber::<ArrayCommand>(Channel::Command)?;
-    let mut events = transport.publisher::<Event>(Channel::Events)?;
-    let mut wake_agents = transport.notifier(Inbox::Agents)?;
-    let mut admin_sub = transport.subscriber::<WorldRequest>(Channel::Admin)?;
-    let mut admin_replies = transport.publisher::<WorldResponse>(Channel::AdminReply)?;
-    let mut admin_seen = transport.subscriber::<WorldResponse>(Channel::AdminReply)?;
-    let mut wake_monitor = transport.notifier(Inbox::Monitor)?;
+    let mut ports = Ports::open(transport)?;
     // Lockstep over a network: the agent keeps in step with its peers' presences.
     let mut barrier = (lockstep && !transport.causal()).then(LockstepBarrier::default);
-    // Every agent wakes on sensor frames and on commands. Waking followers on commands only
-    // halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare floor, N = 6):
-    // a follower woken by the sensor frame is usually still running when the command lands.
-    let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
-    let mut motor = SimMotor::open(transport)?;
-    let mut sensors = SimSensors::open(transport)?;
     let mut cfg = cfg;
     cfg.tuning.causal_transport = transport.causal();
     let idle_every = IDLE_PERIOD.max(IDLE_PER_MODULE * cfg.array.modules.len() as u32);
@@ -102,10 +155,13 @@ pub fn run(
     });
     println!("ready");
     std::io::stdout().flush().ok();
-    // When this agent last heard of a new module (discovery, [`DISCOVERY_TIMEOUT`]).
-    let (mut known, mut discovered) = (core.known_modules(), Instant::now());
-    let mut last_idle = Instant::now() - idle_every;
-    let mut mission_running = false;
+    let mut discovery = Discovery {
+        known: core.known_modules(),
+        discovered: Instant::now(),
+        last_idle: Instant::now() - idle_every,
+        idle_every,
+        mission_running: false,
+    };
     // Reused every wake-up (no allocation per tick on the hot path).
     let mut presences: Vec<Presence> = Vec::new();
     let mut allocs = RoleAllocations::default();
@@ -113,95 +169,21 @@ pub fn run(
     let mut out = Outbox::default();
     while !shutdown.load(Ordering::Relaxed) {
         let asked = Instant::now();
-        inbox.wait(IDLE_PERIOD)?;
+        ports.inbox.wait(IDLE_PERIOD)?;
         let woke = Instant::now();
         let allocs_before = allocations();
-        let mut handled = None;
         // How much longer than asked this agent was away: not running (stopped, starved).
-        let mut overslept = (woke - asked).saturating_sub(IDLE_PERIOD);
+        let overslept = (woke - asked).saturating_sub(IDLE_PERIOD);
         if overslept > LONG_STALL {
             eprintln!("module-agent {}: did not run for {:.0} ms (scheduling stall)", core.id(), overslept.as_secs_f64() * 1e3);
         }
-        let mut frame = sensors.latest()?;
-        if let Some(f) = &frame {
-            core.advance_clock(f);
-        }
-        presences.clear();
-        while let Some(p) = presence_sub.try_recv()? {
-            presences.push(p);
-        }
-        if let Some(barrier) = &mut barrier {
-            overslept = overslept.max(await_peers(frame.as_ref(), &core, &mut *presence_sub, &mut presences, barrier, transport)?);
-        }
-        let resumed = stalled(overslept) && !transport.causal();
-        if resumed {
-            let began = Instant::now();
-            settle(&mut frame, &mut sensors, &mut *presence_sub, &mut presences, &core)?;
-            if let Some(f) = &frame {
-                core.advance_clock(f);
-            }
-            let at = frame.as_ref().map_or_else(|| "no frame yet".to_string(), |f| format!("then handles frame {}", f.tick));
-            eprintln!(
-                "module-agent {}: did not run for {:.0} ms; drained the links for {:.1} ms before acting ({at})",
-                core.id(),
-                overslept.as_secs_f64() * 1e3,
-                began.elapsed().as_secs_f64() * 1e3
-            );
-        }
-        for p in &presences {
-            core.on_presence(p, &mut out);
-        }
-        if resumed && let Some(f) = &frame {
-            core.on_stall(f, overslept.as_secs_f64(), &mut out);
-        }
-        if core.wants_liveness() {
-            let alive = transport.live_agents();
-            core.on_liveness(alive.as_deref());
-        }
-        if let Some(frame) = frame {
-            mission_running = true;
-            handled = Some(frame.tick);
-            let acting = Instant::now();
-            core.on_sensors(&frame, &mut out);
-            let took = acting.elapsed();
-            if !lockstep && stalled(took) {
-                // Stopped between computing and publishing: what it computed is old, and others
-                // may have taken over meanwhile (a resumed leader published its old epoch's
-                // command; bench failover, STOP). Dropped; the next frame's gap does the rest.
-                eprintln!(
-                    "module-agent {}: did not run for {:.0} ms while handling frame {}: its command and setpoint are dropped",
-                    core.id(),
-                    took.as_secs_f64() * 1e3,
-                    frame.tick
-                );
-                out.command = None;
-                out.setpoints.clear();
-            }
-        } else if !mission_running && last_idle.elapsed() >= idle_every {
-            last_idle = Instant::now();
-            if core.known_modules() > known {
-                (known, discovered) = (core.known_modules(), Instant::now());
-            }
-            core.on_idle(discovered.elapsed() > DISCOVERY_TIMEOUT, &mut out);
-        }
+        let frame = receive(&mut ports, &mut core, barrier.as_mut(), &mut presences, overslept, transport, &mut out)?;
+        let handled = frame.as_ref().map(|f| f.tick);
+        act(&mut core, frame, lockstep, &mut discovery, &mut out);
         if let Some(file) = &mut journal_file {
             core.write_journal(|bytes| file.write_all(bytes)).context("failed to write the coordinator journal")?;
         }
-        flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
-        while let Some(c) = command_sub.try_recv()? {
-            core.on_command(&c, &mut out);
-        }
-        while let Some(r) = admin_seen.try_recv()? {
-            core.on_admin_reply(&r);
-        }
-        while let Some(req) = admin_sub.try_recv()? {
-            core.on_admin(&req, &mut out);
-        }
-        for r in out.replies.drain(..) {
-            admin_replies.publish(&r)?;
-            wake_monitor.notify()?;
-        }
-        flush(&mut out, &mut *presence_pub, &mut *command_pub, &mut *events, &mut *wake_agents, &mut motor)?;
+        exchange(&mut ports, &mut core, &mut out)?;
         if handled.is_some_and(|k| k >= ALLOC_WARMUP_TICKS) {
             let role = if core.leader() == core.id() { &mut allocs.leader } else { &mut allocs.follower };
             role.add(allocs_before);
@@ -211,6 +193,107 @@ pub fn run(
         }
     }
     Ok((core, allocs))
+}
+
+/// One wake-up's input: the newest sensor frame (its mission clock advanced), the presences
+/// (in lockstep over a network after the peers' of the last tick, [`await_peers`]; back from a
+/// stall after the links have settled, [`settle`]) and a liveness answer when the core asks.
+/// Returns the frame to act on.
+fn receive(
+    ports: &mut Ports,
+    core: &mut AgentCore,
+    barrier: Option<&mut LockstepBarrier>,
+    presences: &mut Vec<Presence>,
+    mut overslept: Duration,
+    transport: &impl Transport,
+    out: &mut Outbox,
+) -> Result<Option<SensorFrame>> {
+    let mut frame = ports.sensors.latest()?;
+    if let Some(f) = &frame {
+        core.advance_clock(f);
+    }
+    presences.clear();
+    while let Some(p) = ports.presence_sub.try_recv()? {
+        presences.push(p);
+    }
+    if let Some(barrier) = barrier {
+        overslept = overslept.max(await_peers(frame.as_ref(), core, &mut *ports.presence_sub, presences, barrier, transport)?);
+    }
+    let resumed = stalled(overslept) && !transport.causal();
+    if resumed {
+        let began = Instant::now();
+        settle(&mut frame, &mut ports.sensors, &mut *ports.presence_sub, presences, core)?;
+        if let Some(f) = &frame {
+            core.advance_clock(f);
+        }
+        let at = frame.as_ref().map_or_else(|| "no frame yet".to_string(), |f| format!("then handles frame {}", f.tick));
+        eprintln!(
+            "module-agent {}: did not run for {:.0} ms; drained the links for {:.1} ms before acting ({at})",
+            core.id(),
+            overslept.as_secs_f64() * 1e3,
+            began.elapsed().as_secs_f64() * 1e3
+        );
+    }
+    for p in presences.iter() {
+        core.on_presence(p, out);
+    }
+    if resumed && let Some(f) = &frame {
+        core.on_stall(f, overslept.as_secs_f64(), out);
+    }
+    if core.wants_liveness() {
+        let alive = transport.live_agents();
+        core.on_liveness(alive.as_deref());
+    }
+    Ok(frame)
+}
+
+/// Acts on the frame (the tick), or before the mission announces itself and elects.
+fn act(core: &mut AgentCore, frame: Option<SensorFrame>, lockstep: bool, d: &mut Discovery, out: &mut Outbox) {
+    if let Some(frame) = frame {
+        d.mission_running = true;
+        let acting = Instant::now();
+        core.on_sensors(&frame, out);
+        let took = acting.elapsed();
+        if !lockstep && stalled(took) {
+            // Stopped between computing and publishing: what it computed is old, and others
+            // may have taken over meanwhile (a resumed leader published its old epoch's
+            // command; bench failover, STOP). Dropped; the next frame's gap does the rest.
+            eprintln!(
+                "module-agent {}: did not run for {:.0} ms while handling frame {}: its command and setpoint are dropped",
+                core.id(),
+                took.as_secs_f64() * 1e3,
+                frame.tick
+            );
+            out.command = None;
+            out.setpoints.clear();
+        }
+    } else if !d.mission_running && d.last_idle.elapsed() >= d.idle_every {
+        d.last_idle = Instant::now();
+        if core.known_modules() > d.known {
+            (d.known, d.discovered) = (core.known_modules(), Instant::now());
+        }
+        core.on_idle(d.discovered.elapsed() > DISCOVERY_TIMEOUT, out);
+    }
+}
+
+/// Publishes the tick's output, then takes commands and admin traffic and publishes what they
+/// produced (a follower's setpoint from the leader's command of this tick).
+fn exchange(ports: &mut Ports, core: &mut AgentCore, out: &mut Outbox) -> Result<()> {
+    ports.flush(out)?;
+    while let Some(c) = ports.command_sub.try_recv()? {
+        core.on_command(&c, out);
+    }
+    while let Some(r) = ports.admin_seen.try_recv()? {
+        core.on_admin_reply(&r);
+    }
+    while let Some(req) = ports.admin_sub.try_recv()? {
+        core.on_admin(&req, out);
+    }
+    for r in out.replies.drain(..) {
+        ports.admin_replies.publish(&r)?;
+        ports.wake_monitor.notify()?;
+    }
+    ports.flush(out)
 }
 
 /// Back from a stall on a non-causal transport ([`crate::settle`]): polls the links, handing
@@ -300,28 +383,4 @@ fn await_peers(
             presences.push(p);
         }
     }
-}
-
-fn flush(
-    out: &mut Outbox,
-    presence: &mut dyn mrfa_shared::transport::Publisher<Presence>,
-    command: &mut dyn mrfa_shared::transport::Publisher<ArrayCommand>,
-    events: &mut dyn mrfa_shared::transport::Publisher<Event>,
-    wake_agents: &mut dyn mrfa_shared::transport::Notifier,
-    motor: &mut impl Motor,
-) -> Result<()> {
-    if let Some(p) = out.presence.take() {
-        presence.publish(&p)?;
-    }
-    if let Some(c) = out.command.take() {
-        command.publish(&c)?;
-        wake_agents.notify()?;
-    }
-    for sp in out.setpoints.drain(..) {
-        motor.apply(&sp)?;
-    }
-    for e in out.events.drain(..) {
-        events.publish(&e)?;
-    }
-    Ok(())
 }

@@ -77,7 +77,7 @@ fn a_resumed_leader_does_not_act_on_its_backlog_and_yields_once_caught_up() {
         let mut out = Outbox::default();
         leader.on_sensors(&frame(k, name), &mut out);
         assert!(out.command.is_none(), "tick {k}: commanded from a backlog");
-        assert!(out.events.iter().all(|e| e.kind != mrfa_shared::wire::agent_to_all::event_kind::ELECTED), "tick {k}: claimed");
+        assert!(out.events.iter().all(|e| !e.is(mrfa_shared::wire::agent_to_all::EventKind::Elected)), "tick {k}: claimed");
     }
     // Caught up (a frame as new as the peers): it stands down before it ever commands again.
     let mut out = Outbox::default();

@@ -45,7 +45,8 @@ struct Counts {
     ticks: u64,
 }
 
-/// Flies the hover for `ticks`, counting from `warmup` on.
+/// Flies the hover for `ticks`, counting from `warmup` on (~115 lines: a miniature of the
+/// agent and plant shells, every process in one loop so that one allocator counts them).
 fn fly(ticks: u64, warmup: u64) -> Counts {
     let array = ArrayConfig::from_str(ARRAY, "mrfa-1").unwrap();
     let scenario = Scenario::from_str(SCENARIO, "hover").unwrap();

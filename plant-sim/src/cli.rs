@@ -37,10 +37,6 @@ pub struct Args {
     /// Mission duration [s] (default: the scenario's; 0 = until STOP).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Floor mode for `mrfa bench loop`: relay bare frames through this many modules' agents at
-    /// the scenario's control rate for the given duration, and time them (no physics).
-    #[arg(long)]
-    pub floor_modules: Option<u16>,
     /// Lockstep guard: longest wait for one tick's setpoints [ms]. A module the launcher stops
     /// or kills is announced and not waited for; the guard catches unannounced silence (a host
     /// cut off) and must outlast a scheduling stall of a live agent on a loaded machine (200 ms
@@ -105,12 +101,6 @@ pub fn run(args: Args) -> Result<()> {
         duration_s,
     };
     let transport = args.transport.open(&instance, &node_name("plant", 0))?;
-    if let Some(modules) = args.floor_modules {
-        let ticks = (cfg.duration_s * cfg.scenario.control.rate_hz).round() as u64;
-        let r = crate::floor::run(&instance, modules, cfg.scenario.control.rate_hz, ticks, &cfg.out, &transport, &shutdown)?;
-        eprintln!("plant-sim floor: {} ticks, p50 {} µs, p99 {} µs", r.ticks_published, fmt_us(r.latency_p50_us), fmt_us(r.latency_p99_us));
-        return Ok(());
-    }
     let report = serve(&cfg, &transport, &shutdown)?;
     eprintln!(
         "plant-sim: {} ticks, {:.3} s simulated in {:.3} s, latency p50 {} µs p99 {} µs, {} deadline misses, {} frames dropped",

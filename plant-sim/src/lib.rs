@@ -22,7 +22,6 @@
 
 pub mod cli;
 pub mod command_audit;
-pub mod floor;
 pub mod paper;
 pub mod rigid;
 pub mod sensing;

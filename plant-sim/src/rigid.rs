@@ -55,6 +55,23 @@ struct Motor {
     sensor_rng: Rng,
 }
 
+impl Motor {
+    /// A motor at rest on module `spec`, its sensor noise seeded from `seed` and the module id.
+    fn new(spec: ModuleSpec, side_m: f64, seed: u64) -> Self {
+        Self {
+            spec,
+            centre_lattice_m: spec.cell.centre_m(side_m),
+            command: 0.0,
+            command_t_s: None,
+            output: 0.0,
+            fault: MotorFault::None,
+            input_integral: 0.0,
+            input_time_s: 0.0,
+            sensor_rng: Rng::new(seed, 1000 + spec.id as u64),
+        }
+    }
+}
+
 /// The rigid plant.
 #[derive(Debug, Clone)]
 pub struct RigidPlant {
@@ -121,20 +138,7 @@ impl RigidPlant {
     pub fn new(modules: &[ModuleSpec], params: &ModuleParams, env: Environment, seed: u64, height_m: f64, on_ground: bool) -> Self {
         let mut sorted = modules.to_vec();
         sorted.sort_by_key(|m| m.id);
-        let motors = sorted
-            .iter()
-            .map(|&spec| Motor {
-                spec,
-                centre_lattice_m: spec.cell.centre_m(params.side_m),
-                command: 0.0,
-                command_t_s: None,
-                output: 0.0,
-                fault: MotorFault::None,
-                input_integral: 0.0,
-                input_time_s: 0.0,
-                sensor_rng: Rng::new(seed, 1000 + spec.id as u64),
-            })
-            .collect();
+        let motors = sorted.iter().map(|&spec| Motor::new(spec, params.side_m, seed)).collect();
         let gust_sigma = |i: usize| {
             if i < 3 { env.gust_force_sigma_n } else { env.gust_torque_sigma_nm }
         };
@@ -306,6 +310,8 @@ impl World for RigidPlant {
         }
     }
 
+    // One function (~85 lines): one physics step in the order the physics happens (motors,
+    // forces, integration, ground contact); split, the order would be spread over files.
     fn step(&mut self, dt: f64) {
         let tau_m = self.env.motor_tau_s;
         let push = match self.push {

@@ -16,7 +16,7 @@ use mrfa_shared::{
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
         Frame, Header, Reject,
-        agent_to_all::{Event, event_kind},
+        agent_to_all::{Event, EventKind},
         agent_to_plant::{Hold, MotorSetpoint},
         coordinator_to_agent::ArrayCommand,
         name_hash,
@@ -247,7 +247,7 @@ impl<'a> Server<'a> {
         let e = Event::new(
             Header::new(self.hash, 0, self.seq),
             t_k,
-            event_kind::EVENT_DUE,
+            EventKind::EventDue,
             ev.action.id(),
             0,
             self.k,

@@ -9,7 +9,7 @@
 
 use crate::wire::{
     Frame, Header, MAX_MODULES,
-    agent_to_all::{Event, Presence},
+    agent_to_all::{Event, EventKind, Presence},
     agent_to_plant::MotorSetpoint,
     coordinator_to_agent::{ArrayCommand, MAX_RAMPS, RampEntry},
     plant_to_agent::{ModuleReading, SensorFrame},
@@ -205,7 +205,9 @@ impl Codec for Event {
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
         let m: EventMsg = from(Self::NAME, bytes)?;
-        Ok(Event::new(m.header, m.t_s, m.kind, m.id, m.leader, m.epoch, m.value, m.text))
+        let mut e = Event::new(m.header, m.t_s, EventKind::Ready, m.id, m.leader, m.epoch, m.value, m.text);
+        e.kind = m.kind; // as received: `Frame::check` judges it, as for a zero-copy frame
+        Ok(e)
     }
 }
 
@@ -344,7 +346,7 @@ mod tests {
             _pad: [0; 3],
         };
         round_trip(setpoint, GOLDEN[3]);
-        round_trip(Event::new(header(), 5.0, 1, 4, 4, 131067, 1.0, "module 4 leads"), GOLDEN[4]);
+        round_trip(Event::new(header(), 5.0, EventKind::Elected, 4, 4, 131067, 1.0, "module 4 leads"), GOLDEN[4]);
         let request = WorldRequest {
             header: header(),
             request_id: 9,

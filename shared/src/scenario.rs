@@ -338,79 +338,9 @@ impl Scenario {
     pub fn from_str(text: &str, file: &str) -> Result<Self, ScenarioError> {
         let err = |problem: String| ScenarioError { file: file.to_string(), problem };
         let raw: RawScenario = toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(format!("field `{field}` = {v} must be finite and > 0"))) }
-        };
-        let non_negative = |field: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(format!("field `{field}` = {v} must be finite and >= 0"))) }
-        };
-        positive("duration_s", raw.duration_s)?;
-        positive("control.rate_hz", raw.control.rate_hz)?;
-        non_negative("control.arm_s", raw.control.arm_s)?;
-        non_negative("control.ramp_s", raw.control.ramp_s)?;
-        let est = &raw.control.estimator;
-        positive("control.estimator.window_s", est.window_s)?;
-        positive("control.estimator.filter_s", est.filter_s)?;
-        positive("control.estimator.change_window_s", est.change_window_s)?;
-        positive("control.estimator.change_mass_fraction", est.change_mass_fraction)?;
-        positive("control.estimator.change_com_m", est.change_com_m)?;
-        non_negative("control.estimator.motor_tau_s", est.motor_tau_s)?;
-        non_negative("control.estimator.min_height_m", est.min_height_m)?;
-        positive("environment.physics_dt_s", raw.environment.physics_dt_s)?;
-        non_negative("environment.motor_tau_s", raw.environment.motor_tau_s)?;
-        positive("environment.esc_timeout_s", raw.environment.esc_timeout_s)?;
-        non_negative("environment.gust_force_sigma_n", raw.environment.gust_force_sigma_n)?;
-        non_negative("environment.gust_torque_sigma_nm", raw.environment.gust_torque_sigma_nm)?;
-        positive("environment.gust_period_s", raw.environment.gust_period_s)?;
-        let sn = &raw.environment.sensor_noise;
-        for (f, v) in [
-            ("angle_rad", sn.angle_rad),
-            ("rate_rad_s", sn.rate_rad_s),
-            ("height_m", sn.height_m),
-            ("vertical_speed_m_s", sn.vertical_speed_m_s),
-        ] {
-            non_negative(&format!("environment.sensor_noise.{f}"), v)?;
-        }
-        non_negative("disturbance.noise_power", raw.disturbance.noise_power)?;
-        positive("disturbance.noise_sample_s", raw.disturbance.noise_sample_s)?;
-        for (i, s) in raw.disturbance.sines.iter().enumerate() {
-            if !(s.amplitude.is_finite() && s.freq_hz.is_finite()) {
-                return Err(err(format!("field `disturbance.sines[{i}]` = {s:?} must be finite")));
-            }
-        }
-        let control_dt = 1.0 / raw.control.rate_hz;
-        let steps = control_dt / raw.environment.physics_dt_s;
-        if (steps - steps.round()).abs() > 1e-9 || steps.round() < 1.0 {
-            return Err(err(format!(
-                "field `environment.physics_dt_s` = {} must divide the control period {control_dt} s",
-                raw.environment.physics_dt_s
-            )));
-        }
-        let deg = |knots: &[(f64, f64)]| Channel { knots: knots.iter().map(|&(t, v)| (t, v.to_radians())).collect() };
-        let p = &raw.profile;
-        let profile = Profile {
-            z_m: if p.z_m.is_empty() { Channel::constant(raw.initial.z_m) } else { Channel { knots: p.z_m.clone() } },
-            roll_rad: deg(&p.roll_deg),
-            pitch_rad: deg(&p.pitch_deg),
-            yaw_rad: deg(&p.yaw_deg),
-        };
-        for (field, ch) in [
-            ("profile.z_m", &profile.z_m),
-            ("profile.roll_deg", &profile.roll_rad),
-            ("profile.pitch_deg", &profile.pitch_rad),
-            ("profile.yaw_deg", &profile.yaw_rad),
-        ] {
-            ch.validate().map_err(|e| err(format!("field `{field}`: {e}")))?;
-        }
-        let mut events = Vec::with_capacity(raw.events.len());
-        for (i, e) in raw.events.iter().enumerate() {
-            let ev = e.parse().map_err(|p| err(format!("events[{i}]: {p}")))?;
-            if ev.t_s > raw.duration_s {
-                return Err(err(format!("events[{i}]: t_s = {} is after the end of the flight (duration_s = {})", ev.t_s, raw.duration_s)));
-            }
-            events.push(ev);
-        }
-        events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        check_numbers(&raw).map_err(err)?;
+        let profile = profile_of(&raw).map_err(err)?;
+        let events = events_of(&raw).map_err(err)?;
         if let Some(s) = &raw.soak {
             s.validate().map_err(err)?;
         }
@@ -447,4 +377,92 @@ impl Scenario {
     pub fn ticks(&self) -> u64 {
         (self.duration_s * self.control.rate_hz).round() as u64
     }
+}
+
+/// Every number of a scenario in its range (the problem names the field and value).
+fn check_numbers(raw: &RawScenario) -> Result<(), String> {
+    let positive = |field: &str, v: f64| {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("field `{field}` = {v} must be finite and > 0")) }
+    };
+    let non_negative = |field: &str, v: f64| {
+        if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(format!("field `{field}` = {v} must be finite and >= 0")) }
+    };
+    positive("duration_s", raw.duration_s)?;
+    positive("control.rate_hz", raw.control.rate_hz)?;
+    non_negative("control.arm_s", raw.control.arm_s)?;
+    non_negative("control.ramp_s", raw.control.ramp_s)?;
+    let est = &raw.control.estimator;
+    positive("control.estimator.window_s", est.window_s)?;
+    positive("control.estimator.filter_s", est.filter_s)?;
+    positive("control.estimator.change_window_s", est.change_window_s)?;
+    positive("control.estimator.change_mass_fraction", est.change_mass_fraction)?;
+    positive("control.estimator.change_com_m", est.change_com_m)?;
+    non_negative("control.estimator.motor_tau_s", est.motor_tau_s)?;
+    non_negative("control.estimator.min_height_m", est.min_height_m)?;
+    positive("environment.physics_dt_s", raw.environment.physics_dt_s)?;
+    non_negative("environment.motor_tau_s", raw.environment.motor_tau_s)?;
+    positive("environment.esc_timeout_s", raw.environment.esc_timeout_s)?;
+    non_negative("environment.gust_force_sigma_n", raw.environment.gust_force_sigma_n)?;
+    non_negative("environment.gust_torque_sigma_nm", raw.environment.gust_torque_sigma_nm)?;
+    positive("environment.gust_period_s", raw.environment.gust_period_s)?;
+    let sn = &raw.environment.sensor_noise;
+    for (f, v) in [
+        ("angle_rad", sn.angle_rad),
+        ("rate_rad_s", sn.rate_rad_s),
+        ("height_m", sn.height_m),
+        ("vertical_speed_m_s", sn.vertical_speed_m_s),
+    ] {
+        non_negative(&format!("environment.sensor_noise.{f}"), v)?;
+    }
+    non_negative("disturbance.noise_power", raw.disturbance.noise_power)?;
+    positive("disturbance.noise_sample_s", raw.disturbance.noise_sample_s)?;
+    for (i, s) in raw.disturbance.sines.iter().enumerate() {
+        if !(s.amplitude.is_finite() && s.freq_hz.is_finite()) {
+            return Err(format!("field `disturbance.sines[{i}]` = {s:?} must be finite"));
+        }
+    }
+    let control_dt = 1.0 / raw.control.rate_hz;
+    let steps = control_dt / raw.environment.physics_dt_s;
+    if (steps - steps.round()).abs() > 1e-9 || steps.round() < 1.0 {
+        return Err(format!(
+            "field `environment.physics_dt_s` = {} must divide the control period {control_dt} s",
+            raw.environment.physics_dt_s
+        ));
+    }
+    Ok(())
+}
+
+/// The reference profile (angles in radians), each channel validated.
+fn profile_of(raw: &RawScenario) -> Result<Profile, String> {
+    let deg = |knots: &[(f64, f64)]| Channel { knots: knots.iter().map(|&(t, v)| (t, v.to_radians())).collect() };
+    let p = &raw.profile;
+    let profile = Profile {
+        z_m: if p.z_m.is_empty() { Channel::constant(raw.initial.z_m) } else { Channel { knots: p.z_m.clone() } },
+        roll_rad: deg(&p.roll_deg),
+        pitch_rad: deg(&p.pitch_deg),
+        yaw_rad: deg(&p.yaw_deg),
+    };
+    for (field, ch) in [
+        ("profile.z_m", &profile.z_m),
+        ("profile.roll_deg", &profile.roll_rad),
+        ("profile.pitch_deg", &profile.pitch_rad),
+        ("profile.yaw_deg", &profile.yaw_rad),
+    ] {
+        ch.validate().map_err(|e| format!("field `{field}`: {e}"))?;
+    }
+    Ok(profile)
+}
+
+/// The scheduled events, parsed, within the flight and in time order.
+fn events_of(raw: &RawScenario) -> Result<Vec<TimedEvent>, String> {
+    let mut events = Vec::with_capacity(raw.events.len());
+    for (i, e) in raw.events.iter().enumerate() {
+        let ev = e.parse().map_err(|p| format!("events[{i}]: {p}"))?;
+        if ev.t_s > raw.duration_s {
+            return Err(format!("events[{i}]: t_s = {} is after the end of the flight (duration_s = {})", ev.t_s, raw.duration_s));
+        }
+        events.push(ev);
+    }
+    events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    Ok(events)
 }

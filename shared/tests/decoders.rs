@@ -8,7 +8,7 @@ use mrfa_shared::{
     codec::{Codec, CodecError},
     wire::{
         Frame, Header, MAX_MODULES, Reject,
-        agent_to_all::{Event, Presence},
+        agent_to_all::{Event, EventKind, Presence},
         agent_to_plant::MotorSetpoint,
         coordinator_to_agent::{ArrayCommand, MAX_RAMPS, RampEntry},
         plant_to_agent::{ModuleReading, SensorFrame},
@@ -114,8 +114,10 @@ fn presence() -> impl Strategy<Value = Presence> {
 }
 
 fn event() -> impl Strategy<Value = Event> {
-    (header(), any::<f64>(), any::<[u16; 3]>(), any::<u64>(), any::<f64>(), ".{0,120}")
-        .prop_map(|(h, t_s, s, epoch, value, text)| Event::new(h, t_s, s[0], s[1], s[2], epoch, value, &text))
+    (header(), any::<f64>(), any::<[u16; 3]>(), any::<u64>(), any::<f64>(), ".{0,120}").prop_map(|(h, t_s, s, epoch, value, text)| Event {
+        kind: s[0],
+        ..Event::new(h, t_s, EventKind::Ready, s[1], s[2], epoch, value, &text)
+    })
 }
 
 fn request() -> impl Strategy<Value = WorldRequest> {
@@ -195,7 +197,8 @@ proptest! {
 
     #[test]
     fn a_checked_frame_never_carries_an_out_of_range_code(
-        m in setpoint(), p in presence(), q in request(), r in response(), ok in any::<u8>(), c in command(), landing in 0u16..4
+        m in setpoint(), p in presence(), q in request(), r in response(), ok in any::<u8>(), c in command(), landing in 0u16..4,
+        e in event(), kind in 0u16..20
     ) {
         // Decoded from the wire, then checked by a receiver of the sender's array.
         fn checked<T: Codec + Frame>(f: &T) -> Result<(), Reject> {
@@ -204,12 +207,14 @@ proptest! {
         }
         let r = WorldResponse { ok, ..r };
         let c = ArrayCommand { landing, ..c };
-        let cases: [(bool, bool, Result<(), Reject>); 5] = [
+        let e = Event { kind, ..e };
+        let cases: [(bool, bool, Result<(), Reject>); 6] = [
             (c.landing <= 1 && c.ramps.iter().all(|e| e.out <= 1), c.content_valid(), checked(&c)),
             (m.hold <= 3, m.content_valid(), checked(&m)),
             (matches!(p.kappa, 1 | 2) && p.motor_health <= 3, p.content_valid(), checked(&p)),
             ((1..=14).contains(&q.kind) && q.fault <= 3 && (q.kind != 5 || matches!(q.kappa, 1 | 2)), q.content_valid(), checked(&q)),
             (r.ok <= 2, r.content_valid(), checked(&r)),
+            ((1..=14).contains(&e.kind), e.content_valid(), checked(&e)),
         ];
         for (i, (in_range, finite, got)) in cases.into_iter().enumerate() {
             if got.is_ok() {

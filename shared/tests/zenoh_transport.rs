@@ -63,7 +63,7 @@ fn frames_cross_the_hub_and_wake_the_right_inbox() {
 
 fn peer(listen: u16, connect: &[u16]) -> ZenohOptions {
     ZenohOptions {
-        config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/peer.json5").into()),
+        config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/zenoh/peer.json5").into()),
         listen: vec![format!("tcp/127.0.0.1:{listen}")],
         connect: connect.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect(),
         ..Default::default()
@@ -78,7 +78,7 @@ fn a_peer_mesh_carries_frames_directly_and_serves_its_clients() {
     let agent = Zenoh::new("zt-m", "agent-2", &peer(ports[1], &[ports[0]])).unwrap();
     // A tool is a client of one peer (the launcher's, in `mrfa up`).
     let tool_opts = ZenohOptions {
-        config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/client.json5").into()),
+        config: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/zenoh/client.json5").into()),
         connect: vec![format!("tcp/127.0.0.1:{}", ports[0])],
         ..Default::default()
     };

@@ -45,6 +45,7 @@ fn forged_command(array: &str) -> ArrayCommand {
     c
 }
 
+/// One scenario (~105 lines): the lab, each intruder's attempt and the checks that follow it.
 #[test]
 fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
     let _g = serial();

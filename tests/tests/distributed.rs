@@ -256,6 +256,7 @@ on_each_transport! {
     }
 }
 
+/// One scenario (~85 lines): a flight, each kind of bad frame injected, then the counts.
 #[test]
 fn malformed_or_foreign_frames_are_dropped_and_counted_never_applied() {
     let _g = serial();

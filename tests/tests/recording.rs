@@ -73,7 +73,7 @@ on_each_transport! {
         for (tp, _, v) in &msgs[..at] {
             match tp.as_str() {
                 "/commands" => leader_then = v["leader_id"].as_u64(),
-                "/events" if v["kind"].as_u64() == Some(u64::from(mrfa_shared::wire::agent_to_all::event_kind::ELECTED)) => leader_then = v["id"].as_u64(),
+                "/events" if v["kind"].as_u64() == Some(u64::from(u16::from(mrfa_shared::wire::agent_to_all::EventKind::Elected))) => leader_then = v["id"].as_u64(),
                 _ => {}
             }
         }

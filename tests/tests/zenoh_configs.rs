@@ -1,4 +1,4 @@
-//! Every Zenoh config we ship obeys the network rules (TRANSPORT.md pitfalls 1 and 2):
+//! Every Zenoh config we ship (shared/zenoh, deploy/zenoh) obeys the network rules (TRANSPORT.md pitfalls 1 and 2):
 //! multicast and gossip scouting off, explicit endpoints and no wildcard listener, the same
 //! lease everywhere; the multi-host router's access control is the generated one.
 
@@ -20,7 +20,10 @@ fn shipped() -> Vec<PathBuf> {
         }
     }
     let mut out = Vec::new();
-    walk(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/zenoh"), &mut out);
+    // The transport's built-in defaults (shared/zenoh) and the multi-host deployment's configs.
+    for dir in ["../shared/zenoh", "../deploy/zenoh"] {
+        walk(&Path::new(env!("CARGO_MANIFEST_DIR")).join(dir), &mut out);
+    }
     out.sort();
     out
 }
@@ -73,7 +76,7 @@ fn the_configs_of_one_deployment_speak_one_transport() {
     // Lowlatency is negotiated per link: a QoS client of a lowlatency peer got a mixed link that
     // stopped delivering after seconds (issue 15). Loopback configs are all lowlatency without
     // QoS; the multi-host ones all keep the default (QoS priorities across the network), and so
-    // do the ground endpoint's (deploy/zenoh/ground: sessions with Zenoh's default settings).
+    // do the ground endpoint's (shared/zenoh/ground: sessions with Zenoh's default settings).
     let mut flavours: std::collections::BTreeMap<PathBuf, Vec<(String, serde_json::Value, serde_json::Value)>> = Default::default();
     for p in shipped() {
         let c = load(&p);

@@ -59,6 +59,8 @@ pub(super) fn lexicographic_lp(b: &DMatrix<f64>, w: &Vector4<f64>) -> Achieved {
     Achieved { target, u }
 }
 
+// One function (~90 lines): the bounded simplex is one algorithm whose phases share the
+// basis and tableau state; split, each part would take all of it.
 #[allow(clippy::too_many_arguments)]
 fn simplex(
     col: &dyn Fn(usize) -> Vector4<f64>,

@@ -11,7 +11,7 @@ use mrfa_shared::{
     channels::{Channel, Inbox},
     transport::{Listener, Subscriber, Transport, any::AnyTransport},
     wire::{
-        agent_to_all::{Event, HealthCode, Presence, event_kind},
+        agent_to_all::{Event, EventKind, HealthCode, Presence},
         agent_to_plant::MotorSetpoint,
         coordinator_to_agent::ArrayCommand,
         name_hash,
@@ -166,7 +166,7 @@ impl Tap {
         }
         while let Some(e) = self.events.try_recv()? {
             if e.header.array_hash == self.hash {
-                if e.kind == event_kind::ELECTED {
+                if e.is(EventKind::Elected) {
                     self.leader = e.id;
                 }
                 rec.log(&super::EVENTS, e.t_s, &echo::event_json(&e))?;
@@ -267,8 +267,8 @@ fn appearance(m: &Module, t_s: f64) -> (&'static str, serde_json::Value) {
 
 /// Log level of an event kind.
 fn level_of(kind: u16) -> u8 {
-    match kind {
-        event_kind::HOLDING | event_kind::MEMBER_LOST | event_kind::STOOD_DOWN | event_kind::REFUSED | event_kind::REJECTED => {
+    match EventKind::try_from(kind) {
+        Ok(EventKind::Holding | EventKind::MemberLost | EventKind::StoodDown | EventKind::Refused | EventKind::Rejected) => {
             foxglove::level::WARNING
         }
         _ => foxglove::level::INFO,

@@ -80,7 +80,7 @@ impl Supervisor {
 
     /// The module leading now, as the newest election says (0: none yet).
     fn current_leader(&self) -> ModuleId {
-        self.events.iter().rev().find(|e| e.kind == event_kind::ELECTED).map_or(0, |e| e.id)
+        self.events.iter().rev().find(|e| e.is(EventKind::Elected)).map_or(0, |e| e.id)
     }
 
     /// Cuts or heals a host with the hosts file's commands.

@@ -28,7 +28,7 @@ use mrfa_shared::{
     scenario::Scenario,
     wire::{
         Frame, Header,
-        agent_to_all::{Presence, event_kind},
+        agent_to_all::{EventKind, Presence},
         agent_to_plant::{Hold, MotorSetpoint},
         coordinator_to_agent::ArrayCommand,
         name_hash,
@@ -47,7 +47,9 @@ const DISCOVERY_US: u64 = 500_000;
 /// Poll period of a settling agent (run.rs `SETTLE_POLL`).
 const SETTLE_POLL_US: u64 = 1_000;
 
+mod delivery;
 mod faults;
+mod plant;
 
 /// One line of the trace.
 #[derive(Debug, Clone)]
@@ -415,117 +417,5 @@ impl<'a> Harness<'a> {
         }
         n.last_ran_us = now;
         self.flush(id, send_at, out);
-    }
-
-    /// Modules whose process the transport reports alive at `now`.
-    fn alive_at(&self, now: u64) -> Vec<ModuleId> {
-        self.nodes
-            .iter()
-            .filter(|(_, n)| n.killed_at_us.is_none_or(|k| now < k + LIVELINESS_US) && (n.core.is_some() || n.killed_at_us.is_some()))
-            .map(|(&id, _)| id)
-            .collect()
-    }
-
-    /// Sends what a core produced: presences and commands over the network (to itself at
-    /// once), setpoints on board to the plant.
-    fn flush(&mut self, from: ModuleId, at: u64, mut out: Outbox) {
-        if let Some(p) = out.presence.take() {
-            for to in self.ids.clone() {
-                if to == from {
-                    self.nodes.get_mut(&to).expect("node").presences.push(p);
-                } else if let Some(arrive) = self.network.route(from, to, at) {
-                    self.push(arrive, Ev::Presence(to, p));
-                }
-            }
-        }
-        if let Some(c) = out.command.take() {
-            self.rec.commands.push(CommandRow {
-                line: self.rec.commands.len() + 2,
-                tick: c.tick,
-                epoch: c.epoch,
-                leader: c.leader_id,
-                version: c.membership_version,
-                members: c.members().to_vec(),
-            });
-            let c = Rc::new(c);
-            for to in self.ids.clone() {
-                if to == from {
-                    self.nodes.get_mut(&to).expect("node").commands.push(c.clone());
-                } else if let Some(arrive) = self.network.route(from, to, at) {
-                    self.push(arrive, Ev::Command(to, c.clone()));
-                }
-            }
-        }
-        for sp in out.setpoints.drain(..) {
-            // On board, in order: the ESC link is FIFO.
-            let l = self.jitter(5, 40);
-            let n = self.nodes.get_mut(&from).expect("node");
-            n.last_setpoint_us = n.last_setpoint_us.max(at + l);
-            let arrive = n.last_setpoint_us;
-            self.push(arrive, Ev::Setpoint(sp));
-        }
-        for e in out.events.drain(..) {
-            if e.kind == event_kind::ELECTED {
-                self.rec.elections += 1;
-            }
-            if self.trace_on {
-                let text = format!("[epoch {}] {}", e.epoch, e.text());
-                self.note(from, text);
-            }
-        }
-    }
-
-    /// The plant: steps the tick that ends now (after the first) and publishes the next frame.
-    fn tick(&mut self) -> bool {
-        if self.plant_seq > 0 {
-            // A frame is out: the tick it opened ends now.
-            let physics_dt = self.dt_us as f64 / 1e6 / self.substeps as f64;
-            for _ in 0..self.substeps {
-                self.plant.step(physics_dt);
-            }
-            self.k += 1;
-            self.rec.ticks = self.k;
-            let truth = self.plant.truth();
-            let e = truth.euler_rad();
-            let tilt = e.x.abs().max(e.y.abs()).to_degrees();
-            self.rec.max_tilt_deg = self.rec.max_tilt_deg.max(tilt);
-            let z_ref = self.cfg.scenario.profile.at(self.k as f64 * self.dt_us as f64 / 1e6)[0].value;
-            self.rec.max_height_error_m = self.rec.max_height_error_m.max((truth.point_m(&self.reference_point).z - z_ref).abs());
-            if let Some((t, why)) = truth.crash {
-                self.rec.crash = Some(format!("t = {t:.3} s: {why}"));
-                return false;
-            }
-            if self.k >= self.total_ticks {
-                return false;
-            }
-        }
-        self.plant_seq += 1;
-        let t_k = self.k as f64 * self.dt_us as f64 / 1e6;
-        plant_sim::sensing::fill_frame(&mut self.plant, &mut self.frame, Header::new(self.hash, 0, self.plant_seq), self.k, t_k, false);
-        let frame = Rc::new(self.frame);
-        for id in self.ids.clone() {
-            if self.nodes[&id].core.is_some() {
-                let at = self.now_us + self.jitter(5, 50);
-                self.push(at, Ev::Frame(id, frame.clone()));
-            }
-        }
-        let next = self.t0_us + (self.k + 1) * self.dt_us;
-        self.push(next, Ev::Tick);
-        true
-    }
-
-    fn apply(&mut self, sp: &MotorSetpoint) {
-        if sp.check(self.hash).is_err() || sp.hold == Hold::Ack as u8 {
-            return;
-        }
-        if plant_sim::sensing::too_old(self.k, sp.tick, self.esc_timeout_ticks) {
-            self.rec.stale_setpoints_refused += 1;
-            return;
-        }
-        let t_k = self.k as f64 * self.dt_us as f64 / 1e6;
-        if self.plant.set_motor(sp.id, t_k, sp.u) {
-            let line = self.rec.applied.len() + 2;
-            self.rec.applied.push(AppliedRow { line, ..AppliedRow::of(sp, self.k, t_k) });
-        }
     }
 }

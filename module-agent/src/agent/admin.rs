@@ -10,7 +10,7 @@ use mrfa_shared::{
     model::ArrayModel,
     wire::{
         Frame,
-        agent_to_all::event_kind,
+        agent_to_all::EventKind,
         world::{AdminKind, Answer, WorldRequest, WorldResponse},
     },
 };
@@ -19,7 +19,7 @@ impl AgentCore {
     pub(super) fn reply(&mut self, req: &WorldRequest, answer: Answer, text: &str, out: &mut Outbox) {
         out.replies.push(WorldResponse::new(self.header(), req.request_id, answer, text));
         if answer == Answer::Refused {
-            let e = self.event(event_kind::REFUSED, req.request_id as f64, text);
+            let e = self.event(EventKind::Refused, req.request_id as f64, text);
             out.events.push(e);
         }
     }
@@ -49,6 +49,9 @@ impl AgentCore {
 
     /// Handles an admin request (ARCHITECTURE.md §4). Only the leader answers; every agent
     /// applies a committed detach.
+    ///
+    /// One function (~90 lines): one match arm per admin kind, each a step of the docking
+    /// protocol read best side by side.
     pub fn on_admin(&mut self, req: &WorldRequest, out: &mut Outbox) {
         if let Err(r) = req.check(self.hash) {
             self.rejects.count(r);

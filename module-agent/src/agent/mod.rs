@@ -21,7 +21,7 @@ use mrfa_shared::{
     scenario::Scenario,
     wire::{
         Frame, Header, RejectCounts,
-        agent_to_all::{Event, Presence},
+        agent_to_all::{Event, EventKind, Presence},
         agent_to_plant::MotorSetpoint,
         coordinator_to_agent::ArrayCommand,
         name_hash,
@@ -270,7 +270,7 @@ impl AgentCore {
         self.left
     }
 
-    fn event(&mut self, kind: u16, value: f64, text: &str) -> Event {
+    fn event(&mut self, kind: EventKind, value: f64, text: &str) -> Event {
         let h = self.header();
         Event::new(h, self.now_s, kind, self.cfg.me.id, self.leader(), self.election.epoch(), value, text)
     }

@@ -10,7 +10,7 @@ use mrfa_shared::{
     ModuleId,
     wire::{
         Frame, Reject,
-        agent_to_all::{Presence, event_kind, presence_flags},
+        agent_to_all::{EventKind, Presence, presence_flags},
     },
 };
 
@@ -74,7 +74,7 @@ impl AgentCore {
         if let Some(why) = refusal {
             self.rejects.count(Reject::UnknownModule);
             if self.election.claimed().is_some() && self.refused.insert(p.id) {
-                let e = self.event(event_kind::REFUSED, p.id as f64, &why);
+                let e = self.event(EventKind::Refused, p.id as f64, &why);
                 out.events.push(e);
             }
             return;

@@ -12,7 +12,7 @@ use crate::{
 };
 use mrfa_shared::wire::{
     Frame, Reject,
-    agent_to_all::event_kind,
+    agent_to_all::EventKind,
     agent_to_plant::{Hold, MotorSetpoint},
     coordinator_to_agent::ArrayCommand,
     plant_to_agent::{SensorFrame, frame_flags},
@@ -69,13 +69,13 @@ impl AgentCore {
             None => {}
             Some(Transition::Claimed { term, epoch }) => {
                 self.reset_role(true);
-                let e = self.event(event_kind::ELECTED, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
+                let e = self.event(EventKind::Elected, term as f64, &format!("module {me} leads in term {term} (epoch {epoch})"));
                 out.events.push(e);
             }
             Some(Transition::StoodDown { epoch, why }) => {
                 self.reset_role(false);
                 let text = format!("module {me} stands down from epoch {epoch}: {why}");
-                let e = self.event(event_kind::STOOD_DOWN, epoch as f64, &text);
+                let e = self.event(EventKind::StoodDown, epoch as f64, &text);
                 out.events.push(e);
             }
         }
@@ -113,7 +113,8 @@ impl AgentCore {
         self.on_transition(t, out);
     }
 
-    /// Handles the sensor frame of a control tick.
+    /// Handles the sensor frame of a control tick. One function (~85 lines): the tick path in
+    /// its order (check, membership, election, role, own setpoint, events), each step a call.
     pub fn on_sensors(&mut self, f: &SensorFrame, out: &mut Outbox) {
         if let Err(r) = f.check(self.hash) {
             self.rejects.count(r);
@@ -209,7 +210,7 @@ impl AgentCore {
         if let Some(h) = self.detector.update(f.tick, reading.esc_output, commanded) {
             self.own_health = h;
             let text = format!("module {}: motor {h:?} (from ESC telemetry)", self.cfg.me.id);
-            let e = self.event(event_kind::HEALTH, h.to_wire().0 as u8 as f64, &text);
+            let e = self.event(EventKind::Health, h.to_wire().0 as u8 as f64, &text);
             out.events.push(e);
             // Announce at once: the leader reallocates on the tick it hears of it.
             self.last_presence_s = self.now_s;
@@ -280,7 +281,7 @@ impl AgentCore {
         self.leader_role.inherit(c);
         self.hold.on_command(c.tick, c.t_s, u, self.cfg.tuning.hold_window_s);
         if let Some((ms, text)) = self.hold_log.on_command(self.now_s) {
-            let e = self.event(event_kind::HOLDING, ms, &text);
+            let e = self.event(EventKind::Holding, ms, &text);
             out.events.push(e);
         }
         let u = probe(self.own_health, u, c.t_s);
@@ -308,7 +309,7 @@ impl AgentCore {
         let Some(step) = self.hold.step(self.now_s, &tuning) else { return };
         let last = step.command_tick;
         if let Some((ms, text)) = self.hold_log.on_hold(self.now_s, &step) {
-            let e = self.event(event_kind::HOLDING, ms, &text);
+            let e = self.event(EventKind::Holding, ms, &text);
             out.events.push(e);
         }
         let header = self.header();

@@ -2,6 +2,7 @@
 //! bumpless handover (estimate, landing, ramps) to a new leader.
 
 use super::*;
+use crate::membership::Member;
 use mrfa_shared::array::ArrayConfig;
 
 struct World {
@@ -58,7 +59,7 @@ fn tick_with(role: &mut LeaderRole, w: &World, members: &[Member], t_s: f64) -> 
     (c, notes)
 }
 
-fn kinds(notes: &[Note]) -> Vec<u16> {
+fn kinds(notes: &[Note]) -> Vec<EventKind> {
     notes.iter().map(|n| n.kind).collect()
 }
 
@@ -70,7 +71,7 @@ fn the_first_tick_builds_the_model_and_commands_every_live_member() {
     assert_eq!(c.members(), &[1, 2, 3, 4, 5, 6]);
     assert_eq!((c.epoch, c.leader_id, c.membership_version), (7, 4, 1));
     assert!(c.u[..6].iter().all(|u| (0.0..=1.0).contains(u)), "{:?}", &c.u[..6]);
-    assert_eq!(kinds(&notes), [event_kind::REALLOCATED, event_kind::CONTROL]);
+    assert_eq!(kinds(&notes), [EventKind::Reallocated, EventKind::Control]);
     // Same roster: no rebuild, no note, same version.
     let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.001);
     assert_eq!(c.unwrap().membership_version, 1);
@@ -87,7 +88,7 @@ fn a_lost_member_is_reallocated_around_and_never_commanded() {
     let c = c.unwrap();
     assert_eq!(c.members(), &[1, 3, 4, 5, 6], "S3: a lost module is told nothing");
     assert_eq!(c.membership_version, 2);
-    assert_eq!(kinds(&notes), [event_kind::MEMBER_LOST, event_kind::REALLOCATED, event_kind::CONTROL]);
+    assert_eq!(kinds(&notes), [EventKind::MemberLost, EventKind::Reallocated, EventKind::Control]);
     assert_eq!((notes[0].about, notes[0].value), (2, 1.0), "lost, and the transport said so: {:?}", notes[0]);
     // Its mass stays in the model; its motor is stuck at what its ESC still holds.
     let roster = Roster { now_s: 1.001, docked: &w.docked, live: &live(&w, &[1, 3, 4, 5, 6]), leaving: &w.leaving, last_u: &w.last_u };
@@ -102,7 +103,7 @@ fn a_lost_member_is_reallocated_around_and_never_commanded() {
     // It comes back: joined, rebuilt, commanded again.
     let (c, notes) = tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.002);
     assert_eq!(c.unwrap().members(), &[1, 2, 3, 4, 5, 6]);
-    assert_eq!(kinds(&notes)[0], event_kind::MEMBER_JOINED);
+    assert_eq!(kinds(&notes)[0], EventKind::MemberJoined);
 }
 
 #[test]
@@ -241,11 +242,11 @@ fn with_the_estimator_on_the_leader_reports_its_estimate_once_and_again_only_whe
     let mut w = world();
     let all = [1, 2, 3, 4, 5, 6];
     let (_, notes) = tick(&mut LeaderRole::default(), &w, &all, 1.0);
-    assert!(!kinds(&notes).contains(&event_kind::ESTIMATE), "estimator off: no estimate");
+    assert!(!kinds(&notes).contains(&EventKind::Estimate), "estimator off: no estimate");
     w.scenario.control.estimator.enabled = true;
     let mut role = LeaderRole::default();
     let (_, notes) = tick(&mut role, &w, &all, 1.0);
-    let estimates: Vec<&Note> = notes.iter().filter(|n| n.kind == event_kind::ESTIMATE).collect();
+    let estimates: Vec<&Note> = notes.iter().filter(|n| n.kind == EventKind::Estimate).collect();
     assert_eq!(estimates.len(), 1, "{notes:?}");
     approx::assert_abs_diff_eq!(estimates[0].value, 6.0 * 0.235, epsilon = 1e-9);
     assert!(estimates[0].text.starts_with("mass 1.410 kg (+0.000 kg vs model), CoM (+173, +0) mm"), "{}", estimates[0].text);
@@ -254,7 +255,7 @@ fn with_the_estimator_on_the_leader_reports_its_estimate_once_and_again_only_whe
     for k in 1..200 {
         let t = 1.0 + k as f64 * 1e-3;
         let (_, notes) = tick(&mut role, &w, &all, t);
-        assert!(!kinds(&notes).contains(&event_kind::ESTIMATE), "unchanged at {t} s: not reported again");
+        assert!(!kinds(&notes).contains(&EventKind::Estimate), "unchanged at {t} s: not reported again");
     }
 }
 
@@ -270,7 +271,7 @@ fn a_new_leader_starts_its_estimator_from_the_last_accepted_commands_payload() {
     for (a, b) in cmd.payload.iter().zip(inherited) {
         approx::assert_abs_diff_eq!(*a, b, epsilon = 1e-12);
     }
-    let estimate = notes.iter().find(|n| n.kind == event_kind::ESTIMATE).expect("reported");
+    let estimate = notes.iter().find(|n| n.kind == EventKind::Estimate).expect("reported");
     approx::assert_abs_diff_eq!(estimate.value, 1.81, epsilon = 1e-9);
     // Without the estimator the command carries zeros.
     w.scenario.control.estimator.enabled = false;
@@ -369,11 +370,11 @@ fn a_new_term_starts_without_the_last_terms_members() {
     tick(&mut role, &w, &[1, 2, 3, 4, 5, 6], 1.0);
     role.reset(true);
     let (_, notes) = tick(&mut role, &w, &[1, 2, 4], 2.0);
-    assert_eq!(kinds(&notes), [event_kind::REALLOCATED, event_kind::CONTROL], "no member notes across terms: {notes:?}");
+    assert_eq!(kinds(&notes), [EventKind::Reallocated, EventKind::Control], "no member notes across terms: {notes:?}");
     // Standing down keeps them: the next claim's first tick reports who changed meanwhile.
     role.reset(false);
     let (_, notes) = tick(&mut role, &w, &[1, 2, 3, 4], 3.0);
-    assert_eq!(kinds(&notes)[0], event_kind::MEMBER_JOINED);
+    assert_eq!(kinds(&notes)[0], EventKind::MemberJoined);
     assert_eq!(notes[0].about, 3);
 }
 

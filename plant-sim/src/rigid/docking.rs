@@ -104,17 +104,7 @@ impl RigidPlant {
         if !self.motors.iter().any(|m| m.spec.cell.is_adjacent(spec.cell)) {
             return Err(DockError::NotAdjacent(spec.cell));
         }
-        let motor = Motor {
-            spec,
-            centre_lattice_m: spec.cell.centre_m(self.params.side_m),
-            command: 0.0,
-            command_t_s: None,
-            output: 0.0,
-            fault: MotorFault::None,
-            input_integral: 0.0,
-            input_time_s: 0.0,
-            sensor_rng: Rng::new(self.seed, 1000 + spec.id as u64),
-        };
+        let motor = Motor::new(spec, self.params.side_m, self.seed);
         let at = self.motors.partition_point(|m| m.spec.id < spec.id);
         self.motors.insert(at, motor);
         self.rebuild_mass_properties();

@@ -1,4 +1,6 @@
-//! Either backend, chosen at run time (`--transport iceoryx2|zenoh`).
+//! Either backend, chosen at run time (`--transport iceoryx2|zenoh`). The command-line flags
+//! are derived only with the `cli` feature (the process binaries and `mrfa` enable it): the
+//! library itself knows no command-line parser.
 
 use super::{
     Listener, Notifier, Publisher, Subscriber, Transport, TransportError,
@@ -13,33 +15,35 @@ use crate::{
 use std::{ffi::OsString, path::PathBuf, time::Duration};
 
 /// Which backend, and how to reach the others (Zenoh).
-#[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct TransportArgs {
     /// Transport between the processes: iceoryx2 (shared memory, one host) or zenoh (network).
-    #[arg(long, value_enum, default_value = "iceoryx2")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "iceoryx2"))]
     pub transport: TransportKind,
-    /// Zenoh: json5 config file (default, built in: deploy/zenoh/peer.json5 for the processes of
-    /// an array, deploy/zenoh/client.json5 for tools).
-    #[arg(long, value_name = "FILE")]
+    /// Zenoh: json5 config file (default, built in: shared/zenoh/peer.json5 for the processes of
+    /// an array, shared/zenoh/client.json5 for tools).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub zenoh_config: Option<PathBuf>,
     /// Zenoh: endpoint to connect to, replacing the config's (repeatable), e.g. tcp/127.0.0.1:7447.
-    #[arg(long, value_name = "ENDPOINT")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "ENDPOINT"))]
     pub zenoh_connect: Vec<String>,
     /// Zenoh: endpoint to listen on, replacing the config's (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "ENDPOINT"))]
     pub zenoh_listen: Vec<String>,
     /// Zenoh: set a config key (repeatable), e.g.
     /// 'transport/link/tls/connect_certificate="/etc/mrfa/tls/module-3.pem"'.
-    #[arg(long, value_name = "KEY=JSON5")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "KEY=JSON5"))]
     pub zenoh_set: Vec<String>,
     /// Zenoh tools: open with a ground station's config (Zenoh's default transport,
-    /// deploy/zenoh/ground/client.json5) instead of the array's; set by `--ground ENDPOINT`.
-    #[arg(skip)]
+    /// shared/zenoh/ground/client.json5) instead of the array's; set by `--ground ENDPOINT`.
+    #[cfg_attr(feature = "cli", arg(skip))]
     pub ground: bool,
 }
 
 /// A transport backend.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum TransportKind {
     /// Zero-copy shared memory on one host.
     #[default]
@@ -88,13 +92,13 @@ impl TransportArgs {
     }
 
     /// Opens the transport of process `node_name` in `array` (Zenoh default: a loopback peer,
-    /// deploy/zenoh/peer.json5).
+    /// shared/zenoh/peer.json5).
     pub fn open(&self, array: &str, node_name: &str) -> Result<AnyTransport, TransportError> {
         self.open_with(array, node_name, PEER_CONFIG)
     }
 
     /// Opens the transport of a tool (`mrfa echo | status | kill …`; Zenoh default: a client of
-    /// the launcher of `mrfa up` on tcp/127.0.0.1:7447, deploy/zenoh/client.json5).
+    /// the launcher of `mrfa up` on tcp/127.0.0.1:7447, shared/zenoh/client.json5).
     pub fn open_tool(&self, array: &str, node_name: &str) -> Result<AnyTransport, TransportError> {
         self.open_with(array, node_name, if self.ground { GROUND_CLIENT_CONFIG } else { CLIENT_CONFIG })
     }

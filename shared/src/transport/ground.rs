@@ -1,5 +1,5 @@
 //! The ground endpoint of a Zenoh array: a read-only relay of the array's public channels to
-//! sessions with Zenoh's default transport settings (deploy/zenoh/ground/relay.json5 says why they
+//! sessions with Zenoh's default transport settings (shared/zenoh/ground/relay.json5 says why they
 //! cannot read the array's lowlatency peers directly).
 //!
 //! Two sessions: the launcher's own session in the array's mesh (`air`) and a peer with Zenoh's
@@ -14,7 +14,7 @@
 //! link; on 2 loaded vCPUs the launcher fell behind and the agents' frames queued in the socket
 //! buffers (a live view saw the leader's presences 4-17 s late, growing, until it left). Here a
 //! frame goes from the launcher's receiving thread into the ground session's queues, which drop
-//! (after 50 µs, deploy/zenoh/ground/relay.json5) rather than wait.
+//! (after 50 µs, shared/zenoh/ground/relay.json5) rather than wait.
 //! The array's liveliness tokens (`mrfa/{array}/alive/{node}`) are mirrored on the ground side.
 //! Nothing flows from the ground into the array.
 
@@ -34,11 +34,11 @@ use std::{
 };
 use zenoh::{Wait, qos::CongestionControl, sample::SampleKind};
 
-/// The default configuration of the ground session (deploy/zenoh/ground/relay.json5).
-pub const GROUND_CONFIG: &str = include_str!("../../../deploy/zenoh/ground/relay.json5");
+/// The default configuration of the ground session (shared/zenoh/ground/relay.json5).
+pub const GROUND_CONFIG: &str = include_str!("../../zenoh/ground/relay.json5");
 /// A ground station's session as a third party writes it: Zenoh's default transport, client
-/// mode, scouting off (deploy/zenoh/ground/client.json5; `mrfa echo|record --ground`).
-pub const GROUND_CLIENT_CONFIG: &str = include_str!("../../../deploy/zenoh/ground/client.json5");
+/// mode, scouting off (shared/zenoh/ground/client.json5; `mrfa echo|record --ground`).
+pub const GROUND_CLIENT_CONFIG: &str = include_str!("../../zenoh/ground/client.json5");
 
 /// How often the relay looks at who listens on the ground side.
 const MATCH_POLL: Duration = Duration::from_millis(50);

@@ -1,5 +1,6 @@
-//! Protocol codes: the one-byte values frames carry (what a setpoint is, motor health, world
-//! and admin request kinds, faults, answers), each a `#[repr(u8)]` enum with `TryFrom<u8>`.
+//! Protocol codes: the values frames carry (what a setpoint is, motor health, world and admin
+//! request kinds, faults, answers: one byte each; event kinds: two), each a `#[repr(u8)]` (or
+//! `#[repr(u16)]`) enum with `TryFrom`.
 //!
 //! The frames keep these fields as plain `u8`: a zero-copy payload is read from memory another
 //! process wrote, and a byte outside an enum's range would be undefined behaviour if the field
@@ -12,8 +13,8 @@
 pub struct UnknownCode {
     /// The code's name (`Hold`, `RequestKind`, …).
     pub code: &'static str,
-    /// The byte.
-    pub value: u8,
+    /// The value.
+    pub value: u16,
 }
 
 impl core::fmt::Display for UnknownCode {
@@ -24,11 +25,15 @@ impl core::fmt::Display for UnknownCode {
 
 impl std::error::Error for UnknownCode {}
 
-/// One protocol code: the enum, its `TryFrom<u8>` and `From<_> for u8`, and `ALL`.
+/// One protocol code: the enum, its `TryFrom<repr>` and `From<_> for repr`, and `ALL`
+/// (`repr` is `u8` unless named: `wire_code! { u16: Name { … } }`).
 macro_rules! wire_code {
-    ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident = $value:literal,)+ }) => {
+    ($(#[$meta:meta])* $name:ident { $($body:tt)+ }) => {
+        wire_code! { u8: $(#[$meta])* $name { $($body)+ } }
+    };
+    ($repr:ident: $(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident = $value:literal,)+ }) => {
         $(#[$meta])*
-        #[repr(u8)]
+        #[repr($repr)]
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
         pub enum $name {
             $($(#[$vmeta])* $variant = $value,)+
@@ -39,19 +44,19 @@ macro_rules! wire_code {
             pub const ALL: &'static [$name] = &[$($name::$variant,)+];
         }
 
-        impl TryFrom<u8> for $name {
+        impl TryFrom<$repr> for $name {
             type Error = UnknownCode;
-            fn try_from(value: u8) -> Result<Self, UnknownCode> {
+            fn try_from(value: $repr) -> Result<Self, UnknownCode> {
                 match value {
                     $($value => Ok($name::$variant),)+
-                    _ => Err(UnknownCode { code: stringify!($name), value }),
+                    _ => Err(UnknownCode { code: stringify!($name), value: value.into() }),
                 }
             }
         }
 
-        impl From<$name> for u8 {
-            fn from(code: $name) -> u8 {
-                code as u8
+        impl From<$name> for $repr {
+            fn from(code: $name) -> $repr {
+                code as $repr
             }
         }
     };
@@ -161,6 +166,66 @@ wire_code! {
     }
 }
 
+wire_code! {
+    u16:
+    /// What an `Event` reports (its `kind` field).
+    EventKind {
+        /// A module claimed leadership (value = term; epoch in the frame).
+        Elected = 1,
+        /// A leader stood down.
+        StoodDown = 2,
+        /// The coordinator rebuilt its model and allocation.
+        Reallocated = 3,
+        /// Frames were dropped (value = count so far).
+        Rejected = 4,
+        /// A module became ready.
+        Ready = 5,
+        /// An agent held its setpoint (no valid command): an episode's end with the ticks it
+        /// held (value; rate-limited, later short holds folded in) or the start of a fail-safe.
+        Holding = 6,
+        /// The leader's membership lost module `id` (value: 1 = transport says dead, 0 = stale).
+        MemberLost = 7,
+        /// The leader's membership (re)gained module `id`.
+        MemberJoined = 8,
+        /// A module's own agent changed its motor health (value: health code).
+        Health = 9,
+        /// What the live motors can still do after a reallocation (value: ACAI; text says
+        /// "full control", "yaw lost, landing" or "uncontrollable …").
+        Control = 10,
+        /// Plant: a scheduled scenario event is due; the mission clock is paused (value: index).
+        EventDue = 11,
+        /// Launcher: an action was executed (value: 1 done, 0 refused; text: what).
+        Action = 12,
+        /// A request was refused by the leader (value: request id; text: why).
+        Refused = 13,
+        /// The leader's online estimate of the array's mass and centre of mass moved (value:
+        /// mass [kg]; text: mass, payload and CoM about the reference point).
+        Estimate = 14,
+    }
+}
+
+impl EventKind {
+    /// The name events.jsonl and recordings give this kind.
+    pub fn name(self) -> &'static str {
+        match self {
+            EventKind::Elected => "elected",
+            EventKind::StoodDown => "stood_down",
+            EventKind::Reallocated => "reallocated",
+            EventKind::Rejected => "rejected",
+            EventKind::Ready => "ready",
+            EventKind::Holding => "holding",
+            EventKind::MemberLost => "member_lost",
+            EventKind::MemberJoined => "member_joined",
+            EventKind::Health => "motor_health",
+            EventKind::Control => "control",
+            EventKind::EventDue => "event_due",
+            EventKind::Action => "action",
+            EventKind::Refused => "refused",
+            EventKind::Estimate => "estimate",
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,5 +247,12 @@ mod tests {
         check(FaultCode::ALL, "FaultCode");
         check(Answer::ALL, "Answer");
         assert!(RequestKind::try_from(0).is_err() && AdminKind::try_from(0).is_err());
+        for &k in EventKind::ALL {
+            assert_eq!(EventKind::try_from(u16::from(k)), Ok(k));
+        }
+        assert_eq!(EventKind::try_from(15).unwrap_err().to_string(), "EventKind 15 is not defined");
+        assert!(EventKind::try_from(0).is_err() && EventKind::try_from(u16::MAX).is_err());
+        let names: std::collections::BTreeSet<&str> = EventKind::ALL.iter().map(|k| k.name()).collect();
+        assert_eq!(names.len(), EventKind::ALL.len(), "one name per kind");
     }
 }

@@ -1,14 +1,14 @@
-//! The physical floor of the tick loop for `mrfa bench loop`: the same hops and payloads as a
+//! The plant side of the physical floor of the tick loop for `mrfa bench loop`: the same hops and payloads as a
 //! real tick (sensor frame → leader → command → every agent → setpoint → plant) over bare
-//! iceoryx2, with no control, allocation, physics or logging in between.
+//! transport, with no control, allocation, physics or logging in between.
 
-use crate::tick_latency::{LatencyStats, TickLatency};
 use anyhow::Result;
 use mrfa_shared::{
     channels::{Channel, Inbox},
     transport::Transport,
     wire::{Frame, Header, agent_to_plant::MotorSetpoint, name_hash, plant_to_agent::SensorFrame},
 };
+use plant_sim::tick_latency::{LatencyStats, TickLatency};
 use std::{
     io::Write,
     path::Path,

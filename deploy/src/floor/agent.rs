@@ -1,4 +1,4 @@
-//! The agent side of the bare-iceoryx2 floor for `mrfa bench loop`: the same hops and payload
+//! The agent side of the bare-transport floor for `mrfa bench loop`: the same hops and payload
 //! sizes as a real tick, without election, control or allocation.
 
 use anyhow::Result;
