@@ -46,6 +46,8 @@ const IDLE_PER_MODULE: Duration = Duration::from_millis(1);
 const BARRIER_GUARD: Duration = Duration::from_millis(600);
 /// Poll period of that wait (presences raise no inbox event).
 const BARRIER_POLL: Duration = Duration::from_micros(50);
+/// A liveness answer slower than this is logged (it is on the tick path).
+const LIVENESS_SLOW: Duration = Duration::from_millis(5);
 /// A stall this long is logged (whatever the transport; over Zenoh the links are drained too).
 const LONG_STALL: Duration = Duration::from_millis(50);
 
@@ -177,9 +179,9 @@ pub fn run(
         if overslept > LONG_STALL {
             eprintln!("module-agent {}: did not run for {:.0} ms (scheduling stall)", core.id(), overslept.as_secs_f64() * 1e3);
         }
-        let frame = receive(&mut ports, &mut core, barrier.as_mut(), &mut presences, overslept, transport, &mut out)?;
+        let (frame, taken) = receive(&mut ports, &mut core, barrier.as_mut(), &mut presences, overslept, transport, &mut out)?;
         let handled = frame.as_ref().map(|f| f.tick);
-        act(&mut core, frame, lockstep, &mut discovery, &mut out);
+        act(&mut core, frame, taken, lockstep, &mut discovery, &mut out);
         if let Some(file) = &mut journal_file {
             core.write_journal(|bytes| file.write_all(bytes)).context("failed to write the coordinator journal")?;
         }
@@ -198,7 +200,7 @@ pub fn run(
 /// One wake-up's input: the newest sensor frame (its mission clock advanced), the presences
 /// (in lockstep over a network after the peers' of the last tick, [`await_peers`]; back from a
 /// stall after the links have settled, [`settle`]) and a liveness answer when the core asks.
-/// Returns the frame to act on.
+/// Returns the frame to act on and when it was taken.
 fn receive(
     ports: &mut Ports,
     core: &mut AgentCore,
@@ -207,8 +209,9 @@ fn receive(
     mut overslept: Duration,
     transport: &impl Transport,
     out: &mut Outbox,
-) -> Result<Option<SensorFrame>> {
+) -> Result<(Option<SensorFrame>, Instant)> {
     let mut frame = ports.sensors.latest()?;
+    let mut taken = Instant::now();
     if let Some(f) = &frame {
         core.advance_clock(f);
     }
@@ -223,6 +226,7 @@ fn receive(
     if resumed {
         let began = Instant::now();
         settle(&mut frame, &mut ports.sensors, &mut *ports.presence_sub, presences, core)?;
+        taken = Instant::now();
         if let Some(f) = &frame {
             core.advance_clock(f);
         }
@@ -241,22 +245,29 @@ fn receive(
         core.on_stall(f, overslept.as_secs_f64(), out);
     }
     if core.wants_liveness() {
+        let asked = Instant::now();
         let alive = transport.live_agents();
+        let took = asked.elapsed();
+        if took > LIVENESS_SLOW {
+            eprintln!("module-agent {}: the transport's liveness answer took {:.1} ms", core.id(), took.as_secs_f64() * 1e3);
+        }
         core.on_liveness(alive.as_deref());
     }
-    Ok(frame)
+    Ok((frame, taken))
 }
 
-/// Acts on the frame (the tick), or before the mission announces itself and elects.
-fn act(core: &mut AgentCore, frame: Option<SensorFrame>, lockstep: bool, d: &mut Discovery, out: &mut Outbox) {
+/// Acts on the frame taken at `taken` (the tick), or before the mission announces itself and
+/// elects.
+fn act(core: &mut AgentCore, frame: Option<SensorFrame>, taken: Instant, lockstep: bool, d: &mut Discovery, out: &mut Outbox) {
     if let Some(frame) = frame {
         d.mission_running = true;
-        let acting = Instant::now();
         core.on_sensors(&frame, out);
-        let took = acting.elapsed();
+        // From taking the frame, not from handing it to the core: a stall while the presences
+        // or the liveness answer were handled makes what is computed from it just as old.
+        let took = taken.elapsed();
         if !lockstep && stalled(took) {
-            // Stopped between computing and publishing: what it computed is old, and others
-            // may have taken over meanwhile (a resumed leader published its old epoch's
+            // Stopped between taking the frame and publishing: what it computed is old, and
+            // others may have taken over meanwhile (a resumed leader published its old epoch's
             // command; bench failover, STOP). Dropped; the next frame's gap does the rest.
             eprintln!(
                 "module-agent {}: did not run for {:.0} ms while handling frame {}: its command and setpoint are dropped",

@@ -67,7 +67,7 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
     }
     std::fs::create_dir_all(&out.0).unwrap();
     let router_log = std::fs::File::create(out.0.join("router.log")).unwrap();
-    let mut router = router_cmd.stdout(Stdio::null()).stderr(router_log).spawn().unwrap();
+    let (mut router, _router_group) = spawn_group(router_cmd.stdout(Stdio::null()).stderr(router_log), &name);
     let hosts = out.0.join("hosts.toml");
     std::fs::create_dir_all(&out.0).unwrap();
     std::fs::write(
@@ -79,16 +79,16 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
         ),
     )
     .unwrap();
-    let flight = Command::new(bin("mrfa"))
+    let mut flight_cmd = Command::new(bin("mrfa"));
+    flight_cmd
         .args(["fly", "hover", "--lockstep", "--name", &name, "--json", "--hosts"])
         .arg(&hosts)
         .arg("--out")
         .arg(&out.0)
         .args(client_args(&pki, &endpoint, Some("launcher")))
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::piped());
+    let (flight, _flight_group) = spawn_group(&mut flight_cmd, &name);
     // Once the array flies, the intruders go at it for three seconds.
     wait_for_truth(&out, 20_000, Duration::from_secs(60), "the array");
     // No client certificate: the router's mutual TLS refuses the session.

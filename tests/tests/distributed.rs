@@ -347,13 +347,12 @@ fn realtime_on_is_granted_to_every_process_or_refused_with_the_reason() {
     let _g = serial();
     let name = unique("rt");
     let out = RunDir::new(&name);
-    let child = Command::new(bin("mrfa"))
-        .args(["fly", "hover", "--lockstep", "--realtime", "on", "--name", &name, "--json", "--out"])
+    let mut cmd = Command::new(bin("mrfa"));
+    cmd.args(["fly", "hover", "--lockstep", "--realtime", "on", "--name", &name, "--json", "--out"])
         .arg(&out.0)
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::piped());
+    let (child, _group) = spawn_group(&mut cmd, &name);
     let o = wait_with_watchdog(child, &name, Duration::from_secs(180));
     if o.status.success() {
         let s: Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -38,7 +38,9 @@ on_each_transport! {
             tool.extend(["--zenoh-connect".into(), format!("tcp/127.0.0.1:{}", r.base)]);
             r
         });
-        let child = Command::new(bin("mrfa")).args(&args).arg("--out").arg(&out.0).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        let mut cmd = Command::new(bin("mrfa"));
+        cmd.args(&args).arg("--out").arg(&out.0).stdout(Stdio::null()).stderr(Stdio::piped());
+        let (child, _group) = spawn_group(&mut cmd, &name);
         wait_until_commanding(&name, &tool, Duration::from_secs(30));
         let url = std::fs::read_to_string(out.0.join("view-endpoint.txt")).unwrap().trim().to_string();
         assert!(url.starts_with("ws://127.0.0.1:") && !url.ends_with(":0"), "{url}");

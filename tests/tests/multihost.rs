@@ -24,13 +24,12 @@ fn fly_across(scenario: &str, hosts: usize) -> Option<(Value, String, RunDir, St
     }
     let name = unique("netns");
     let out = RunDir::new(&name);
-    let child = Command::new(bin("mrfa"))
-        .args(["fly", scenario, "--lockstep", "--json", "--name", &name, "--hosts", &format!("netns:{hosts}"), "--out"])
+    let mut cmd = Command::new(bin("mrfa"));
+    cmd.args(["fly", scenario, "--lockstep", "--json", "--name", &name, "--hosts", &format!("netns:{hosts}"), "--out"])
         .arg(&out.0)
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::piped());
+    let (child, _group) = spawn_group(&mut cmd, &name);
     let pid = child.id();
     let o = wait_with_watchdog(child, &name, Duration::from_secs(900));
     let left: Vec<String> = String::from_utf8_lossy(&Command::new("ip").args(["netns", "list"]).output().unwrap().stdout)

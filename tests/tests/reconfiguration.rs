@@ -202,14 +202,10 @@ fn a_leader_lost_mid_landing_is_succeeded_down_the_same_descent() {
     assert!(f(&kill["max_tilt_excursion_deg"]) <= 1.0, "{kill}");
     // And the descent never stops: before the handover the new leader flew the mission
     // profile for 100 ms and began a second descent from rest (vertical speed back to 0).
-    let truth = std::fs::read_to_string(out.0.join("truth.csv")).unwrap();
-    let mut rows = truth.lines();
-    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
-    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
-    let (ti, zi) = (col("t_s"), col("z_m"));
-    let tz: Vec<(f64, f64)> = rows
-        .map(|l| l.split(',').collect::<Vec<_>>())
-        .map(|r| (r[ti].parse().unwrap(), r[zi].parse().unwrap()))
+    let tz: Vec<(f64, f64)> = mrfa_shared::logs::read_truth(&out.0.join("truth.csv"))
+        .unwrap()
+        .iter()
+        .map(|r| (r.t_s, r.z_m))
         .filter(|(t, _)| (6.5..=8.0).contains(t))
         .collect();
     let fastest_up = tz.windows(11).map(|w| (w[10].1 - w[0].1) / (w[10].0 - w[0].0)).fold(f64::MIN, f64::max);

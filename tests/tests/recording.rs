@@ -32,7 +32,7 @@ on_each_transport! {
         let _g = serial();
         let name = unique("rec");
         let out = RunDir::new(&name);
-        let Up { child, tool_args, ports: _ports } = start_up(t, &name, &out);
+        let Up { child, tool_args, ports: _ports, group: _group } = start_up(t, &name, &out);
         let file = out.0.join("tap.mcap");
         let o = Command::new(bin("mrfa"))
             .args(["record", &name, "--duration", "2", "--out"])

@@ -5,6 +5,7 @@
 use mrfa_shared::transport::iceoryx;
 use serde_json::Value;
 use std::{
+    os::unix::process::CommandExt,
     path::PathBuf,
     process::{Child, Command, Stdio},
     sync::{Mutex, atomic::AtomicUsize},
@@ -81,20 +82,44 @@ impl Drop for RunDir {
     fn drop(&mut self) {
         if !std::thread::panicking() {
             let _ = std::fs::remove_dir_all(&self.0);
-            return;
-        }
-        // A failed test keeps its logs, and leaves no process behind: every process whose
-        // command line names this folder (launcher, plant, agents, routers) is killed.
-        let needle = self.0.display().to_string();
-        for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
-            if pid as u32 != std::process::id()
-                && std::fs::read(e.path().join("cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(&needle))
-            {
-                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), nix::sys::signal::Signal::SIGKILL);
-            }
         }
     }
+}
+
+/// The process group a test started (a launcher or router and everything it spawned: they
+/// inherit its group). When the test fails, dropping it kills exactly that group and removes
+/// the instance's shared memory; a test that passes has asserted that nothing is left.
+pub struct Group {
+    pgid: i32,
+    instance: String,
+}
+
+impl Drop for Group {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            return;
+        }
+        let group = nix::unistd::Pid::from_raw(self.pgid);
+        let _ = nix::sys::signal::killpg(group, nix::sys::signal::Signal::SIGKILL);
+        // Reap the leader (our child) so that the group empties, then wait for the rest.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            let _ = nix::sys::wait::waitpid(group, Some(nix::sys::wait::WaitPidFlag::WNOHANG));
+            if nix::sys::signal::killpg(group, None).is_err() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = iceoryx::remove_namespace(&self.instance);
+    }
+}
+
+/// Spawns `cmd` as the leader of a new process group; the [`Group`] cleans it up if the test
+/// fails (`instance`: the array whose shared memory goes with it).
+pub fn spawn_group(cmd: &mut Command, instance: &str) -> (Child, Group) {
+    let child = cmd.process_group(0).spawn().unwrap();
+    let group = Group { pgid: child.id() as i32, instance: instance.to_string() };
+    (child, group)
 }
 
 /// Processes whose command line names this instance (roles: `--instance NAME`; the flight
@@ -123,7 +148,8 @@ pub fn assert_nothing_left(instance: &str) {
     assert!(iceoryx::namespace_files(instance).is_empty(), "shared memory left: {:?}", iceoryx::namespace_files(instance));
 }
 
-/// Waits for a child with a watchdog; on timeout kills it and everything of the instance.
+/// Waits for a child with a watchdog; on timeout kills it and fails the test (the test's
+/// [`Group`] then kills the rest of its process group).
 pub fn wait_with_watchdog(mut child: Child, instance: &str, limit: Duration) -> std::process::Output {
     let deadline = Instant::now() + limit;
     loop {
@@ -131,11 +157,9 @@ pub fn wait_with_watchdog(mut child: Child, instance: &str, limit: Duration) -> 
             return child.wait_with_output().unwrap();
         }
         if Instant::now() > deadline {
+            // Its process group (children spawned by [`spawn_group`] lead one): the [`Group`]
+            // guard of the test kills it and removes the shared memory as the panic unwinds.
             let _ = child.kill();
-            for pid in processes_of(instance) {
-                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL);
-            }
-            let _ = iceoryx::remove_namespace(instance);
             panic!("watchdog: {instance} still running after {limit:?}");
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -150,15 +174,9 @@ pub fn fly_on(t: &str, args: &[&str], instance: &str, out: &RunDir) -> Value {
 }
 
 pub fn fly(args: &[&str], instance: &str, out: &RunDir) -> Value {
-    let child = Command::new(bin("mrfa"))
-        .arg("fly")
-        .args(args)
-        .args(["--name", instance, "--json", "--out"])
-        .arg(&out.0)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut cmd = Command::new(bin("mrfa"));
+    cmd.arg("fly").args(args).args(["--name", instance, "--json", "--out"]).arg(&out.0).stdout(Stdio::piped()).stderr(Stdio::piped());
+    let (child, _group) = spawn_group(&mut cmd, instance);
     let o = wait_with_watchdog(child, instance, Duration::from_secs(180));
     assert!(o.status.success(), "mrfa fly {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("summary is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
@@ -194,6 +212,8 @@ pub struct Up {
     pub tool_args: Vec<String>,
     /// The Zenoh mesh's port range, reserved while the test runs.
     pub ports: Option<mrfa_shared::transport::ports::ReservedPorts>,
+    /// The launcher's process group, killed if the test fails.
+    pub group: Group,
 }
 
 /// Starts `mrfa up mrfa-1` as `instance` over transport `t` (Zenoh: a loopback mesh on a free
@@ -209,16 +229,12 @@ pub fn start_up(t: &str, instance: &str, out: &RunDir) -> Up {
         up_args.extend(["--zenoh-listen".into(), format!("tcp/127.0.0.1:{port}")]);
         tool_args.extend(["--zenoh-connect".into(), format!("tcp/127.0.0.1:{port}")]);
     }
-    let child = Command::new(bin("mrfa"))
-        .args(["up", "mrfa-1", "--name", instance, "--out"])
-        .arg(&out.0)
-        .args(&up_args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_until_commanding(instance, &tool_args, Duration::from_secs(30));
-    Up { child, tool_args, ports }
+    let mut cmd = Command::new(bin("mrfa"));
+    cmd.args(["up", "mrfa-1", "--name", instance, "--out"]).arg(&out.0).args(&up_args).stdout(Stdio::piped()).stderr(Stdio::piped());
+    let (child, group) = spawn_group(&mut cmd, instance);
+    let up = Up { child, tool_args, ports, group };
+    wait_until_commanding(instance, &up.tool_args, Duration::from_secs(30));
+    up
 }
 
 /// Polls `mrfa status INSTANCE --json` until it answers that a leader is commanding (a command
