@@ -13,7 +13,7 @@ use mrfa_shared::{
     array::ArrayConfig,
     model::{ArrayModel, ModelKind},
     params::ModuleParams,
-    scenario::{ControlOptions, ControllerKind, Scenario},
+    scenario::{ControllerKind, Scenario},
 };
 use nalgebra::{DVector, Vector3, Vector4};
 use std::hint::black_box;
@@ -27,27 +27,53 @@ fn blob(n: usize) -> Vec<ModuleSpec> {
         .collect()
 }
 
+/// One control step as flown: the `flyable` flight on its 1 ms grid, the measurement on the
+/// reference with errors of the size the flights show (0.2 cm, 0.2°), so that the bench walks
+/// the phases a flight walks (idle, climb, doublets, turn, landing) with the allocation tiers
+/// they need. The mean of a step over the whole flight is what the in-process `flyable` bench
+/// (deploy/benches/sim.rs) pays per tick besides the physics. (An earlier version froze a hover
+/// measurement while the clock ran on: the errors grew with criterion's iteration count, the
+/// allocation saturated, and the figure — 6.8 µs — exceeded the whole simulated tick, 1.2 µs.)
 fn control_step(c: &mut Criterion) {
     let array = ArrayConfig::from_str(include_str!("../../deploy/arrays/mrfa-1.toml"), "mrfa-1").unwrap();
     let gains = GainSet::from_str(include_str!("../../deploy/params/fly.toml"), "fly").unwrap();
     let scenario = Scenario::from_str(include_str!("../../deploy/scenarios/flyable.toml"), "flyable").unwrap();
-    let model = array.model(ModelKind::Origin);
-    let options = ControlOptions { saturation: true, ..scenario.control.clone() };
-    let mut coordinator =
-        Coordinator::new(model, vec![MotorHealth::Healthy; 6], Controller::new(gains, ControllerKind::Ftsmc), scenario.profile, options, 4)
-            .unwrap();
-    // Hovering at 2 m between manoeuvres, with errors of the size the flights show.
-    let meas = Measurement {
-        z_m: 1.998,
-        vz_m_s: 0.005,
-        euler_rad: Vector3::new(0.002, -0.003, 0.001),
-        body_rate_rad_s: Vector3::new(0.01, 0.0, -0.005),
-    };
-    let mut t = 3.6;
-    c.bench_function("control_step_ftsmc_bounded_n6", |b| {
+    let fresh = Coordinator::new(
+        array.model(ModelKind::Origin),
+        vec![MotorHealth::Healthy; 6],
+        Controller::new(gains, ControllerKind::Ftsmc),
+        scenario.profile.clone(),
+        scenario.control.clone(),
+        4,
+    )
+    .unwrap();
+    let dt_s = scenario.control_dt_s();
+    let flight: Vec<(f64, Measurement)> = (0..scenario.ticks())
+        .map(|k| {
+            let t_s = k as f64 * dt_s;
+            let r = scenario.profile.at(t_s);
+            let error = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let meas = Measurement {
+                z_m: r[0].value + 0.002 * error,
+                vz_m_s: r[0].d1,
+                euler_rad: Vector3::new(r[1].value, r[2].value, r[3].value) + Vector3::repeat(0.2f64.to_radians() * error),
+                body_rate_rad_s: Vector3::new(r[1].d1, r[2].d1, r[3].d1),
+            };
+            (t_s, meas)
+        })
+        .collect();
+    let mut coordinator = fresh.clone();
+    let mut k = 0;
+    c.bench_function("control_step_ftsmc_bounded_n6_flyable", |b| {
         b.iter(|| {
-            t += 1e-6;
-            black_box(coordinator.tick(black_box(t), black_box(&meas)).u[0])
+            if k == flight.len() {
+                // The next flight (the copy is once per 20 500 steps).
+                coordinator = fresh.clone();
+                k = 0;
+            }
+            let (t_s, meas) = &flight[k];
+            k += 1;
+            black_box(coordinator.tick(black_box(*t_s), black_box(meas)).u[0])
         })
     });
 }

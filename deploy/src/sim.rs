@@ -217,6 +217,7 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let schedule = sc.schedule(setup.seed, &model.ids);
     let mut due = schedule.iter().peekable();
     let mut events = Vec::with_capacity(schedule.len());
+    let mut truth = world.truth();
     for k in 0..ticks {
         let t = k as f64 * dt;
         while let Some(ev) = due.next_if(|e| e.t_s <= t + 1e-9) {
@@ -234,12 +235,12 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             body_rate_rad_s: Vector3::from(s.body_rate_rad_s),
         };
         let out = coordinator.tick(t, &meas);
-        let u: Vec<f64> = out.u.iter().copied().collect();
+        let u = out.u.as_slice().to_vec();
         world.set_commands(t, &u);
         for _ in 0..substeps {
             world.step(physics_dt);
         }
-        let truth = world.truth();
+        world.truth_into(&mut truth);
         let t_next = (k + 1) as f64 * dt;
         let refs = sc.profile.at(t_next);
         let euler = truth.euler_rad();

@@ -266,6 +266,26 @@ impl Notifier for IoxNotifier {
 struct IoxInbox {
     name: String,
     ports: Vec<IoxListener<ipc::Service>>,
+    /// One poll entry per port, made once; `polled` takes the masked ones each wait (within
+    /// its capacity: a wait allocates nothing).
+    poll_entries: Vec<PollFd<'static>>,
+    polled: Vec<PollFd<'static>>,
+}
+
+impl IoxInbox {
+    fn new(name: String, ports: Vec<IoxListener<ipc::Service>>) -> Self {
+        let poll_entries = ports
+            .iter()
+            .map(|p| {
+                // SAFETY: the descriptor belongs to a listener port owned by the same IoxInbox,
+                // which keeps it open for as long as these entries exist.
+                let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(p.file_descriptor().native_handle()) };
+                PollFd::new(fd, PollFlags::POLLIN)
+            })
+            .collect::<Vec<_>>();
+        let polled = Vec::with_capacity(poll_entries.len());
+        Self { name, ports, poll_entries, polled }
+    }
 }
 
 impl Listener for IoxInbox {
@@ -294,15 +314,9 @@ impl Listener for IoxInbox {
         if pending {
             return Ok(true);
         }
-        let fds: Vec<std::os::fd::BorrowedFd<'_>> = self
-            .ports
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| mask & (1 << i) != 0)
-            .map(|(_, p)| unsafe { std::os::fd::BorrowedFd::borrow_raw(p.file_descriptor().native_handle()) })
-            .collect();
-        let mut polled: Vec<PollFd<'_>> = fds.iter().map(|fd| PollFd::new(*fd, PollFlags::POLLIN)).collect();
-        match ppoll(&mut polled, Some(TimeSpec::from_duration(timeout)), None) {
+        self.polled.clear();
+        self.polled.extend(self.poll_entries.iter().enumerate().filter(|(i, _)| mask & (1 << i) != 0).map(|(_, e)| e.clone()));
+        match ppoll(&mut self.polled, Some(TimeSpec::from_duration(timeout)), None) {
             Ok(_) | Err(nix::errno::Errno::EINTR) => {}
             Err(e) => return Err(err(&e)),
         }
@@ -352,7 +366,7 @@ impl Transport for Iceoryx {
             ports.push(svc.listener_builder().create().map_err(|e| open_err(format!("listener on {name}"), e))?);
             names.push(name);
         }
-        Ok(Box::new(IoxInbox { name: names.join("+"), ports }))
+        Ok(Box::new(IoxInbox::new(names.join("+"), ports)))
     }
 
     fn causal(&self) -> bool {
@@ -397,7 +411,7 @@ mod tests {
         {
             let t = Iceoryx::new(&array, "plant").unwrap();
             let (_, svc) = t.event(Inbox::Plant).unwrap();
-            let mut inbox = IoxInbox { name: "plant".into(), ports: vec![svc.listener_builder().create().unwrap()] };
+            let mut inbox = IoxInbox::new("plant".into(), vec![svc.listener_builder().create().unwrap()]);
             let (mut a, mut b) = (t.notifier(Inbox::Plant).unwrap(), t.notifier(Inbox::Plant).unwrap());
             a.notify().unwrap(); // the listener's state is now NOTIFIED, one datagram queued
             // What a drain racing a notifier leaves: that datagram gone, the state still NOTIFIED.

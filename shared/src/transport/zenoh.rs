@@ -259,8 +259,8 @@ impl<T: Codec> Publisher<T> for ZPublisher {
     fn publish(&mut self, frame: &T) -> Result<usize, TransportError> {
         let id = if self.per_module { Some(frame.source_module().unwrap_or(0)) } else { None };
         let bytes = frame.encode();
-        let channel = self.channel.clone();
-        self.port(id)?.put(bytes).wait().map_err(|e| TransportError::Send { channel, reason: e.to_string() })?;
+        let sent = self.port(id)?.put(bytes).wait();
+        sent.map_err(|e| TransportError::Send { channel: self.channel.clone(), reason: e.to_string() })?;
         // Zenoh does not say how many subscribers a put reached.
         Ok(1)
     }
