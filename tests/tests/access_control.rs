@@ -90,7 +90,7 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
         .stderr(Stdio::piped());
     let (flight, _flight_group) = spawn_group(&mut flight_cmd, &name);
     // Once the array flies, the intruders go at it for three seconds.
-    wait_for_truth(&out, 20_000, Duration::from_secs(60), "the array");
+    wait_for_truth(&out, 0.1, Duration::from_secs(60), "the array");
     // No client certificate: the router's mutual TLS refuses the session.
     let bare = session(&pki, &endpoint, None, &name, "nocert");
     assert!(bare.is_err(), "a session without a client certificate was let in");
@@ -154,13 +154,22 @@ fn intruders_never_reach_a_motor_through_the_access_controlled_router() {
     assert_nothing_left(&name);
 }
 
-/// Waits until the run's truth.csv holds `bytes` (the plant is ticking), at most `limit`. The
-/// one readiness-by-file-size wait left (issue 14 item 7): `mrfa status` here would need a
-/// certificate the access control lets read commands, which the test's PKI does not issue.
-fn wait_for_truth(out: &RunDir, bytes: u64, limit: Duration, what: &str) {
+/// Waits until the plant reports, in the run's truth.csv, that it has flown `mission_s` of
+/// mission time (its last complete row), at most `limit`. `mrfa status` would be the usual
+/// readiness answer, but it needs a certificate the access control lets read commands, which
+/// the test's PKI does not issue.
+fn wait_for_truth(out: &RunDir, mission_s: f64, limit: Duration, what: &str) {
     let deadline = std::time::Instant::now() + limit;
-    while std::fs::metadata(out.0.join("truth.csv")).map(|m| m.len()).unwrap_or(0) < bytes {
+    while flown_s(&out.0.join("truth.csv")) < mission_s {
         assert!(std::time::Instant::now() < deadline, "{what} did not start flying");
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// The mission time of the last complete row of a truth.csv being written (0 before one).
+fn flown_s(truth: &std::path::Path) -> f64 {
+    let text = std::fs::read_to_string(truth).unwrap_or_default();
+    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
+    // tick,t_s,...: the second column; the header (no number) reads as 0.
+    complete.lines().next_back().and_then(|row| row.split(',').nth(1)).and_then(|t| t.parse().ok()).unwrap_or(0.0)
 }
