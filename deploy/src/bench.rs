@@ -6,14 +6,12 @@
 use crate::{files, launcher};
 use anyhow::{Context, Result, bail};
 use mrfa_shared::{Hand, ModuleSpec, model::ArrayModel, params::ModuleParams, transport::any::TransportArgs};
-use nix::sys::resource::{UsageWho, getrusage};
 use plant_sim::tick_latency::fmt_us;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::{
     path::{Path, PathBuf},
     sync::{Arc, atomic::AtomicBool},
-    time::Instant,
 };
 
 /// Percentiles [µs] over every tick, ticks never answered ranked infinitely late
@@ -60,16 +58,24 @@ pub struct LoopReport {
     pub floor_deadline_miss_fraction: f64,
     /// Fraction of ticks that missed.
     pub deadline_miss_fraction: f64,
-    /// CPU time of all processes per second of flight (runtime run).
-    pub cpu_cores: f64,
+    /// Cores the runtime's processes used over their ticks after the warm-up: the sum over the
+    /// processes of process CPU time over wall time, each over its own window
+    /// ([`mrfa_shared::cpu_window`]); null when no process measured one.
+    pub cpu_cores: Option<f64>,
     /// Same for the floor run.
-    pub floor_cpu_cores: f64,
+    pub floor_cpu_cores: Option<f64>,
     /// The real-time scheduling the runtime's processes were granted (distinct answers).
     pub realtime: Vec<String>,
     /// Heap allocations per tick and process after a warm-up, by role: `plant`, `leader` (the
     /// agent while it leads), `follower` (an agent while it follows, averaged over them). The
     /// whole process's allocations, transport threads included ([`mrfa_shared::alloc_count`]).
     pub allocations_per_tick: BTreeMap<String, f64>,
+}
+
+/// Cores used by the processes of `reports` over their steady-state windows (None: none measured).
+pub fn cpu_cores(reports: &[mrfa_shared::transport::DropReport]) -> Option<f64> {
+    let cores: Vec<f64> = reports.iter().filter_map(|r| r.cpu?.cores()).collect();
+    (!cores.is_empty()).then(|| cores.iter().sum())
 }
 
 /// Allocations per tick by role, from the processes' reports (their sums over processes).
@@ -81,15 +87,6 @@ pub fn allocations_per_tick(reports: &[mrfa_shared::transport::DropReport]) -> B
         s.allocations += a.allocations;
     }
     sums.into_iter().filter_map(|(role, a)| a.per_tick().map(|v| (role, v))).collect()
-}
-
-fn children_cpu_s() -> f64 {
-    getrusage(UsageWho::RUSAGE_CHILDREN)
-        .map(|r| {
-            let t = |tv: nix::sys::time::TimeVal| tv.tv_sec() as f64 + tv.tv_usec() as f64 * 1e-6;
-            t(r.user_time()) + t(r.system_time())
-        })
-        .unwrap_or(0.0)
 }
 
 /// A compact hexagonal blob of `n` modules with alternating spins, rank 4.
@@ -134,20 +131,21 @@ fn describe(r: &LoopReport, dir: &Path) -> String {
     writeln!(t, "| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks)
         .expect("writing to a String");
     writeln!(t, "|---|---|---|---|").expect("writing to a String");
+    let cores = |c: Option<f64>| c.map_or_else(|| "unmeasured".to_string(), |c| format!("{c:.2}"));
     let row = |label: &str, p: &Percentiles| format!("| {label} | {} | {} | {} |", fmt_us(p.p50), fmt_us(p.p99), fmt_us(p.max));
     writeln!(t, "{}", row("runtime (plant → agents → leader → agents → plant)", &r.tick_latency_us)).expect("writing to a String");
     writeln!(t, "{}", row(&format!("bare {} floor, same hops and payloads", r.transport), &r.floor_latency_us))
         .expect("writing to a String");
     writeln!(
         t,
-        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU {:.2} cores (floor {:.2}); realtime {}; folder {}",
+        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU over the ticks after 500 {} cores (floor {}); realtime {}; folder {}",
         r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
         r.deadline_misses,
         100.0 * r.deadline_miss_fraction,
         r.ticks_unanswered,
         100.0 * r.floor_deadline_miss_fraction,
-        r.cpu_cores,
-        r.floor_cpu_cores,
+        cores(r.cpu_cores),
+        cores(r.floor_cpu_cores),
         r.realtime.join(" / "),
         dir.display()
     ).expect("writing to a String");
@@ -180,7 +178,6 @@ pub fn bench_loop(
         let t = transport.transport.as_str();
         eprintln!("bench loop: {modules} modules at {rate} Hz for {ticks} ticks over {t}: the runtime first, then the bare-{t} floor");
     }
-    let cpu0 = children_cpu_s();
     let opts = launcher::FlyOptions {
         scenario: scenario.display().to_string(),
         array: Some(array.display().to_string()),
@@ -200,15 +197,11 @@ pub fn bench_loop(
         view: None,
     };
     let run = launcher::fly(&opts, Arc::new(AtomicBool::new(false)))?;
-    let cpu_run = children_cpu_s() - cpu0;
     let plant: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.out.join("plant.json"))?)?;
-    let cpu1 = children_cpu_s();
-    let t_floor = Instant::now();
     let leader = run.events.iter().find(|e| e.is(mrfa_shared::wire::agent_to_all::EventKind::Elected)).map(|e| e.id).unwrap_or(1);
     let setup = crate::floor::FloorSetup { modules, leader, rate_hz: rate, ticks, transport, realtime };
     let floor = crate::floor::run(&dir.join("floor"), &format!("{instance}f"), &setup)?;
-    let cpu_floor = children_cpu_s() - cpu1;
-    let floor_wall = t_floor.elapsed().as_secs_f64();
+    let reports = crate::drops::gather(&run.out, &plant)?;
     let misses = plant["deadline_misses"].as_u64().unwrap_or(0);
     let flown = plant["ticks"].as_u64().unwrap_or(0);
     let report = LoopReport {
@@ -224,15 +217,15 @@ pub fn bench_loop(
         floor_deadline_miss_fraction: floor["deadline_misses"].as_u64().unwrap_or(0) as f64
             / floor["ticks_published"].as_u64().unwrap_or(0).max(1) as f64,
         deadline_miss_fraction: misses as f64 / flown.max(1) as f64,
-        cpu_cores: cpu_run / run.wall_time_s.max(1e-9),
-        floor_cpu_cores: cpu_floor / floor_wall.max(1e-9),
+        cpu_cores: cpu_cores(&reports),
+        floor_cpu_cores: floor["cpu_cores"].as_f64(),
         realtime: {
             let mut g: Vec<String> = run.processes.iter().map(|p| p.realtime.clone().unwrap_or_else(|| "not reported".into())).collect();
             g.sort();
             g.dedup();
             g
         },
-        allocations_per_tick: allocations_per_tick(&crate::drops::gather(&run.out, &plant)?),
+        allocations_per_tick: allocations_per_tick(&reports),
     };
     std::fs::write(dir.join("bench.json"), serde_json::to_string_pretty(&report)?)?;
     if json {

@@ -17,6 +17,7 @@ pub fn gather(out: &Path, plant: &serde_json::Value) -> Result<Vec<DropReport>> 
             Some(a) => [("plant".to_string(), serde_json::from_value(a.clone()).context("plant.json: field allocations")?)].into(),
             None => Default::default(),
         },
+        cpu: plant.get("cpu").and_then(|c| serde_json::from_value(c.clone()).ok()),
     };
     let mut files: Vec<_> = std::fs::read_dir(out.join("logs"))
         .with_context(|| format!("failed to read {}", out.join("logs").display()))?

@@ -14,6 +14,7 @@ use crate::{
 use anyhow::{Context, Result, bail};
 use mrfa_shared::{
     channels::node_name,
+    cpu_window::CpuWindow,
     realtime::{self, RealtimeMode},
     transport::{
         any::{TransportArgs, TransportKind},
@@ -61,6 +62,9 @@ pub struct AgentArgs {
     /// The module that answers sensor frames with commands.
     #[arg(long)]
     pub leader: u16,
+    /// Where to write the CPU it used over the ticks after the warm-up (JSON) at exit.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// Real-time scheduling, as the agent's (`module-agent --realtime`).
     #[arg(long, default_value = "auto")]
     pub realtime: RealtimeMode,
@@ -92,7 +96,26 @@ pub fn run_agent(a: AgentArgs) -> Result<()> {
     apply_realtime(a.realtime, realtime::AGENT_PRIORITY, &a.transport)?;
     let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
     let transport = a.transport.open(&a.instance, &node_name("agent", a.id))?;
-    agent::run(&a.instance, a.id, a.leader, &transport, &shutdown)
+    let cpu = agent::run(&a.instance, a.id, a.leader, &transport, &shutdown)?;
+    if let Some(path) = &a.report {
+        std::fs::write(path, serde_json::to_string(&cpu)?).with_context(|| format!("failed to write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Ticks before the floor's CPU window opens (as the runtime's allocation and CPU counts).
+pub const WARMUP_TICKS: u64 = 500;
+
+/// Cores the floor's processes used over their ticks after the warm-up: the plant's window in
+/// floor.json plus each agent's report (None when none measured).
+fn floor_cores(dir: &Path, floor: &serde_json::Value, modules: usize) -> Option<f64> {
+    let window = |v: serde_json::Value| serde_json::from_value::<CpuWindow>(v).ok()?.cores();
+    let agents = (1..=modules).filter_map(|id| {
+        let text = std::fs::read_to_string(dir.join(format!("logs/agent-{id}.cpu.json"))).ok()?;
+        window(serde_json::from_str(&text).ok()?)
+    });
+    let all: Vec<f64> = window(floor["cpu"].clone()).into_iter().chain(agents).collect();
+    (!all.is_empty()).then(|| all.iter().sum())
 }
 
 /// What the floor of one `mrfa bench loop` runs.
@@ -111,7 +134,8 @@ pub struct FloorSetup<'a> {
     pub realtime: RealtimeMode,
 }
 
-/// Runs the floor as N + 1 processes of this binary in `dir` and returns its floor.json.
+/// Runs the floor as N + 1 processes of this binary in `dir` and returns its floor.json, with
+/// `cpu_cores` added: the processes' cores over their ticks after the warm-up.
 pub fn run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
     let n = setup.modules;
     std::fs::create_dir_all(dir.join("logs"))?;
@@ -127,7 +151,8 @@ pub fn run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json:
         for id in 1..=n as u16 {
             let mut c = Command::new(&me);
             c.args(["floor-agent", "--instance", instance, "--id", &id.to_string(), "--leader", &setup.leader.to_string()])
-                .args(["--realtime", &realtime])
+                .args(["--realtime", &realtime, "--report"])
+                .arg(dir.join(format!("logs/agent-{id}.cpu.json")))
                 .args(mesh.args_for(Slot::Agent(id), &lower(id)).to_args());
             children.push(process::spawn(c, "floor-agent", Some(id), &dir.join(format!("logs/agent-{id}.log")), tx.clone())?);
         }
@@ -151,5 +176,7 @@ pub fn run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json:
         iceoryx::remove_namespace(instance)?;
     }
     result?;
-    Ok(serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?)
+    let mut floor: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?;
+    floor["cpu_cores"] = floor_cores(dir, &floor, n).into();
+    Ok(floor)
 }

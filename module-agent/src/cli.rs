@@ -129,6 +129,7 @@ pub fn run(args: Args) -> Result<()> {
                 .filter(|(_, a)| a.ticks > 0)
                 .map(|(k, a)| (k.to_string(), a))
                 .collect(),
+            cpu: allocs.cpu.cores().is_some().then_some(allocs.cpu),
         };
         // A report that cannot be written (a host without the run folder) costs the count only.
         if let Err(e) = std::fs::write(path, serde_json::to_string_pretty(&report).expect("plain data serializes")) {

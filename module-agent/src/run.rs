@@ -10,6 +10,7 @@ use anyhow::{Context, Result};
 use mrfa_shared::{
     alloc_count::{TickAllocations, allocations},
     channels::{Channel, Inbox},
+    cpu_window::CpuWindow,
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
         agent_to_all::{Event, Presence},
@@ -61,6 +62,8 @@ pub struct RoleAllocations {
     pub leader: TickAllocations,
     /// Ticks it followed.
     pub follower: TickAllocations,
+    /// CPU over all of those ticks.
+    pub cpu: CpuWindow,
 }
 
 /// The process's ports, opened once.
@@ -189,6 +192,7 @@ pub fn run(
         if handled.is_some_and(|k| k >= ALLOC_WARMUP_TICKS) {
             let role = if core.leader() == core.id() { &mut allocs.leader } else { &mut allocs.follower };
             role.add(allocs_before);
+            allocs.cpu.tick();
         }
         if core.has_left() {
             break; // detach committed: the plant has released this module
@@ -246,12 +250,11 @@ fn receive(
     }
     if core.wants_liveness() {
         let asked = Instant::now();
-        let alive = transport.live_agents();
+        core.on_liveness(|id| transport.agent_alive(id));
         let took = asked.elapsed();
         if took > LIVENESS_SLOW {
             eprintln!("module-agent {}: the transport's liveness answer took {:.1} ms", core.id(), took.as_secs_f64() * 1e3);
         }
-        core.on_liveness(alive.as_deref());
     }
     Ok((frame, taken))
 }
@@ -368,10 +371,9 @@ fn await_peers(
             }
         }
         from = presences.len();
-        let alive = transport.live_agents();
         // Peers already stale are not waited for: the membership drops them anyway, and a
         // network that delays their presences must not also stall the mission clock.
-        let expected = core.fresh_peers().into_iter().filter(|id| alive.as_ref().is_none_or(|a| a.contains(id)));
+        let expected = core.fresh_peers().into_iter().filter(|id| transport.agent_alive(*id) != Some(false));
         let missing = barrier.missing(f.t_s, period_s, expected);
         if missing.is_empty() {
             return Ok(overslept);

@@ -118,7 +118,7 @@ fn fly(ticks: u64, warmup: u64) -> Counts {
                 n.core.on_presence(p, &mut n.out);
             }
             if n.core.wants_liveness() {
-                n.core.on_liveness(None);
+                n.core.on_liveness(|_| None);
             }
             n.core.on_sensors(&frame, &mut n.out);
             let spent = thread_allocations() - before;

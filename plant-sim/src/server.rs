@@ -168,6 +168,7 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
         s.step()?;
         if s.k > ALLOC_WARMUP_TICKS {
             s.report.allocations.add(allocs_before);
+            s.report.cpu.tick();
         }
     }
     s.report.transport_drops = transport.drops();

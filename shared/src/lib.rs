@@ -18,6 +18,7 @@ pub mod alloc_count;
 pub mod array;
 pub mod channels;
 pub mod codec;
+pub mod cpu_window;
 pub mod events;
 pub mod lattice;
 pub mod logs;

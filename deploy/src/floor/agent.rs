@@ -4,6 +4,7 @@
 use anyhow::Result;
 use mrfa_shared::{
     channels::{Channel, Inbox},
+    cpu_window::CpuWindow,
     transport::Transport,
     wire::{Header, agent_to_plant::MotorSetpoint, coordinator_to_agent::ArrayCommand, name_hash, plant_to_agent::SensorFrame},
 };
@@ -14,8 +15,9 @@ use std::{
 };
 
 /// Relays frames until `shutdown`: module `leader` answers each sensor frame with a command;
-/// every module answers each command with its setpoint.
-pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shutdown: &AtomicBool) -> Result<()> {
+/// every module answers each command with its setpoint. Returns the CPU it used over the
+/// commands of ticks after the warm-up.
+pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shutdown: &AtomicBool) -> Result<CpuWindow> {
     let hash = name_hash(instance);
     let mut sensors = transport.subscriber::<SensorFrame>(Channel::Sensors)?;
     let mut command_pub = transport.publisher::<ArrayCommand>(Channel::Command)?;
@@ -29,6 +31,7 @@ pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shu
     std::io::stdout().flush().ok();
     let mut seq = 0;
     let mut cmd = ArrayCommand::default();
+    let mut cpu = CpuWindow::default();
     while !shutdown.load(Ordering::Relaxed) {
         inbox.wait(Duration::from_millis(50))?;
         while let Some(f) = sensors.try_recv()? {
@@ -54,7 +57,10 @@ pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shu
             };
             motor.publish(&sp)?;
             wake_plant.notify()?;
+            if c.tick >= super::WARMUP_TICKS {
+                cpu.tick();
+            }
         }
     }
-    Ok(())
+    Ok(cpu)
 }

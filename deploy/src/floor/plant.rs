@@ -5,6 +5,7 @@
 use anyhow::Result;
 use mrfa_shared::{
     channels::{Channel, Inbox},
+    cpu_window::CpuWindow,
     transport::Transport,
     wire::{Frame, Header, agent_to_plant::MotorSetpoint, name_hash, plant_to_agent::SensorFrame},
 };
@@ -43,6 +44,7 @@ pub fn run(
     // Same measurement as the runtime's (plant-sim/src/tick_latency.rs): a tick is timed to
     // its last agent's setpoint, whenever it arrives.
     let mut latency = TickLatency::new((rate_hz.ceil() as usize).max(1), ticks as usize);
+    let mut cpu = CpuWindow::default();
     let start = Instant::now();
     for k in 0..ticks {
         if shutdown.load(Ordering::Relaxed) {
@@ -68,9 +70,14 @@ pub fn run(
             }
             inbox.wait(deadline - now)?;
         }
+        if k >= super::WARMUP_TICKS {
+            cpu.tick();
+        }
     }
     let report = latency.finish();
     std::fs::create_dir_all(out)?;
-    std::fs::write(out.join("floor.json"), serde_json::to_string_pretty(&report)?)?;
+    let mut json = serde_json::to_value(&report)?;
+    json["cpu"] = serde_json::to_value(cpu)?;
+    std::fs::write(out.join("floor.json"), serde_json::to_string_pretty(&json)?)?;
     Ok(report)
 }

@@ -403,7 +403,7 @@ impl<'a> Harness<'a> {
             core.on_stall(f, away.as_secs_f64(), &mut out);
         }
         if core.wants_liveness() {
-            core.on_liveness(Some(&alive));
+            core.on_liveness(|id| Some(alive.contains(&id)));
         }
         if let Some(f) = &frame {
             core.on_sensors(f, &mut out);

@@ -152,6 +152,8 @@ pub struct AgentCore {
     /// Members the transport reports dead (until a fresh presence).
     transport_dead: BTreeSet<ModuleId>,
     liveness_checked_s: f64,
+    /// The late members of a liveness question, kept (no allocation per question).
+    late_scratch: Vec<ModuleId>,
     /// Last commanded PWM per module and when (for the predicted output of a lost motor).
     last_u: BTreeMap<ModuleId, (f64, f64)>,
     detector: FaultDetector,
@@ -185,6 +187,7 @@ impl AgentCore {
             left: false,
             transport_dead: BTreeSet::new(),
             liveness_checked_s: f64::NEG_INFINITY,
+            late_scratch: Vec::new(),
             last_u: BTreeMap::new(),
             detector,
             refused: BTreeSet::new(),

@@ -121,17 +121,19 @@ impl AgentCore {
             .map(|m| m.spec.id)
     }
 
-    /// The transport's answer: `alive` agent ids (None: the transport cannot tell). A late
-    /// member that is not alive is dropped at once.
-    pub fn on_liveness(&mut self, alive: Option<&[ModuleId]>) {
+    /// The transport's answers: `alive(id)` for each late member (None: the transport cannot
+    /// tell). A late member the transport reports dead is dropped at once.
+    pub fn on_liveness(&mut self, alive: impl Fn(ModuleId) -> Option<bool>) {
         self.liveness_checked_s = self.now_s;
-        let Some(alive) = alive else { return };
-        let late: Vec<ModuleId> = self.late_members().collect();
-        for id in late {
-            if !alive.contains(&id) {
+        let mut late = std::mem::take(&mut self.late_scratch);
+        late.clear();
+        late.extend(self.late_members());
+        for &id in &late {
+            if alive(id) == Some(false) {
                 self.transport_dead.insert(id);
             }
         }
+        self.late_scratch = late;
     }
 
     /// Before the mission clock runs: elect once every module of the array file has been seen

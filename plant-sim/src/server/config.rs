@@ -66,6 +66,8 @@ pub struct ServerReport {
     /// Heap allocations of the process over its ticks after the first
     /// [`ALLOC_WARMUP_TICKS`] (frame, setpoints, step, logs; [`mrfa_shared::alloc_count`]).
     pub allocations: TickAllocations,
+    /// CPU over the same ticks.
+    pub cpu: mrfa_shared::cpu_window::CpuWindow,
 }
 
 /// Ticks before the allocation count starts.

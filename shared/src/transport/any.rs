@@ -181,6 +181,12 @@ impl Transport for AnyTransport {
             AnyTransport::Zenoh(t) => t.live_agents(),
         }
     }
+    fn agent_alive(&self, id: u16) -> Option<bool> {
+        match self {
+            AnyTransport::Iceoryx(t) => t.agent_alive(id),
+            AnyTransport::Zenoh(t) => t.agent_alive(id),
+        }
+    }
     fn causal(&self) -> bool {
         match self {
             AnyTransport::Iceoryx(t) => t.causal(),

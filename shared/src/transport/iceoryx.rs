@@ -22,6 +22,8 @@ use nix::{
 };
 use std::time::Duration;
 
+mod alive;
+
 /// Ports per service: every module plus the plant, the launcher and monitors.
 const PORTS: usize = MAX_MODULES + 8;
 /// Nodes per service.
@@ -55,6 +57,10 @@ pub struct Iceoryx {
     node: Node<ipc::Service>,
     config: Config,
     array: String,
+    /// Which agents hold their liveness token ([`alive`]).
+    alive: alive::Alive,
+    /// This process's token when it is an agent (node `agent-{id}`).
+    _token: Option<alive::Token>,
 }
 
 fn open_err(what: impl Into<String>, e: impl std::fmt::Debug) -> TransportError {
@@ -101,7 +107,7 @@ pub fn remove_namespace(array: &str) -> Result<usize, TransportError> {
     }
     clean_stale(array)?;
     let prefix = namespace_prefix(array);
-    let mut removed = 0;
+    let mut removed = alive::remove_unheld(&alive_dir(&namespace_config(array)?), &prefix);
     for dir in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
         let Ok(entries) = std::fs::read_dir(dir) else { continue };
         for e in entries.flatten() {
@@ -119,6 +125,12 @@ pub fn namespace_files(array: &str) -> Vec<String> {
     std::fs::read_dir("/dev/shm")
         .map(|it| it.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with(&prefix)).collect())
         .unwrap_or_default()
+}
+
+/// The folder of the liveness tokens of `config`'s namespace.
+fn alive_dir(config: &Config) -> std::path::PathBuf {
+    use std::os::unix::ffi::OsStrExt;
+    alive::dir(std::path::Path::new(std::ffi::OsStr::from_bytes(config.global.root_path().as_bytes())))
 }
 
 fn namespace_prefix(array: &str) -> String {
@@ -178,7 +190,10 @@ impl Iceoryx {
             .map_err(|e| open_err(format!("node {node_name}"), e))?;
         // Whoever starts cleans up after processes that died before it (pitfall 7).
         let _ = node.try_cleanup_dead_nodes();
-        Ok(Self { node, config, array: array.to_string() })
+        let alive = alive::Alive::new(&alive_dir(&config), &namespace_prefix(array))?;
+        // After the node: a namespace clean-up that finds no node alive spares held tokens only.
+        let _token = agent_id_of(node_name).map(|id| alive.take(id)).transpose()?;
+        Ok(Self { node, config, array: array.to_string(), alive, _token })
     }
 
     fn service_name(&self, name: &str) -> Result<ServiceName, TransportError> {
@@ -374,20 +389,11 @@ impl Transport for Iceoryx {
     }
 
     fn live_agents(&self) -> Option<Vec<u16>> {
-        let mut ids = Vec::new();
-        Node::<ipc::Service>::list(&self.config, |state| {
-            if let NodeState::Alive(view) = state
-                && let Some(details) = view.details()
-                && let Some(id) = agent_id_of(&details.name().to_string())
-            {
-                ids.push(id);
-            }
-            CallbackProgression::Continue
-        })
-        .ok()?;
-        ids.sort_unstable();
-        ids.dedup();
-        Some(ids)
+        self.alive.holders()
+    }
+
+    fn agent_alive(&self, id: u16) -> Option<bool> {
+        self.alive.holds(id)
     }
 }
 

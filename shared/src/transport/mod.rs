@@ -98,6 +98,11 @@ pub trait Transport {
     fn listeners(&self, inboxes: &[Inbox]) -> Result<Box<dyn Listener>, TransportError>;
     /// Module ids whose agent process the transport knows to be alive (None: no liveness).
     fn live_agents(&self) -> Option<Vec<u16>>;
+    /// Whether agent `id`'s process is alive, as [`Self::live_agents`] tells (None: no liveness).
+    /// What agents ask when a member is late: a backend answers it without a list.
+    fn agent_alive(&self, id: u16) -> Option<bool> {
+        self.live_agents().map(|a| a.contains(&id))
+    }
     /// Whether a published frame is visible to every subscriber before anything its publisher
     /// sends afterwards reaches anyone (one shared memory: iceoryx2). Over a network each pair
     /// of processes has its own link, so an agent may see the plant's next frame before a peer's
@@ -125,6 +130,9 @@ pub struct DropReport {
     /// `follower`; [`crate::alloc_count`]); empty when not counted.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub allocations: std::collections::BTreeMap<String, crate::alloc_count::TickAllocations>,
+    /// CPU over the same ticks ([`crate::cpu_window`]); None when not measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<crate::cpu_window::CpuWindow>,
 }
 
 /// Frames a transport dropped on receipt, by reason (summary.json `drops`). iceoryx2 checks

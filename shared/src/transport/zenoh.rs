@@ -394,4 +394,8 @@ impl Transport for Zenoh {
     fn live_agents(&self) -> Option<Vec<u16>> {
         Some(self.nodes.lock().expect("liveness lock").iter().filter_map(|n| agent_id_of(n)).collect())
     }
+
+    fn agent_alive(&self, id: u16) -> Option<bool> {
+        Some(self.nodes.lock().expect("liveness lock").iter().any(|n| agent_id_of(n) == Some(id)))
+    }
 }
