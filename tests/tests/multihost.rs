@@ -16,12 +16,20 @@ use std::{
 mod common;
 use common::*;
 
+/// One flight across namespaces at a time. Two at once are two Zenoh meshes of 20 processes and
+/// their routers on 2 vCPUs: partition-split (hex-19) beside partition-flap took over 900 s of
+/// wall clock for 14 s of mission (CI, 2026-12-21, 1 of 4 runs; S1-S4 held, the watchdog fired;
+/// alone it takes 5.5 min), so the tests ran into their own hang detector.
+static ONE_FLIGHT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Flies `scenario` across `hosts` namespaces in lockstep; returns the summary and applied.csv.
 fn fly_across(scenario: &str, hosts: usize) -> Option<(Value, String, RunDir, String)> {
     if mrfa::netns::missing_privileges().is_some() {
         eprintln!("skipped: network namespaces need root and iproute2 (CI runs as root)");
         return None;
     }
+    // A test that failed while holding it poisons it; the next flight is still alone.
+    let _alone = ONE_FLIGHT.lock().unwrap_or_else(|e| e.into_inner());
     let name = unique("netns");
     let out = RunDir::new(&name);
     let mut cmd = Command::new(bin("mrfa"));
