@@ -135,7 +135,9 @@ pub(crate) fn remove_unheld(dir: &Path, prefix: &str) -> usize {
             removed += 1;
         }
     }
-    let _ = std::fs::remove_dir(dir); // only when empty: other namespaces may still use it
+    // The folder stays, as iceoryx2's own do: removed when empty, it could vanish between a
+    // starting agent's opening it and its creating its token there (parallel runs of other
+    // namespaces clean up at any time).
     removed
 }
 
@@ -170,7 +172,8 @@ mod tests {
         assert_eq!(alive.holds(3), Some(false), "released with its file");
         assert_eq!(alive.holders(), Some(vec![]));
         assert_eq!(remove_unheld(&d, "mrfa00000001_"), 1);
-        assert!(!d.exists(), "the empty folder goes too");
+        assert!(d.exists(), "the folder stays for the namespaces that may still use it");
+        std::fs::remove_dir(&d).unwrap();
     }
 
     #[test]
@@ -185,6 +188,7 @@ mod tests {
         assert_eq!(alive.holds(7), Some(true));
         drop(b);
         assert_eq!(remove_unheld(&d, "mrfa00000003_"), 1);
+        std::fs::remove_dir(&d).unwrap();
     }
 
     /// Kills the child when dropped, also when the test fails.
@@ -230,5 +234,6 @@ mod tests {
         child.0.wait().unwrap();
         assert_eq!(alive.holds(9), Some(false), "the kernel released the killed child's lock");
         assert_eq!(remove_unheld(&d, "mrfa00000004_"), 1);
+        std::fs::remove_dir(&d).unwrap();
     }
 }
