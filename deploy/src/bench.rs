@@ -138,20 +138,26 @@ fn describe(r: &LoopReport, dir: &Path) -> String {
         .expect("writing to a String");
     writeln!(
         t,
-        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU over the ticks after 500 {} cores (floor {}); realtime {}; folder {}",
+        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU over the ticks after {} {} cores (floor {}); realtime {}; folder {}",
         r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
         r.deadline_misses,
         100.0 * r.deadline_miss_fraction,
         r.ticks_unanswered,
         100.0 * r.floor_deadline_miss_fraction,
+        mrfa_shared::cpu_window::WARMUP_TICKS,
         cores(r.cpu_cores),
         cores(r.floor_cpu_cores),
         r.realtime.join(" / "),
         dir.display()
     ).expect("writing to a String");
     let allocs: Vec<String> = r.allocations_per_tick.iter().map(|(role, v)| format!("{role} {v:.2}")).collect();
-    writeln!(t, "heap allocations per tick and process after 500 ticks (transport threads included): {}", allocs.join(", "))
-        .expect("writing to a String");
+    writeln!(
+        t,
+        "heap allocations per tick and process after {} ticks (transport threads included): {}",
+        mrfa_shared::cpu_window::WARMUP_TICKS,
+        allocs.join(", ")
+    )
+    .expect("writing to a String");
     t
 }
 

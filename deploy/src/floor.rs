@@ -103,9 +103,6 @@ pub fn run_agent(a: AgentArgs) -> Result<()> {
     Ok(())
 }
 
-/// Ticks before the floor's CPU window opens (as the runtime's allocation and CPU counts).
-pub const WARMUP_TICKS: u64 = 500;
-
 /// Cores the floor's processes used over their ticks after the warm-up: the plant's window in
 /// floor.json plus each agent's report (None when none measured).
 fn floor_cores(dir: &Path, floor: &serde_json::Value, modules: usize) -> Option<f64> {

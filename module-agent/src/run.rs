@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use mrfa_shared::{
     alloc_count::{TickAllocations, allocations},
     channels::{Channel, Inbox},
-    cpu_window::CpuWindow,
+    cpu_window::{CpuWindow, WARMUP_TICKS},
     transport::{Listener, Notifier, Publisher, Subscriber, Transport},
     wire::{
         agent_to_all::{Event, Presence},
@@ -51,9 +51,6 @@ const BARRIER_POLL: Duration = Duration::from_micros(50);
 const LIVENESS_SLOW: Duration = Duration::from_millis(5);
 /// A stall this long is logged (whatever the transport; over Zenoh the links are drained too).
 const LONG_STALL: Duration = Duration::from_millis(50);
-
-/// Ticks before the allocation count starts (start-up, election and first model built).
-const ALLOC_WARMUP_TICKS: u64 = 500;
 
 /// Allocations of the process per handled tick, after the warm-up, by the role it had.
 #[derive(Debug, Clone, Copy, Default)]
@@ -189,7 +186,7 @@ pub fn run(
             core.write_journal(|bytes| file.write_all(bytes)).context("failed to write the coordinator journal")?;
         }
         exchange(&mut ports, &mut core, &mut out)?;
-        if handled.is_some_and(|k| k >= ALLOC_WARMUP_TICKS) {
+        if handled.is_some_and(|k| k >= WARMUP_TICKS) {
             let role = if core.leader() == core.id() { &mut allocs.leader } else { &mut allocs.follower };
             role.add(allocs_before);
             allocs.cpu.tick();

@@ -28,7 +28,7 @@ mod config;
 mod id_set;
 mod world_requests;
 
-pub use config::{ALLOC_WARMUP_TICKS, ServerConfig, ServerReport};
+pub use config::{ServerConfig, ServerReport};
 use id_set::IdSet;
 use nalgebra::Vector3;
 use std::{
@@ -166,7 +166,7 @@ pub fn run(cfg: &ServerConfig, transport: &impl Transport, shutdown: &AtomicBool
         let deadline = s.publish_frame()?;
         s.await_setpoints(deadline)?;
         s.step()?;
-        if s.k > ALLOC_WARMUP_TICKS {
+        if s.k > mrfa_shared::cpu_window::WARMUP_TICKS {
             s.report.allocations.add(allocs_before);
             s.report.cpu.tick();
         }

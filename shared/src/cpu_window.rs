@@ -9,6 +9,11 @@
 
 use nix::time::{ClockId, clock_gettime};
 
+/// Ticks a process handles before its steady-state figures start (start-up, election and the
+/// first model built): its CPU window and its allocations per tick, for the runtime's
+/// processes and the floor's alike (`mrfa bench loop`).
+pub const WARMUP_TICKS: u64 = 500;
+
 /// Ticks between two readings of the clocks (each reading is two system calls).
 const EVERY: u64 = 16;
 

@@ -57,7 +57,7 @@ pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shu
             };
             motor.publish(&sp)?;
             wake_plant.notify()?;
-            if c.tick >= super::WARMUP_TICKS {
+            if c.tick >= mrfa_shared::cpu_window::WARMUP_TICKS {
                 cpu.tick();
             }
         }

@@ -70,7 +70,7 @@ pub fn run(
             }
             inbox.wait(deadline - now)?;
         }
-        if k >= super::WARMUP_TICKS {
+        if k >= mrfa_shared::cpu_window::WARMUP_TICKS {
             cpu.tick();
         }
     }

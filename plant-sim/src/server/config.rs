@@ -64,11 +64,8 @@ pub struct ServerReport {
     /// First crash: "t = … s: why".
     pub crash: Option<String>,
     /// Heap allocations of the process over its ticks after the first
-    /// [`ALLOC_WARMUP_TICKS`] (frame, setpoints, step, logs; [`mrfa_shared::alloc_count`]).
+    /// [`WARMUP_TICKS`](mrfa_shared::cpu_window::WARMUP_TICKS) (frame, setpoints, step, logs; [`mrfa_shared::alloc_count`]).
     pub allocations: TickAllocations,
     /// CPU over the same ticks.
     pub cpu: mrfa_shared::cpu_window::CpuWindow,
 }
-
-/// Ticks before the allocation count starts.
-pub const ALLOC_WARMUP_TICKS: u64 = 500;

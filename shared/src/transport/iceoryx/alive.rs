@@ -37,7 +37,10 @@ pub(crate) struct Token {
 
 /// Answers which agents hold their token.
 pub(crate) struct Alive {
+    /// The folder, open: every question is relative to it (`openat`, no path built).
     dir: OwnedFd,
+    /// Its path, for listing it ([`Alive::holders`]).
+    dir_path: PathBuf,
     prefix: String,
 }
 
@@ -68,7 +71,7 @@ fn open_dir(dir: &Path) -> Result<OwnedFd, TransportError> {
 impl Alive {
     /// The tokens of the namespace whose file prefix is `prefix`, in `dir`.
     pub(crate) fn new(dir: &Path, prefix: &str) -> Result<Self, TransportError> {
-        Ok(Self { dir: open_dir(dir)?, prefix: prefix.to_string() })
+        Ok(Self { dir: open_dir(dir)?, dir_path: dir.to_path_buf(), prefix: prefix.to_string() })
     }
 
     /// Takes agent `id`'s token: creates its file if need be and read-locks it. Several holders
@@ -99,7 +102,7 @@ impl Alive {
     /// Agents that hold their token, ascending.
     pub(crate) fn holders(&self) -> Option<Vec<u16>> {
         let prefix = format!("{}agent-", self.prefix);
-        let mut ids: Vec<u16> = std::fs::read_dir(dir_path(&self.dir)?)
+        let mut ids: Vec<u16> = std::fs::read_dir(&self.dir_path)
             .ok()?
             .flatten()
             .filter_map(|e| e.file_name().to_str()?.strip_prefix(&prefix)?.strip_suffix(".alive")?.parse().ok())
@@ -115,11 +118,6 @@ fn held(file: &OwnedFd) -> Option<bool> {
     let mut probe = whole_file(libc::F_WRLCK);
     fcntl(file, FcntlArg::F_OFD_GETLK(&mut probe)).ok()?;
     Some(probe.l_type != libc::F_UNLCK as libc::c_short)
-}
-
-fn dir_path(dir: &OwnedFd) -> Option<PathBuf> {
-    use std::os::fd::AsRawFd;
-    std::fs::read_link(format!("/proc/self/fd/{}", dir.as_raw_fd())).ok()
 }
 
 /// Removes the namespace's token files that nobody holds; returns how many.
