@@ -73,11 +73,16 @@ pub struct AgentArgs {
     pub transport: TransportArgs,
 }
 
-/// Applies the real-time policy first, before any thread exists (as the runtime's processes do),
-/// and says what was granted (the launcher reads the `realtime:` line).
+/// Applies the real-time policy and the Zenoh runtime layout first, before any thread exists (as
+/// the runtime's processes do), and says what was granted (the launcher reads the `realtime:` line).
 fn apply_realtime(mode: RealtimeMode, priority: i32, transport: &TransportArgs) -> Result<()> {
-    let grant = realtime::apply(mode, priority, realtime::veto_for_zenoh(transport.transport == TransportKind::Zenoh))?;
+    let zenoh = transport.transport == TransportKind::Zenoh;
+    let grant = realtime::apply(mode, priority, realtime::veto_for_zenoh(zenoh))?;
     println!("realtime: {grant}");
+    if zenoh {
+        // The runtime's processes' layout, so that the floor is measured with the same settings.
+        eprintln!("zenoh runtime: {}", mrfa_shared::transport::zenoh::runtime::configure_array_process());
+    }
     Ok(())
 }
 

@@ -77,6 +77,9 @@ pub fn run(args: Args) -> Result<()> {
         mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::AGENT_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
     println!("realtime: {grant}");
     eprintln!("module-agent: realtime: {grant}");
+    if zenoh {
+        eprintln!("module-agent: zenoh runtime: {}", mrfa_shared::transport::zenoh::runtime::configure_array_process());
+    }
     // Read once: what is parsed is what a journal records.
     let read = |p: &PathBuf| std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()));
     let (array_toml, scenario_toml, gains_toml) = (read(&args.array)?, read(&args.scenario)?, read(&args.gains)?);

@@ -78,6 +78,9 @@ pub fn run(args: Args) -> Result<()> {
         mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::PLANT_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
     println!("realtime: {grant}");
     eprintln!("plant-sim: realtime: {grant}");
+    if zenoh {
+        eprintln!("plant-sim: zenoh runtime: {}", mrfa_shared::transport::zenoh::runtime::configure_array_process());
+    }
     let array = ArrayConfig::from_file(&args.array)?;
     let scenario = Scenario::from_file(&args.scenario)?;
     let instance = args.instance.unwrap_or_else(|| array.name.clone());

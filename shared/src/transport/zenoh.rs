@@ -32,6 +32,7 @@ use zenoh::{
 
 mod config;
 mod router;
+pub mod runtime;
 use config::open_err;
 pub use config::{CLIENT_CONFIG, PEER_CONFIG, ROUTER_CONFIG, ZenohOptions, check_config, json, lease_ms, load_config, router_config};
 pub use router::Router;
