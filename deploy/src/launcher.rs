@@ -335,6 +335,7 @@ fn start_processes(sup: &mut Supervisor, f: &Flight, shutdown: &AtomicBool) -> R
         sup.poll()?;
         let leaders: Vec<u16> = modules.iter().filter_map(|m| sup.presence.get(&m.id).map(|p| p.leader_seen)).collect();
         if leaders.len() == modules.len() && leaders.iter().all(|&l| l != 0 && l == leaders[0]) {
+            sup.stop_watching_presences();
             return Ok(());
         }
         if Instant::now() >= deadline || shutdown.load(Ordering::Relaxed) {

@@ -79,8 +79,8 @@ pub struct Ports {
     pub admin_replies: Box<dyn Subscriber<WorldResponse>>,
     /// Sensor frames (mission time).
     pub sensors: Box<dyn Subscriber<SensorFrame>>,
-    /// Presences.
-    pub presence: Box<dyn Subscriber<Presence>>,
+    /// Presences, until the array has agreed on a leader ([`Supervisor::stop_watching_presences`]).
+    pub presence: Option<Box<dyn Subscriber<Presence>>>,
     /// Events.
     pub events: Box<dyn Subscriber<Event>>,
     /// Wakes the plant.
@@ -100,7 +100,7 @@ impl Ports {
             admin: t.publisher(Channel::Admin)?,
             admin_replies: t.subscriber(Channel::AdminReply)?,
             sensors: t.subscriber(Channel::Sensors)?,
-            presence: t.subscriber(Channel::Presence)?,
+            presence: Some(t.subscriber(Channel::Presence)?),
             events: t.subscriber(Channel::Events)?,
             wake_plant: t.notifier(Inbox::Plant)?,
             wake_agents: t.notifier(Inbox::Agents)?,
@@ -136,7 +136,7 @@ pub struct Supervisor {
     pub events: Vec<Event>,
     /// Newest mission time seen [s].
     pub t_s: f64,
-    /// Newest presence per module.
+    /// Newest presence per module, until the presences stop being watched.
     pub presence: std::collections::BTreeMap<ModuleId, Presence>,
     /// The mission clock is held by a scheduled event.
     pub paused: bool,
@@ -257,16 +257,27 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Drains sensor frames, presences and events.
+    /// Closes the presence subscription: the launcher reads presences only to see the array
+    /// agree on a leader at start. The agents send them all-to-all every 2 ms; over Zenoh each
+    /// one also sent to the launcher is a TCP write in the agent and a callback here (3 a tick
+    /// at N = 6), and on iceoryx2 a queue more per sample. [`Supervisor::presence`] keeps the
+    /// last ones seen.
+    pub fn stop_watching_presences(&mut self) {
+        self.ports.presence = None;
+    }
+
+    /// Drains sensor frames, presences (while watched) and events.
     pub fn poll(&mut self) -> Result<()> {
         while let Some(f) = self.ports.sensors.try_recv()? {
             if f.header.array_hash == self.hash {
                 self.t_s = self.t_s.max(f.t_s);
             }
         }
-        while let Some(p) = self.ports.presence.try_recv()? {
-            if p.header.array_hash == self.hash {
-                self.presence.insert(p.id, p);
+        if let Some(sub) = &mut self.ports.presence {
+            while let Some(p) = sub.try_recv()? {
+                if p.header.array_hash == self.hash {
+                    self.presence.insert(p.id, p);
+                }
             }
         }
         while let Some(e) = self.ports.events.try_recv()? {
