@@ -1,8 +1,9 @@
 //! The array's Zenoh runtime layout (`transport::zenoh::runtime`) as Zenoh itself reads it: a
 //! process that opens a real session after `configure_array_process` runs Zenoh on its `app`
-//! runtime alone (no rx, tx, acceptor or net threads), and a `ZENOH_RUNTIME` the user set wins. Zenoh reads the variable once per process,
-//! so each case is a child process of this test (no test harness: `main` is ours, and the
-//! children set their environment before any thread exists).
+//! runtime alone (no rx, tx, acceptor or net threads), and a `ZENOH_RUNTIME` the user set
+//! wins. Zenoh reads the variable once per process, so each case is a child process of this
+//! test (no test harness: `main` is ours, and the children set their environment before any
+//! thread exists).
 
 use mrfa_shared::transport::zenoh::{Router, Zenoh, ZenohOptions, runtime};
 use std::process::Command;

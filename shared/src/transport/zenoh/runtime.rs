@@ -6,8 +6,8 @@
 //! every frame crosses threads that compete with the tick's own. Handing every runtime over to
 //! `app` leaves one worker thread per process. Measured (`mrfa bench loop --transport zenoh
 //! --modules 6 --rate 1000 --ticks 5000 --json`, rounds interleaved with the default, README's
-//! knob table): CPU 1.64–1.71 → 1.18–1.42 cores and the p50 and misses down by about a third on
-//! the quieter rounds, the bare-Zenoh floor alike.
+//! knob table, medians of 4 rounds): runtime p50 1730 → 781 µs, misses 96 → 52 %, CPU 1.70 →
+//! 1.41 cores; the bare-Zenoh floor's p50 523 → 398 µs and CPU 1.15 → 0.83 cores.
 //!
 //! A `ZENOH_RUNTIME` set by the user wins (it is then the user's knob).
 
