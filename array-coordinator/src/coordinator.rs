@@ -275,12 +275,14 @@ impl Coordinator {
     /// the reference point sits at −pos_in_array of the own module, in the body frame).
     pub fn estimate(&self, m: &Measurement) -> ControlState {
         let to_ref = -self.model.pos_in_array_m[self.own_index];
-        let row = world_z_row(&m.euler_rad);
+        let tilt = kinematics::Tilt::of(&m.euler_rad);
+        let row = tilt.world_z_row();
         ControlState {
             z_m: m.z_m + row.dot(&to_ref),
             vz_m_s: m.vz_m_s + row.dot(&m.body_rate_rad_s.cross(&to_ref)),
             euler_rad: m.euler_rad,
-            euler_rate_rad_s: euler_rates(&m.euler_rad, &m.body_rate_rad_s),
+            cos_tilt: row.z,
+            euler_rate_rad_s: tilt.euler_rates(&m.body_rate_rad_s),
             body_rate_rad_s: m.body_rate_rad_s,
         }
     }
@@ -325,8 +327,7 @@ impl Coordinator {
         let mut wrench = self.model.motor_wrench(&tau) + payload_weight;
         if self.options.acceleration_feedforward {
             // The vertical acceleration the height law commands (its T_z back through (30)).
-            let tilt = state.euler_rad[0].cos() * state.euler_rad[1].cos();
-            let a_z = control.tau[0] * tilt / mass_kg - g;
+            let a_z = control.tau[0] * state.cos_tilt / mass_kg - g;
             wrench += self.model.acceleration_moment(a_z) + payload_weight * (a_z / g);
         }
         self.allocate(t_s, &wrench);

@@ -189,7 +189,7 @@ pub fn motor_panel(run: &SimRun) -> Panel {
         .enumerate()
         .map(|(i, id)| Series {
             label: format!("u{id}"),
-            points: run.samples.iter().map(|s| (s.t_s, s.u[i])).collect(),
+            points: run.samples.iter().enumerate().map(|(k, s)| (s.t_s, run.u_at(k)[i])).collect(),
             color: color(i),
             dashed: false,
         })

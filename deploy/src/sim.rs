@@ -46,8 +46,6 @@ pub struct Sample {
     pub actual: [f64; 4],
     /// Virtual input [T_z, τ_x, τ_y, τ_z] (total thrust) commanded this tick.
     pub tau: [f64; 4],
-    /// Motor commands, ascending id.
-    pub u: Vec<f64>,
     /// Σ K_f u_i [N].
     pub thrust_sum_n: f64,
     /// Motors armed.
@@ -182,8 +180,19 @@ pub struct SimRun {
     pub samples: Vec<Sample>,
     /// Module ids, ascending (column order of `u`).
     pub ids: Vec<u16>,
+    /// Every tick's motor commands, ascending id, one row of `ids.len()` per sample (one
+    /// buffer, not a vector per tick: [`SimRun::u_at`]).
+    pub u: Vec<f64>,
     /// Total mass [kg].
     pub mass_kg: f64,
+}
+
+impl SimRun {
+    /// The motor commands of sample `k`, ascending id.
+    pub fn u_at(&self, k: usize) -> &[f64] {
+        let n = self.ids.len();
+        &self.u[k * n..(k + 1) * n]
+    }
 }
 
 impl SimSetup {
@@ -213,6 +222,7 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
     let substeps = (dt / physics_dt).round().max(1.0) as usize;
     let ticks = sc.ticks();
     let mut samples = Vec::with_capacity(ticks as usize);
+    let mut u_rows = Vec::with_capacity(ticks as usize * model.len());
     let mut tally = Tally::new();
     let schedule = sc.schedule(setup.seed, &model.ids);
     let mut due = schedule.iter().peekable();
@@ -235,29 +245,31 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             body_rate_rad_s: Vector3::from(s.body_rate_rad_s),
         };
         let out = coordinator.tick(t, &meas);
-        let u = out.u.as_slice().to_vec();
-        world.set_commands(t, &u);
+        world.set_commands(t, out.u.as_slice());
+        let row = u_rows.len();
+        u_rows.extend_from_slice(out.u.as_slice());
+        let (tau, armed) = (out.control.tau, out.armed);
+        let (saturated, unattained) = match &out.allocation {
+            Some(a) => (a.saturated, a.unattained.norm() > 1e-6 * (1.0 + tau.norm())),
+            None => (false, false),
+        };
+        let u = &u_rows[row..];
         for _ in 0..substeps {
             world.step(physics_dt);
         }
         world.truth_into(&mut truth);
         let t_next = (k + 1) as f64 * dt;
         let refs = sc.profile.at(t_next);
-        let euler = truth.euler_rad();
+        let euler = truth.euler_rad;
         let actual = [truth.point_m(&model.reference_in_lattice_m).z, euler[0], euler[1], euler[2]];
         let reference = [refs[0].value, refs[1].value, refs[2].value, refs[3].value];
-        let (saturated, unattained) = match &out.allocation {
-            Some(a) => (a.saturated, a.unattained.norm() > 1e-6 * (1.0 + out.control.tau.norm())),
-            None => (false, false),
-        };
         let sample = Sample {
             t_s: t_next,
             reference,
             actual,
-            tau: [out.control.tau[0], out.control.tau[1], out.control.tau[2], out.control.tau[3]],
+            tau: [tau[0], tau[1], tau[2], tau[3]],
             thrust_sum_n: u.iter().sum::<f64>() * setup.array.params.kf_n,
-            u,
-            armed: out.armed,
+            armed,
             saturated,
             unattained,
             grounded: truth.grounded,
@@ -271,14 +283,14 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
             true_com_m: [truth.com_in_lattice_m.x, truth.com_in_lattice_m.y],
             estimated: estimated(&coordinator),
         };
-        tally.add(&sample);
+        tally.add(&sample, u);
         samples.push(sample);
         if k.is_multiple_of(100) {
             progress(k);
         }
     }
     let summary = summarize(setup, &model.reference_in_lattice_m, world.as_ref(), &tally, events, &coordinator);
-    Ok(SimRun { summary, samples, ids: model.ids.clone(), mass_kg: model.mass_kg })
+    Ok(SimRun { summary, samples, ids: model.ids.clone(), u: u_rows, mass_kg: model.mass_kg })
 }
 
 /// The plant the setup names, at the scenario's initial state.
@@ -333,7 +345,7 @@ impl Tally {
         }
     }
 
-    fn add(&mut self, s: &Sample) {
+    fn add(&mut self, s: &Sample, u: &[f64]) {
         let error = crate::flight::tracking_error(s.actual, s.reference);
         let in_flight = !s.grounded && s.armed;
         for ((acc, max), e) in self.accumulated.iter_mut().zip(&mut self.max_in_flight).zip(error) {
@@ -346,7 +358,7 @@ impl Tally {
             self.armed_ticks += 1;
             self.saturated += s.saturated as u64;
             self.unattained += s.unattained as u64;
-            for &x in &s.u {
+            for &x in u {
                 self.u_min = self.u_min.min(x);
                 self.u_max = self.u_max.max(x);
             }
@@ -369,7 +381,7 @@ fn summarize(
     coordinator: &Coordinator,
 ) -> Summary {
     let truth = world.truth();
-    let euler = truth.euler_rad();
+    let euler = truth.euler_rad;
     let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
     Summary {
         array: setup.array.name.clone(),
@@ -437,7 +449,7 @@ fn estimated(c: &Coordinator) -> Option<(f64, [f64; 2])> {
 pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
     use mrfa_shared::logs::{CsvLog, TrajectoryRecord, round_us, trajectory_header};
     let mut log = CsvLog::create(path, &trajectory_header(&run.ids))?;
-    for s in &run.samples {
+    for (k, s) in run.samples.iter().enumerate() {
         let [z_d, phi_d, theta_d, psi_d] = s.reference;
         let [z, phi, theta, psi] = s.actual;
         let [tz, tx, ty, tzz] = s.tau;
@@ -459,7 +471,7 @@ pub fn write_csv(run: &SimRun, path: &std::path::Path) -> Result<()> {
             armed: s.armed,
             saturated: s.saturated,
             grounded: s.grounded,
-            u: s.u.clone(),
+            u: run.u_at(k).to_vec(),
         })?;
     }
     log.flush()?;

@@ -65,6 +65,8 @@ pub struct Truth {
     pub com_vel_m_s: Vector3<f64>,
     /// Attitude, world_from_body.
     pub world_from_body: UnitQuaternion<f64>,
+    /// The same attitude as ZYX Euler angles [φ, θ, ψ] (`world_from_body.euler_angles()`).
+    pub euler_rad: Vector3<f64>,
     /// Body rates [rad/s].
     pub body_rate_rad_s: Vector3<f64>,
     /// Centre of mass in the lattice frame [m].
@@ -84,11 +86,12 @@ impl Truth {
     pub fn point_m(&self, lattice_point_m: &Vector3<f64>) -> Vector3<f64> {
         self.com_pos_m + self.world_from_body * (lattice_point_m - self.com_in_lattice_m)
     }
-    /// ZYX Euler angles [φ, θ, ψ].
-    pub fn euler_rad(&self) -> Vector3<f64> {
-        let (r, p, y) = self.world_from_body.euler_angles();
-        Vector3::new(r, p, y)
-    }
+}
+
+/// ZYX Euler angles [φ, θ, ψ] of an attitude (what [`Truth::euler_rad`] holds).
+pub fn euler_rad_of(world_from_body: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let (r, p, y) = world_from_body.euler_angles();
+    Vector3::new(r, p, y)
 }
 
 /// A world the simulator can fly in.

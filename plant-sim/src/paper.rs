@@ -120,11 +120,13 @@ impl World for PaperPlant {
 
     fn truth(&self) -> Truth {
         let x = &self.x;
+        let world_from_body = UnitQuaternion::from_euler_angles(x[6], x[7], x[8]);
         Truth {
             t_s: self.t_s,
             com_pos_m: Vector3::new(x[0], x[1], x[2]),
             com_vel_m_s: Vector3::new(x[3], x[4], x[5]),
-            world_from_body: UnitQuaternion::from_euler_angles(x[6], x[7], x[8]),
+            world_from_body,
+            euler_rad: crate::euler_rad_of(&world_from_body),
             body_rate_rad_s: Vector3::new(x[9], x[10], x[11]),
             // The paper plant tracks the origin module's centre, so that is its "CoM" point.
             com_in_lattice_m: self.model.reference_in_lattice_m,

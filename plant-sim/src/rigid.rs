@@ -98,6 +98,9 @@ pub struct RigidPlant {
     effects: Vec<Effect>,
     /// The payload carried, if any.
     payload: Option<Payload>,
+    /// The Euler angles of the attitude whose coordinates are the key: the sensors and the
+    /// truth of one instant share one conversion (two atan2, an asin and their sin/cos).
+    euler_memo: std::cell::Cell<([f64; 4], Vector3<f64>)>,
 }
 
 /// Thrust along body z and torque about the CoM (body frame).
@@ -164,6 +167,7 @@ impl RigidPlant {
             reach_m: 0.0,
             effects: Vec::new(),
             payload: None,
+            euler_memo: std::cell::Cell::new(([f64::NAN; 4], Vector3::zeros())),
         };
         plant.rebuild_mass_properties();
         // Start with the CoM over the earth origin, whatever the lattice offset.
@@ -205,6 +209,7 @@ impl RigidPlant {
             com_pos_m: self.pos_m,
             com_vel_m_s: self.vel_m_s,
             world_from_body: self.att,
+            euler_rad: self.euler_rad(),
             body_rate_rad_s: self.rate_rad_s,
             com_in_lattice_m: self.com_lattice_m,
             mass_kg: self.mass_kg,
@@ -297,8 +302,19 @@ impl RigidPlant {
     }
 
     fn yaw_only(&self) -> UnitQuaternion<f64> {
-        let (_, _, yaw) = self.att.euler_angles();
-        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+        UnitQuaternion::from_euler_angles(0.0, 0.0, self.euler_rad().z)
+    }
+
+    /// ZYX Euler angles of the attitude now (converted once per attitude).
+    fn euler_rad(&self) -> Vector3<f64> {
+        let key: [f64; 4] = self.att.coords.into();
+        let (memo_key, memo) = self.euler_memo.get();
+        if memo_key == key {
+            return memo;
+        }
+        let euler = crate::euler_rad_of(&self.att);
+        self.euler_memo.set((key, euler));
+        euler
     }
 }
 
@@ -419,8 +435,9 @@ impl World for RigidPlant {
     }
 
     fn sense_module(&mut self, index: usize) -> ModuleSensors {
+        let euler = self.euler_rad();
+        let (roll, pitch, yaw) = (euler.x, euler.y, euler.z);
         let noise = &self.env.sensor_noise;
-        let (roll, pitch, yaw) = self.att.euler_angles();
         let current = self.target(&self.motors[index]);
         let m = &mut self.motors[index];
         let esc_input = if m.input_time_s > 0.0 { m.input_integral / m.input_time_s } else { current };

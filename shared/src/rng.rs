@@ -28,6 +28,7 @@ impl Rng {
     }
 
     /// Next 64 random bits.
+    #[inline]
     pub fn next_u64(&mut self) -> u64 {
         let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
         let t = self.s[1] << 17;
@@ -41,11 +42,13 @@ impl Rng {
     }
 
     /// Uniform in [0, 1).
+    #[inline]
     pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
     /// Standard normal.
+    #[inline]
     pub fn normal(&mut self) -> f64 {
         if let Some(z) = self.spare_normal.take() {
             return z;
@@ -68,20 +71,32 @@ pub struct HeldNoise {
     period_s: f64,
     index: i64,
     value: f64,
+    /// Below this time the held interval is certainly still `index` (a margin far above the
+    /// round-off of the exact rule in [`Self::at`]), so most calls skip the division.
+    hold_until_s: f64,
 }
 
 impl HeldNoise {
     /// Noise of standard deviation `sigma`, redrawn every `period_s`.
     pub fn new(seed: u64, stream: u64, sigma: f64, period_s: f64) -> Self {
-        Self { rng: Rng::new(seed, stream), sigma, period_s, index: -1, value: 0.0 }
+        Self { rng: Rng::new(seed, stream), sigma, period_s, index: -1, value: 0.0, hold_until_s: f64::NEG_INFINITY }
     }
     /// Band-limited white noise of the given power and sample time.
     pub fn band_limited(seed: u64, stream: u64, power: f64, sample_time_s: f64) -> Self {
         Self::new(seed, stream, (power / sample_time_s).sqrt(), sample_time_s)
     }
     /// The held value at time `t_s` (time must not go back past the current hold interval).
+    #[inline]
     pub fn at(&mut self, t_s: f64) -> f64 {
+        if t_s < self.hold_until_s { self.value } else { self.advance(t_s) }
+    }
+
+    /// [`Self::at`] past the fast path: draws up to the interval of `t_s`.
+    #[inline(never)]
+    fn advance(&mut self, t_s: f64) -> f64 {
         if self.sigma == 0.0 || self.period_s <= 0.0 {
+            // No noise: 0 (the value it was made with) at every time.
+            self.hold_until_s = f64::INFINITY;
             return 0.0;
         }
         // The tiny offset makes t = k·period land in interval k despite round-off.
@@ -90,6 +105,10 @@ impl HeldNoise {
             self.value = self.sigma * self.rng.normal();
             self.index += 1;
         }
+        // The next interval starts at (index + 1)·period − 1e-12 by the rule above; the
+        // relative margin of 1e-9 keeps every time that the rule could round into it out of
+        // the fast path (the rule's round-off is ≈ 1e-16 relative).
+        self.hold_until_s = (self.index + 1) as f64 * self.period_s * (1.0 - 1e-9) - 1e-12;
         self.value
     }
 }
@@ -107,6 +126,26 @@ mod tests {
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
         assert!(approx::abs_diff_eq!(mean, 0.0, epsilon = 0.01), "mean {mean}");
         assert!(approx::abs_diff_eq!(var, 1.0, epsilon = 0.01), "variance {var}");
+    }
+
+    #[test]
+    fn the_fast_path_holds_exactly_what_the_interval_rule_gives() {
+        // The rule of `at` without the fast path, on a fresh stream each time.
+        let exact = |ts: &[f64]| {
+            let mut w = HeldNoise::new(3, 4, 1.0, 0.0005);
+            ts.iter()
+                .map(|&t| {
+                    w.hold_until_s = f64::NEG_INFINITY;
+                    w.at(t)
+                })
+                .collect::<Vec<_>>()
+        };
+        // Physics steps of 0.5 ms and of 0.25 ms, boundaries hit exactly and by round-off.
+        let ts: Vec<f64> = (0..20_000).map(|k| k as f64 * 0.00025).chain((0..5_000).map(|k| 5.0 + k as f64 * 1e-4 / 3.0)).collect();
+        let mut w = HeldNoise::new(3, 4, 1.0, 0.0005);
+        let fast: Vec<f64> = ts.iter().map(|&t| w.at(t)).collect();
+        assert_eq!(fast, exact(&ts));
+        assert!(fast.windows(2).any(|p| p[0] != p[1]) && fast.windows(2).any(|p| p[0] == p[1]));
     }
 
     #[test]

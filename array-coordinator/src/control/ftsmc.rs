@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, Vector3, Vector4};
 use std::f64::consts::PI;
 
 /// The controller's estimate of the flight state at its model's reference point.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlState {
     /// Height of the reference point [m], z up.
     pub z_m: f64,
@@ -19,10 +19,20 @@ pub struct ControlState {
     pub vz_m_s: f64,
     /// ZYX Euler angles [φ, θ, ψ] [rad].
     pub euler_rad: Vector3<f64>,
+    /// cos φ cos θ of `euler_rad`: the body z axis's earth-z component.
+    pub cos_tilt: f64,
     /// Euler-angle rates [rad/s].
     pub euler_rate_rad_s: Vector3<f64>,
     /// Body rates [p, q, r] [rad/s].
     pub body_rate_rad_s: Vector3<f64>,
+}
+
+impl Default for ControlState {
+    /// Level and at rest at height 0.
+    fn default() -> Self {
+        let zero = Vector3::zeros();
+        Self { z_m: 0.0, vz_m_s: 0.0, euler_rad: zero, cos_tilt: 1.0, euler_rate_rad_s: zero, body_rate_rad_s: zero }
+    }
 }
 
 /// One control step's result.
@@ -49,16 +59,24 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// The height-and-attitude controller.
 #[derive(Debug, Clone)]
 pub struct Controller {
-    /// Gains.
-    pub gains: GainSet,
+    gains: GainSet,
     /// FTSMC or [29].
     pub kind: ControllerKind,
+    /// Each channel's surface blend coefficients ([`super::laws::SurfaceGains::blend`]): two
+    /// `powf` of constants a channel and tick saved.
+    blends: [(f64, f64); 4],
 }
 
 impl Controller {
     /// A controller.
     pub fn new(gains: GainSet, kind: ControllerKind) -> Self {
-        Self { gains, kind }
+        let blends = std::array::from_fn(|ch| gains.channels[ch].surface.blend());
+        Self { gains, kind, blends }
+    }
+
+    /// Gains.
+    pub fn gains(&self) -> &GainSet {
+        &self.gains
     }
 
     fn rate(&self, channel: usize, s: f64) -> f64 {
@@ -81,8 +99,8 @@ impl Controller {
         let sz = &self.gains.channels[0].surface;
         let e1 = x.z_m - refs[0].value;
         let e1_dot = x.vz_m_s - refs[0].d1;
-        let (s1, g1) = sz.s_and_g(e1, e1_dot);
-        let tilt = (x.euler_rad[0].cos() * x.euler_rad[1].cos()).max(MIN_TILT_COSINE);
+        let (s1, g1) = sz.s_and_g_blended(e1, e1_dot, self.blends[0]);
+        let tilt = x.cos_tilt.max(MIN_TILT_COSINE);
         out.tau[0] = mass_kg / tilt * (gravity_m_s2 + refs[0].d2 - g1 * e1_dot + self.rate(0, s1));
         out.error[0] = e1;
         out.s[0] = s1;
@@ -94,7 +112,7 @@ impl Controller {
             let r = &refs[ch];
             let e = if ch == 3 { wrap_angle(x.euler_rad[j] - r.value) } else { x.euler_rad[j] - r.value };
             let e_dot = x.euler_rate_rad_s[j] - r.d1;
-            let (s, g) = surf.s_and_g(e, e_dot);
+            let (s, g) = surf.s_and_g_blended(e, e_dot, self.blends[ch]);
             v[j] = r.d2 - g * e_dot + self.rate(ch, s);
             out.error[ch] = e;
             out.s[ch] = s;

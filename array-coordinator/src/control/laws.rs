@@ -72,19 +72,28 @@ impl SurfaceGains {
     pub fn g(&self, e: f64) -> f64 {
         self.c1 * self.alpha * e.abs().powf(self.alpha - 1.0) + self.c2 * self.phi_prime(e)
     }
+    /// The blend coefficients (l1, l2) of φ below `eps`: constants of the gains, which
+    /// [`crate::control::ftsmc::Controller`] computes once.
+    pub fn blend(&self) -> (f64, f64) {
+        (self.l1(), self.l2())
+    }
     /// (s, g(e)) together with two `powf` instead of four (the control step's hot path);
     /// equal to [`Self::s`] and [`Self::g`] up to round-off.
     pub fn s_and_g(&self, e: f64, e_dot: f64) -> (f64, f64) {
+        self.s_and_g_blended(e, e_dot, self.blend())
+    }
+    /// [`Self::s_and_g`] with the blend coefficients of [`Self::blend`] given.
+    pub fn s_and_g_blended(&self, e: f64, e_dot: f64, (l1, l2): (f64, f64)) -> (f64, f64) {
         let a = e.abs();
         if a == 0.0 {
-            return (e_dot, self.c2 * self.l1());
+            return (e_dot, self.c2 * l1);
         }
         let pow_alpha = pow(a, self.alpha);
         let (phi, phi_prime) = if a >= self.eps {
             let pow_beta = pow(a, self.beta);
             (pow_beta * sgn(e), self.beta * pow_beta / a)
         } else {
-            (self.l1() * e + self.l2() * e * a, self.l1() + 2.0 * self.l2() * a)
+            (l1 * e + l2 * e * a, l1 + 2.0 * l2 * a)
         };
         (e_dot + self.c1 * pow_alpha * sgn(e) + self.c2 * phi, self.c1 * self.alpha * pow_alpha / a + self.c2 * phi_prime)
     }

@@ -15,7 +15,7 @@ impl Harness<'_> {
             self.k += 1;
             self.rec.ticks = self.k;
             let truth = self.plant.truth();
-            let e = truth.euler_rad();
+            let e = truth.euler_rad;
             let tilt = e.x.abs().max(e.y.abs()).to_degrees();
             self.rec.max_tilt_deg = self.rec.max_tilt_deg.max(tilt);
             let z_ref = self.cfg.scenario.profile.at(self.k as f64 * self.dt_us as f64 / 1e6)[0].value;
