@@ -74,7 +74,7 @@ pub fn request_json(r: &WorldRequest) -> Value {
 
 /// A response as JSON.
 pub fn response_json(r: &WorldResponse) -> Value {
-    json!({ "header": header(&r.header), "request_id": r.request_id, "ok": r.ok, "message": r.message() })
+    json!({ "header": header(&r.header), "request_id": r.request_id, "ok": r.ok, "t_s": r.t_s, "message": r.message() })
 }
 
 fn drain<T: mrfa_shared::codec::Codec>(

@@ -389,6 +389,7 @@ fn run_mission(sup: &mut Supervisor, f: &Flight, live: &mut LivePorts, shutdown:
     loop {
         sup.ports.inbox.wait(Duration::from_millis(50))?;
         while let Some(r) = sup.ports.responses.try_recv()? {
+            sup.note_response(&r);
             acknowledged |= start_ids.contains(&r.request_id);
         }
         sup.poll()?;
@@ -403,6 +404,7 @@ fn run_mission(sup: &mut Supervisor, f: &Flight, live: &mut LivePorts, shutdown:
         if opts.progress && last_progress.elapsed() > Duration::from_millis(250) {
             last_progress = Instant::now();
             print_progress(sup, total);
+            sup.send(RequestKind::Clock, 0)?; // its answer is the next line's time
         }
         if let Ok(Some(status)) = sup.children[0].child.try_wait() {
             sup.children[0].exited = true;

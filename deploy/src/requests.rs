@@ -40,7 +40,7 @@ pub fn action_of(req: &WorldRequest) -> Result<Action, String> {
             };
             if kind == RequestKind::Cut { Action::Cut { host } } else { Action::Heal { host } }
         }
-        RequestKind::Start | RequestKind::Pause | RequestKind::Resume | RequestKind::Stop => {
+        RequestKind::Start | RequestKind::Pause | RequestKind::Resume | RequestKind::Stop | RequestKind::Clock => {
             return Err(format!("{kind:?} is the plant's to serve, not the supervisor's"));
         }
     })

@@ -22,7 +22,6 @@ use mrfa_shared::{
     wire::{
         Header,
         agent_to_all::{Event, EventKind, Presence},
-        plant_to_agent::SensorFrame,
         world::{AdminKind, Answer, RequestKind, WorldRequest, WorldResponse},
     },
 };
@@ -77,8 +76,6 @@ pub struct Ports {
     pub admin: Box<dyn Publisher<WorldRequest>>,
     /// The leader's answers.
     pub admin_replies: Box<dyn Subscriber<WorldResponse>>,
-    /// Sensor frames (mission time).
-    pub sensors: Box<dyn Subscriber<SensorFrame>>,
     /// Presences, until the array has agreed on a leader ([`Supervisor::stop_watching_presences`]).
     pub presence: Option<Box<dyn Subscriber<Presence>>>,
     /// Events.
@@ -99,7 +96,6 @@ impl Ports {
             responses: t.subscriber(Channel::WorldResponse)?,
             admin: t.publisher(Channel::Admin)?,
             admin_replies: t.subscriber(Channel::AdminReply)?,
-            sensors: t.subscriber(Channel::Sensors)?,
             presence: Some(t.subscriber(Channel::Presence)?),
             events: t.subscriber(Channel::Events)?,
             wake_plant: t.notifier(Inbox::Plant)?,
@@ -134,7 +130,8 @@ pub struct Supervisor {
     request_id: u64,
     /// Every event received so far.
     pub events: Vec<Event>,
-    /// Newest mission time seen [s].
+    /// Newest mission time the plant answered with [s] ([`Supervisor::clock`]: the launcher
+    /// does not take the sensor frames, 1 a tick, to know it).
     pub t_s: f64,
     /// Newest presence per module, until the presences stop being watched.
     pub presence: std::collections::BTreeMap<ModuleId, Presence>,
@@ -266,13 +263,8 @@ impl Supervisor {
         self.ports.presence = None;
     }
 
-    /// Drains sensor frames, presences (while watched) and events.
+    /// Drains presences (while watched) and events.
     pub fn poll(&mut self) -> Result<()> {
-        while let Some(f) = self.ports.sensors.try_recv()? {
-            if f.header.array_hash == self.hash {
-                self.t_s = self.t_s.max(f.t_s);
-            }
-        }
         if let Some(sub) = &mut self.ports.presence {
             while let Some(p) = sub.try_recv()? {
                 if p.header.array_hash == self.hash {
@@ -300,6 +292,7 @@ impl Supervisor {
         let deadline = Instant::now() + ANSWER_TIMEOUT;
         loop {
             while let Some(r) = self.ports.responses.try_recv()? {
+                self.note_response(&r);
                 if r.request_id == req.request_id && r.header.array_hash == self.hash {
                     return Ok((r.done(), r.message().to_string()));
                 }
@@ -312,7 +305,22 @@ impl Supervisor {
         }
     }
 
-    /// Sends a fire-and-forget request to the plant (pause, resume, start, stop).
+    /// Notes the mission time a plant's answer carries.
+    pub fn note_response(&mut self, r: &WorldResponse) {
+        if r.header.array_hash == self.hash {
+            self.t_s = self.t_s.max(r.t_s);
+        }
+    }
+
+    /// The plant's mission time now: asks it ([`RequestKind::Clock`]) and waits for the
+    /// answer (within a tick while the clock runs) [s].
+    pub fn clock(&mut self) -> Result<f64> {
+        let req = self.next_request(RequestKind::Clock.into(), 0);
+        self.plant(req)?;
+        Ok(self.t_s)
+    }
+
+    /// Sends a fire-and-forget request to the plant (pause, resume, start, stop, clock).
     pub fn send(&mut self, kind: RequestKind, id: ModuleId) -> Result<u64> {
         let req = self.next_request(kind.into(), id);
         self.ports.requests.publish(&req)?;
@@ -353,7 +361,7 @@ impl Supervisor {
     /// Waits until the mission clock reaches `t_s` (bounded by `timeout` wall time).
     fn wait_mission(&mut self, t_s: f64, timeout: Duration) -> Result<()> {
         let deadline = Instant::now() + timeout;
-        while self.t_s < t_s {
+        while self.clock()? < t_s {
             if Instant::now() >= deadline {
                 bail!("the mission clock did not reach t = {t_s:.3} s within {timeout:?}");
             }
@@ -431,7 +439,12 @@ impl Supervisor {
     pub fn execute(&mut self, action: &Action, scheduled_at: Option<f64>) -> ActionRecord {
         self.poll().ok();
         let scheduled = scheduled_at.is_some();
-        let t_s = scheduled_at.unwrap_or(self.t_s);
+        // A live request is stamped with the plant's clock now (its last answer if it does
+        // not answer: the action is still carried out and recorded).
+        let t_s = match scheduled_at {
+            Some(t) => t,
+            None => self.clock().unwrap_or(self.t_s),
+        };
         let (ok, message, silent) = match self.run_action(action) {
             Ok((silent, m)) => (true, m, silent),
             Err(e) => (false, format!("{e:#}"), 0),

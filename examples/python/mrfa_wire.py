@@ -1,4 +1,4 @@
-"""Decoders of the MRFA wire format, written from docs/wire.md alone (WIRE_VERSION 6).
+"""Decoders of the MRFA wire format, written from docs/wire.md alone (WIRE_VERSION 7).
 
 postcard (Zenoh, recordings): the fields in order, u8 as one raw byte, wider integers as
 varints (signed ones zigzag), f64 as 8 little-endian bytes, fixed-size arrays without a length
@@ -11,7 +11,7 @@ the stable name iceoryx2 checks (mrfa::SensorFrame, ...).
 import ctypes
 import struct
 
-WIRE_VERSION = 6
+WIRE_VERSION = 7
 MAX_MODULES = 64
 
 

@@ -232,7 +232,8 @@ impl<'a> Server<'a> {
                 self.dead.insert(req.id); // the launcher froze, killed or just docked it
             }
             self.seq += 1;
-            self.ports.responses.publish(&WorldResponse::new(Header::new(self.hash, 0, self.seq), req.request_id, ok.into(), &msg))?;
+            let answer = WorldResponse::new(Header::new(self.hash, 0, self.seq), req.request_id, ok.into(), &msg).at(self.t_k());
+            self.ports.responses.publish(&answer)?;
             self.ports.wake_monitor.notify()?;
         }
         Ok(())

@@ -216,18 +216,19 @@ struct ResponseMsg<'a> {
     header: Header,
     request_id: u64,
     ok: u8,
+    t_s: f64,
     message: &'a str,
 }
 
 impl Codec for WorldResponse {
     const NAME: &'static str = "WorldResponse";
     fn encode(&self) -> Vec<u8> {
-        to_vec(&ResponseMsg { header: self.header, request_id: self.request_id, ok: self.ok, message: self.message() })
+        to_vec(&ResponseMsg { header: self.header, request_id: self.request_id, ok: self.ok, t_s: self.t_s, message: self.message() })
     }
     fn decode(bytes: &[u8]) -> Result<Self, CodecError> {
         let m: ResponseMsg = from(Self::NAME, bytes)?;
         // The byte as sent, defined or not: Frame::check judges it, as for a zero-copy frame.
-        let mut r = WorldResponse::new(m.header, m.request_id, crate::wire::codes::Answer::Refused, m.message);
+        let mut r = WorldResponse::new(m.header, m.request_id, crate::wire::codes::Answer::Refused, m.message).at(m.t_s);
         r.ok = m.ok;
         Ok(r)
     }
@@ -362,7 +363,7 @@ mod tests {
             y_m: 0.0,
         };
         round_trip(request, GOLDEN[5]);
-        round_trip(WorldResponse::new(header(), 9, crate::wire::codes::Answer::Done, "ok"), GOLDEN[6]);
+        round_trip(WorldResponse::new(header(), 9, crate::wire::codes::Answer::Done, "ok").at(2.5), GOLDEN[6]);
     }
 
     #[test]
@@ -393,13 +394,13 @@ mod tests {
 
     /// postcard bytes of the frames above (hex), in that order.
     const GOLDEN: [&str; 7] = [
-        "060499eb93d8090788270000000000001440010104000000000000000040000000000000e0bf9a9999999999b93f9a9999999999c9bf333333333333d33f000000000000000000000000000000000000000000000000000000000000d03f333333333333d33f",
-        "060499eb93d8090704020300010401000000000000e03f14ae47e17a14ce3ffbff070000000000001440",
-        "060499eb93d80907fbff070288270000000000001440040201000000000000d03f04000000000000e03f0000000000000000000000000000000000000000000000000100000000000012400000000000000040000000000000d03f0101010000000000001340",
-        "060499eb93d80907fbff078827882702000000000000d03f040400",
-        "060499eb93d809070000000000001440010404fbff07000000000000f03f0e6d6f64756c652034206c65616473",
-        "060499eb93d8090709666666666666d63f07000600000200000000000000000000000000000000",
-        "060499eb93d809070901026f6b",
+        "070499eb93d8090788270000000000001440010104000000000000000040000000000000e0bf9a9999999999b93f9a9999999999c9bf333333333333d33f000000000000000000000000000000000000000000000000000000000000d03f333333333333d33f",
+        "070499eb93d8090704020300010401000000000000e03f14ae47e17a14ce3ffbff070000000000001440",
+        "070499eb93d80907fbff070288270000000000001440040201000000000000d03f04000000000000e03f0000000000000000000000000000000000000000000000000100000000000012400000000000000040000000000000d03f0101010000000000001340",
+        "070499eb93d80907fbff078827882702000000000000d03f040400",
+        "070499eb93d809070000000000001440010404fbff07000000000000f03f0e6d6f64756c652034206c65616473",
+        "070499eb93d8090709666666666666d63f07000600000200000000000000000000000000000000",
+        "070499eb93d8090709010000000000000440026f6b",
     ];
 
     #[test]

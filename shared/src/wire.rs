@@ -11,7 +11,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub mod codes;
 
 /// Wire version of every frame in this module.
-pub const WIRE_VERSION: u16 = 6;
+pub const WIRE_VERSION: u16 = 7;
 
 /// Largest array a frame can describe (the iceoryx2 payloads are fixed-size).
 pub const MAX_MODULES: usize = 64;

@@ -140,7 +140,8 @@ fn request() -> impl Strategy<Value = WorldRequest> {
 }
 
 fn response() -> impl Strategy<Value = WorldResponse> {
-    (header(), any::<u64>(), any::<bool>(), ".{0,200}").prop_map(|(h, rid, ok, m)| WorldResponse::new(h, rid, ok.into(), &m))
+    (header(), any::<u64>(), any::<bool>(), -1e9..1e9f64, ".{0,200}")
+        .prop_map(|(h, rid, ok, t, m)| WorldResponse::new(h, rid, ok.into(), &m).at(t))
 }
 
 /// Bytes that decode give a frame whose encoding decodes to the same bytes again.

@@ -126,7 +126,7 @@ impl Supervisor {
                     // The leader leaves: let the clock run until another module leads.
                     handed_over = true;
                     self.resume(0)?;
-                    let t0 = self.t_s;
+                    let t0 = self.clock()?;
                     self.wait_mission(t0 + 0.05, ANSWER_TIMEOUT)?;
                 }
                 Answer::HandedOver => bail!("detach of the leader {id}: no other module took over"),
@@ -136,7 +136,7 @@ impl Supervisor {
         // The leader ramps the module's share out to its own weight (docs/control.md): once
         // it carries only itself, the plant releases the body and the rest feel nothing.
         self.resume(0)?;
-        let t0 = self.t_s;
+        let t0 = self.clock()?;
         self.wait_mission(t0 + self.ramp_s + RELEASE_MARGIN_S, ANSWER_TIMEOUT)?;
         let release = self.next_request(RequestKind::Detach.into(), id);
         let (ok, plant_msg) = self.plant(release)?;

@@ -48,6 +48,7 @@ pub(super) fn handle_request(req: &WorldRequest, plant: &mut RigidPlant, clock: 
             clock.stop = true;
             (true, "stopping".into())
         }
+        RequestKind::Clock => (true, format!("t = {:.6} s", k as f64 * dt)),
         RequestKind::Fault => match FaultCode::try_from(req.fault) {
             Err(e) => (false, e.to_string()),
             Ok(FaultCode::Stuck) if !(0.0..=1.0).contains(&req.value) => (false, format!("stuck value {} must be in [0, 1]", req.value)),

@@ -124,6 +124,9 @@ wire_code! {
         Payload = 13,
         /// The array drops its payload.
         PayloadDrop = 14,
+        /// Plant only: answer with the mission time now (`WorldResponse::t_s`). The launcher
+        /// reads the clock this way rather than taking every sensor frame.
+        Clock = 15,
     }
 }
 

@@ -49,7 +49,7 @@ fn payload_sizes_are_fixed() {
     assert_eq!(core::mem::size_of::<agent_to_all::Event>(), 144);
     assert_eq!(core::mem::size_of::<coordinator_to_agent::ArrayCommand>(), 720 + 24 + 4 * 16);
     assert_eq!(core::mem::size_of::<world::WorldRequest>(), 64);
-    assert_eq!(core::mem::size_of::<world::WorldResponse>(), 152);
+    assert_eq!(core::mem::size_of::<world::WorldResponse>(), 160);
 }
 
 #[test]
@@ -72,7 +72,7 @@ fn a_request_of_no_kind_and_an_answer_of_no_meaning_are_out_of_range() {
     assert_eq!(q.check(h), Ok(()));
     q.kind = AdminKind::CommitDetach.into();
     assert_eq!(q.check(h), Ok(()));
-    for bad in [0, 15, 255] {
+    for bad in [0, 16, 255] {
         q.kind = bad;
         assert_eq!(q.check(h), Err(Reject::OutOfRange), "kind {bad}");
     }

@@ -72,15 +72,23 @@ pub struct WorldResponse {
     pub message_len: u16,
     /// Padding.
     pub _pad2: u32,
+    /// The answerer's mission time when it answered [s]: the plant's clock (what the
+    /// launcher reads the mission time from, [`RequestKind::Clock`]); 0 from an answerer
+    /// without one.
+    pub t_s: f64,
     /// Why, when refused (UTF-8).
     pub message: [u8; 120],
 }
 
 impl WorldResponse {
-    /// A response.
+    /// A response (at mission time 0: [`Self::at`] sets it).
     pub fn new(header: Header, request_id: u64, answer: Answer, message: &str) -> Self {
         let (message, message_len) = fixed_text(message);
-        Self { header, request_id, ok: answer.into(), _pad: 0, message_len, _pad2: 0, message }
+        Self { header, request_id, ok: answer.into(), _pad: 0, message_len, _pad2: 0, t_s: 0.0, message }
+    }
+    /// The same response answered at mission time `t_s`.
+    pub fn at(self, t_s: f64) -> Self {
+        Self { t_s, ..self }
     }
     /// How it was answered (a checked frame's answer is always defined).
     pub fn answer(&self) -> Result<Answer, UnknownCode> {
@@ -101,7 +109,7 @@ impl Frame for WorldResponse {
         &self.header
     }
     fn content_valid(&self) -> bool {
-        true
+        self.t_s.is_finite()
     }
     fn codes_valid(&self) -> bool {
         self.answer().is_ok()
