@@ -246,6 +246,8 @@ pub fn run(setup: &SimSetup, progress: &mut dyn FnMut(u64)) -> Result<SimRun> {
         };
         let out = coordinator.tick(t, &meas);
         world.set_commands(t, out.u.as_slice());
+        // `SimRun::u_at` reads rows of `ids.len()`: every tick must give one command a module.
+        anyhow::ensure!(out.u.len() == model.len(), "tick {k}: {} motor commands for {} modules", out.u.len(), model.len());
         let row = u_rows.len();
         u_rows.extend_from_slice(out.u.as_slice());
         let (tau, armed) = (out.control.tau, out.armed);

@@ -83,6 +83,7 @@ pub struct Truth {
 
 impl Truth {
     /// Earth-frame position of a point given in the lattice frame (e.g. a module centre).
+    #[inline]
     pub fn point_m(&self, lattice_point_m: &Vector3<f64>) -> Vector3<f64> {
         self.com_pos_m + self.world_from_body * (lattice_point_m - self.com_in_lattice_m)
     }

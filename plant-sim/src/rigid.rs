@@ -50,6 +50,8 @@ struct Motor {
     /// that interval (a setpoint that arrived mid-tick counts for the part it acted).
     input_integral: f64,
     input_time_s: f64,
+    /// What the motor is driven towards over the step being taken (set at its start).
+    step_target: f64,
     /// This module's own sensor-noise stream, so that reading one module's sensors never
     /// shifts another's noise (the in-process simulator reads only the coordinator's module).
     sensor_rng: Rng,
@@ -67,6 +69,7 @@ impl Motor {
             fault: MotorFault::None,
             input_integral: 0.0,
             input_time_s: 0.0,
+            step_target: 0.0,
             sensor_rng: Rng::new(seed, 1000 + spec.id as u64),
         }
     }
@@ -98,9 +101,10 @@ pub struct RigidPlant {
     effects: Vec<Effect>,
     /// The payload carried, if any.
     payload: Option<Payload>,
-    /// The Euler angles of the attitude whose coordinates are the key: the sensors and the
-    /// truth of one instant share one conversion (two atan2, an asin and their sin/cos).
-    euler_memo: std::cell::Cell<([f64; 4], Vector3<f64>)>,
+    /// The Euler angles of the attitude whose coordinates' bits are the key: the sensors and
+    /// the truth of one instant share one conversion (two atan2, an asin and their sin/cos).
+    /// Bits, not `==`: −0.0 and +0.0 are equal but may convert differently.
+    euler_memo: std::cell::Cell<([u64; 4], Vector3<f64>)>,
 }
 
 /// Thrust along body z and torque about the CoM (body frame).
@@ -167,7 +171,7 @@ impl RigidPlant {
             reach_m: 0.0,
             effects: Vec::new(),
             payload: None,
-            euler_memo: std::cell::Cell::new(([f64::NAN; 4], Vector3::zeros())),
+            euler_memo: std::cell::Cell::new(([f64::NAN.to_bits(); 4], Vector3::zeros())),
         };
         plant.rebuild_mass_properties();
         // Start with the CoM over the earth origin, whatever the lattice offset.
@@ -263,8 +267,7 @@ impl RigidPlant {
 
     /// What each motor is driven towards this step (ESC timeout and faults applied).
     fn target(&self, m: &Motor) -> f64 {
-        let fresh = m.command_t_s.is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
-        if fresh { m.command.clamp(0.0, 1.0) } else { 0.0 }
+        esc_target(m, self.t_s, self.env.esc_timeout_s)
     }
 
     /// Thrust and body torque about the CoM produced by motor `i` per unit output.
@@ -277,6 +280,9 @@ impl RigidPlant {
         Effect { thrust_n: f, torque_nm: Vector3::new(r.y * f, -r.x * f, m.spec.hand.yaw_sign() * self.params.ktau_nm * eta) }
     }
 
+    // Inlined into the four RK4 stages: their state then stays in registers instead of
+    // passing through the stack (the plant step's largest cost, measured with perf).
+    #[inline(always)]
     fn deriv(
         &self,
         vel: &Vector3<f64>,
@@ -307,7 +313,8 @@ impl RigidPlant {
 
     /// ZYX Euler angles of the attitude now (converted once per attitude).
     fn euler_rad(&self) -> Vector3<f64> {
-        let key: [f64; 4] = self.att.coords.into();
+        let c = &self.att.coords;
+        let key = [c.x, c.y, c.z, c.w].map(f64::to_bits);
         let (memo_key, memo) = self.euler_memo.get();
         if memo_key == key {
             return memo;
@@ -316,6 +323,14 @@ impl RigidPlant {
         self.euler_memo.set((key, euler));
         euler
     }
+}
+
+/// What motor `m` is driven towards at `t_s`: its command while fresh (the ESC times out
+/// `esc_timeout_s` after the last one), clamped to [0, 1].
+#[inline]
+fn esc_target(m: &Motor, t_s: f64, esc_timeout_s: f64) -> f64 {
+    let fresh = m.command_t_s.is_some_and(|t| t_s - t <= esc_timeout_s + 1e-12);
+    if fresh { m.command.clamp(0.0, 1.0) } else { 0.0 }
 }
 
 impl World for RigidPlant {
@@ -350,12 +365,14 @@ impl World for RigidPlant {
             ([0.0; 4], 0.0)
         };
         let (mut frozen, mut at_start, mut at_target) = (Effect::default(), Effect::default(), Effect::default());
-        for (m, e) in self.motors.iter().zip(&self.effects) {
+        let (t_s, esc_timeout_s) = (self.t_s, self.env.esc_timeout_s);
+        for (m, e) in self.motors.iter_mut().zip(&self.effects) {
+            m.step_target = esc_target(m, t_s, esc_timeout_s);
             if matches!(m.fault, MotorFault::Stuck | MotorFault::Off) {
                 frozen.add(e, m.output);
             } else {
                 at_start.add(e, m.output);
-                at_target.add(e, self.target(m));
+                at_target.add(e, m.step_target);
             }
         }
         let stage = |k: usize| frozen.plus(&at_target.lerp(&at_start, g[k]));
@@ -368,9 +385,8 @@ impl World for RigidPlant {
         let (v3, q3, r3) = (v0 + k3.dv * dt, q0 + k3.dq * dt, r0 + k3.dw * dt);
         let k4 = self.deriv(&v3, &q3, &r3, &stage(3), &f_ext, &tau_ext);
         let h = dt / 6.0;
-        for i in 0..self.motors.len() {
-            let target = self.target(&self.motors[i]);
-            let m = &mut self.motors[i];
+        for m in &mut self.motors {
+            let target = m.step_target;
             m.input_integral += target * dt;
             m.input_time_s += dt;
             if !matches!(m.fault, MotorFault::Stuck | MotorFault::Off) {

@@ -210,6 +210,7 @@ impl ArrayModel {
         e
     }
     /// B_e2 G: the gravity moments about the reference point (and the weight in the net convention).
+    #[inline]
     pub fn gravity_wrench(&self) -> Vector4<f64> {
         self.gravity_wrench
     }
@@ -227,11 +228,13 @@ impl ArrayModel {
     /// scaled by a_z / g (zero about the centre of mass). The paper's model leaves it to the
     /// controller's robustness; off the centre of mass it tilts the array while it climbs or
     /// brakes a descent (MATH.md §4, the note on the inertial coupling).
+    #[inline]
     pub fn acceleration_moment(&self, a_z_m_s2: f64) -> Vector4<f64> {
         let k = a_z_m_s2 / self.params.gravity_m_s2;
         Vector4::new(0.0, self.gravity_wrench[1] * k, self.gravity_wrench[2] * k, 0.0)
     }
     /// Required motor effort (10): τ + B_e2 G.
+    #[inline]
     pub fn motor_wrench(&self, tau: &Vector4<f64>) -> Vector4<f64> {
         tau + self.gravity_wrench()
     }

@@ -27,6 +27,7 @@ impl Channel {
         Self { knots: vec![(0.0, v)] }
     }
     /// The reference at time `t_s`.
+    #[inline]
     pub fn at(&self, t_s: f64) -> RefPoint {
         let k = &self.knots;
         match k.len() {
@@ -79,6 +80,7 @@ pub struct Profile {
 
 impl Profile {
     /// [z, φ, θ, ψ] references at `t_s`.
+    #[inline]
     pub fn at(&self, t_s: f64) -> [RefPoint; 4] {
         [self.z_m.at(t_s), self.roll_rad.at(t_s), self.pitch_rad.at(t_s), self.yaw_rad.at(t_s)]
     }

@@ -51,8 +51,11 @@ pub struct ControlOutput {
 const MIN_TILT_COSINE: f64 = 0.2;
 
 /// Wraps an angle difference to (−π, π].
+#[inline]
 pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    let shifted = a + PI;
+    // `rem_euclid` is a call to `fmod`; inside [0, 2π) it returns its argument exactly.
+    let w = if (0.0..2.0 * PI).contains(&shifted) { shifted } else { shifted.rem_euclid(2.0 * PI) } - PI;
     if w <= -PI { w + 2.0 * PI } else { w }
 }
 
@@ -123,5 +126,27 @@ impl Controller {
         out.tau[2] = moments[1];
         out.tau[3] = moments[2];
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_gives_exactly_what_the_plain_rule_gives() {
+        let plain = |a: f64| {
+            let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+            if w <= -PI { w + 2.0 * PI } else { w }
+        };
+        let edges = [0.0, -0.0, PI, -PI, 2.0 * PI, -2.0 * PI, 3.0 * PI, -3.0 * PI, 1e-300, -1e-300, 7.5, -7.5, 1e6, -1e6];
+        let steps = (-20_000..20_000).map(|k| k as f64 * 1e-3 * PI);
+        let nudged = edges.into_iter().chain(steps).flat_map(|a| [a, a.next_up(), a.next_down()]);
+        for a in nudged {
+            let (got, want) = (wrap_angle(a), plain(a));
+            assert_eq!(got.to_bits(), want.to_bits(), "wrap_angle({a:e}) = {got:e}, the plain rule {want:e}");
+            assert!(got > -PI && got <= PI, "wrap_angle({a:e}) = {got:e} is outside (-pi, pi]");
+        }
+        assert!(wrap_angle(f64::NAN).is_nan());
     }
 }

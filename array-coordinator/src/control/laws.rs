@@ -160,8 +160,13 @@ impl ReachingGains {
     }
     /// r(x).
     pub fn r(&self, x: f64) -> f64 {
+        self.r_of_decay(|| (-x.abs()).exp())
+    }
+    /// r with e^{−|x|} given by `decay` (evaluated only when r needs it).
+    #[inline]
+    fn r_of_decay(&self, decay: impl FnOnce() -> f64) -> f64 {
         match self.r_kind {
-            RKind::Exponential => 1.0 / (self.mu + (1.0 - self.mu) * (-x.abs()).exp()),
+            RKind::Exponential => 1.0 / (self.mu + (1.0 - self.mu) * decay()),
             RKind::One => 1.0,
         }
     }
@@ -248,7 +253,15 @@ impl ChannelGains {
             LawKind::Plain => r.rate(s),
             LawKind::Chattering => {
                 let c = &self.chattering;
-                -r.k1 * c.n1(s) * r.q(s) * r.r(s) * sgn(s) - r.k2 * s - r.k3 * (s / c.eps1).tanh()
+                // With N1's exponent the plain |s| (n_coef = n_exp = 1, the shipped gains), N1
+                // and r share one e^{−|s|}: the same bits, one `exp` fewer a channel and tick.
+                let (n1, r_s) = if c.n_coef == 1.0 && c.n_exp == 1.0 {
+                    let decay = (-s.abs()).exp();
+                    (c.l + (c.o - c.l) * decay, r.r_of_decay(|| decay))
+                } else {
+                    (c.n1(s), r.r(s))
+                };
+                -r.k1 * n1 * r.q(s) * r_s * sgn(s) - r.k2 * s - r.k3 * (s / c.eps1).tanh()
             }
         }
     }
@@ -287,6 +300,26 @@ mod tests {
         for i in 1..2000 {
             let x = i as f64 * 0.01;
             assert!(r.q(x) * r.r(x) >= x.powf(r.p) * (1.0 - 1e-12), "x = {x}");
+        }
+    }
+
+    #[test]
+    fn the_shared_decay_gives_exactly_the_law_as_written() {
+        let written = |g: &ChannelGains, s: f64| {
+            let (r, c) = (&g.reaching, &g.chattering);
+            -r.k1 * c.n1(s) * r.q(s) * r.r(s) * sgn(s) - r.k2 * s - r.k3 * (s / c.eps1).tanh()
+        };
+        let table_iii = crate::control::gains::table_iii_channel();
+        let mut other_exponent = table_iii;
+        other_exponent.chattering.n_exp = 2.0;
+        let mut r_one = table_iii;
+        r_one.reaching.r_kind = RKind::One;
+        for g in [table_iii, other_exponent, r_one] {
+            for k in -4000..4000 {
+                let s = k as f64 * 1.37e-3;
+                let (got, want) = (g.ftsmc_rate(LawKind::Chattering, s), written(&g, s));
+                assert_eq!(got.to_bits(), want.to_bits(), "s = {s}: {got:e} against {want:e}");
+            }
         }
     }
 
