@@ -73,22 +73,16 @@ pub struct AgentArgs {
     pub transport: TransportArgs,
 }
 
-/// Applies the real-time policy and the Zenoh runtime layout first, before any thread exists (as
-/// the runtime's processes do), and says what was granted (the launcher reads the `realtime:` line).
-fn apply_realtime(mode: RealtimeMode, priority: i32, transport: &TransportArgs) -> Result<()> {
-    let zenoh = transport.transport == TransportKind::Zenoh;
-    let grant = realtime::apply(mode, priority, realtime::veto_for_zenoh(zenoh))?;
-    println!("realtime: {grant}");
-    if zenoh {
-        // The runtime's processes' layout, so that the floor is measured with the same settings.
-        eprintln!("zenoh runtime: {}", mrfa_shared::transport::zenoh::runtime::configure_array_process());
-    }
+/// Applies the real-time policy and the Zenoh runtime layout first, as the runtime's processes
+/// do ([`realtime::prepare_process`]), so that the floor is measured with the same settings.
+fn apply_realtime(role: &str, mode: RealtimeMode, priority: i32, transport: &TransportArgs) -> Result<()> {
+    realtime::prepare_process(role, mode, priority, transport.transport == TransportKind::Zenoh)?;
     Ok(())
 }
 
 /// Runs the plant side of the floor (`mrfa floor-plant`).
 pub fn run_plant(a: PlantArgs) -> Result<()> {
-    apply_realtime(a.realtime, realtime::PLANT_PRIORITY, &a.transport)?;
+    apply_realtime("floor-plant", a.realtime, realtime::PLANT_PRIORITY, &a.transport)?;
     let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
     let transport = a.transport.open(&a.instance, &node_name("plant", 0))?;
     let r = plant::run(&a.instance, a.modules, a.rate, a.ticks, &a.out, &transport, &shutdown)?;
@@ -98,7 +92,7 @@ pub fn run_plant(a: PlantArgs) -> Result<()> {
 
 /// Runs the agent side of the floor (`mrfa floor-agent`).
 pub fn run_agent(a: AgentArgs) -> Result<()> {
-    apply_realtime(a.realtime, realtime::AGENT_PRIORITY, &a.transport)?;
+    apply_realtime("floor-agent", a.realtime, realtime::AGENT_PRIORITY, &a.transport)?;
     let shutdown = mrfa_shared::shutdown_on_signals().context("failed to install signal handlers")?;
     let transport = a.transport.open(&a.instance, &node_name("agent", a.id))?;
     let cpu = agent::run(&a.instance, a.id, a.leader, &transport, &shutdown)?;

@@ -73,13 +73,7 @@ pub fn main() {
 pub fn run(args: Args) -> Result<()> {
     // First, before any thread exists: threads started later inherit the policy.
     let zenoh = args.transport.transport == mrfa_shared::transport::any::TransportKind::Zenoh;
-    let grant =
-        mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::AGENT_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
-    println!("realtime: {grant}");
-    eprintln!("module-agent: realtime: {grant}");
-    if zenoh {
-        eprintln!("module-agent: zenoh runtime: {}", mrfa_shared::transport::zenoh::runtime::configure_array_process());
-    }
+    mrfa_shared::realtime::prepare_process("module-agent", args.realtime, mrfa_shared::realtime::AGENT_PRIORITY, zenoh)?;
     // Read once: what is parsed is what a journal records.
     let read = |p: &PathBuf| std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()));
     let (array_toml, scenario_toml, gains_toml) = (read(&args.array)?, read(&args.scenario)?, read(&args.gains)?);

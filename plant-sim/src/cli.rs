@@ -74,13 +74,7 @@ pub fn main() {
 pub fn run(args: Args) -> Result<()> {
     // First, before any thread exists: threads started later inherit the policy.
     let zenoh = args.transport.transport == mrfa_shared::transport::any::TransportKind::Zenoh;
-    let grant =
-        mrfa_shared::realtime::apply(args.realtime, mrfa_shared::realtime::PLANT_PRIORITY, mrfa_shared::realtime::veto_for_zenoh(zenoh))?;
-    println!("realtime: {grant}");
-    eprintln!("plant-sim: realtime: {grant}");
-    if zenoh {
-        eprintln!("plant-sim: zenoh runtime: {}", mrfa_shared::transport::zenoh::runtime::configure_array_process());
-    }
+    mrfa_shared::realtime::prepare_process("plant-sim", args.realtime, mrfa_shared::realtime::PLANT_PRIORITY, zenoh)?;
     let array = ArrayConfig::from_file(&args.array)?;
     let scenario = Scenario::from_file(&args.scenario)?;
     let instance = args.instance.unwrap_or_else(|| array.name.clone());

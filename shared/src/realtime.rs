@@ -146,6 +146,22 @@ pub fn apply(mode: RealtimeMode, priority: i32, veto: Option<&str>) -> Result<Gr
     Ok(g)
 }
 
+/// The start of every process of an array (and of the bench floor's): applies `mode` at
+/// `priority` (over Zenoh `auto` stays at normal scheduling, [`veto_for_zenoh`]), then lays out
+/// the Zenoh runtime's threads ([`crate::transport::zenoh::runtime::configure_array_process`]).
+/// Call it first in `main`, before any thread exists: threads started later inherit both. Prints
+/// the `realtime: …` line the launcher reads on stdout, and the same with the Zenoh layout on
+/// stderr, prefixed by `role`.
+pub fn prepare_process(role: &str, mode: RealtimeMode, priority: i32, zenoh: bool) -> Result<Grant, RealtimeError> {
+    let grant = apply(mode, priority, veto_for_zenoh(zenoh))?;
+    println!("realtime: {grant}");
+    eprintln!("{role}: realtime: {grant}");
+    if zenoh {
+        eprintln!("{role}: zenoh runtime: {}", crate::transport::zenoh::runtime::configure_array_process());
+    }
+    Ok(grant)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
