@@ -463,7 +463,7 @@ impl World for RigidPlant {
         let vel = self.vel_m_s + self.att * self.rate_rad_s.cross(&r);
         let fresh = m.command_t_s.is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
         let rng = &mut m.sensor_rng;
-        let mut n = |sigma: f64| if sigma > 0.0 { sigma * rng.normal() } else { 0.0 };
+        let mut n = |sigma: f64| if sigma > 0.0 { sigma * rng.fast_normal() } else { 0.0 };
         ModuleSensors {
             id: m.spec.id,
             z_m: pos.z + n(noise.height_m),

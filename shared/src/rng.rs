@@ -1,4 +1,5 @@
-//! A small seeded random source (xoshiro256** seeded by SplitMix64, Box–Muller normals).
+//! A small seeded random source (xoshiro256** seeded by SplitMix64; Box–Muller normals, and
+//! ziggurat normals for the sensor noise).
 //!
 //! Written out here rather than taken from `rand` on purpose: the noise realisations are part of
 //! the test expectations (seeded runs, lockstep-vs-in-process reproduction), so the stream must
@@ -47,7 +48,7 @@ impl Rng {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// Standard normal.
+    /// Standard normal, by Box–Muller (two a pair: the gusts and disturbances).
     #[inline]
     pub fn normal(&mut self) -> f64 {
         if let Some(z) = self.spare_normal.take() {
@@ -60,7 +61,17 @@ impl Rng {
         self.spare_normal = Some(radius * angle.sin());
         radius * angle.cos()
     }
+
+    /// Standard normal, by the ziggurat method ([`ziggurat`]): the plant's sensor noise, drawn
+    /// 8 times a tick and module, where Box–Muller cost ≈ 15 % of the in-process simulation.
+    /// It draws from the same generator state (never from [`Self::normal`]'s spare).
+    #[inline]
+    pub fn fast_normal(&mut self) -> f64 {
+        ziggurat::normal(self)
+    }
 }
+
+mod ziggurat;
 
 /// Zero-order-held Gaussian noise redrawn every `period_s` (Simulink band-limited white noise
 /// semantics when σ = √(power / period)).
