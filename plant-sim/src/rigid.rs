@@ -325,12 +325,18 @@ impl RigidPlant {
     }
 }
 
-/// What motor `m` is driven towards at `t_s`: its command while fresh (the ESC times out
-/// `esc_timeout_s` after the last one), clamped to [0, 1].
+/// Whether motor `m`'s last command still drives it at `t_s`: its ESC times out
+/// `esc_timeout_s` after the last one (and reports failsafe from then on).
+#[inline]
+fn esc_fresh(m: &Motor, t_s: f64, esc_timeout_s: f64) -> bool {
+    m.command_t_s.is_some_and(|t| t_s - t <= esc_timeout_s + 1e-12)
+}
+
+/// What motor `m` is driven towards at `t_s`: its command while fresh ([`esc_fresh`]),
+/// clamped to [0, 1].
 #[inline]
 fn esc_target(m: &Motor, t_s: f64, esc_timeout_s: f64) -> f64 {
-    let fresh = m.command_t_s.is_some_and(|t| t_s - t <= esc_timeout_s + 1e-12);
-    if fresh { m.command.clamp(0.0, 1.0) } else { 0.0 }
+    if esc_fresh(m, t_s, esc_timeout_s) { m.command.clamp(0.0, 1.0) } else { 0.0 }
 }
 
 impl World for RigidPlant {
@@ -461,7 +467,7 @@ impl World for RigidPlant {
         let r = m.centre_lattice_m - self.com_lattice_m;
         let pos = self.pos_m + self.att * r;
         let vel = self.vel_m_s + self.att * self.rate_rad_s.cross(&r);
-        let fresh = m.command_t_s.is_some_and(|t| self.t_s - t <= self.env.esc_timeout_s + 1e-12);
+        let fresh = esc_fresh(m, self.t_s, self.env.esc_timeout_s);
         let rng = &mut m.sensor_rng;
         let mut n = |sigma: f64| if sigma > 0.0 { sigma * rng.fast_normal() } else { 0.0 };
         ModuleSensors {
