@@ -50,7 +50,9 @@ on_each_transport! {
         for &(array, leader) in arrays {
             let name = unique(array);
             let out = RunDir::new(&name);
-            let s = fly_on(t, &["flyable", "--array", array, "--lockstep"], &name, &out);
+            // No wire recording: the test above flies the recorder; over Zenoh its path costs
+            // as much CPU as the flight (tests/reconfiguration.rs, `fly_in`).
+            let s = fly_on(t, &["flyable", "--array", array, "--lockstep", "--no-record"], &name, &out);
             assert_flew(&s, leader, array);
             assert_nothing_left(&name);
         }

@@ -22,8 +22,10 @@ use common::*;
 /// alone it takes 5.5 min), so the tests ran into their own hang detector.
 static ONE_FLIGHT: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Flies `scenario` across `hosts` namespaces in lockstep; returns the summary and applied.csv.
-fn fly_across(scenario: &str, hosts: usize) -> Option<(Value, String, RunDir, String)> {
+/// Flies `scenario` across `hosts` namespaces in lockstep, with the wire recording if `record`
+/// (it costs a netns flight a fifth of its wall clock: partition-flap took 62 against 51 s);
+/// returns the summary and applied.csv.
+fn fly_across(scenario: &str, hosts: usize, record: bool) -> Option<(Value, String, RunDir, String)> {
     if mrfa::netns::missing_privileges().is_some() {
         eprintln!("skipped: network namespaces need root and iproute2 (CI runs as root)");
         return None;
@@ -35,6 +37,7 @@ fn fly_across(scenario: &str, hosts: usize) -> Option<(Value, String, RunDir, St
     let mut cmd = Command::new(bin("mrfa"));
     cmd.args(["fly", scenario, "--lockstep", "--json", "--name", &name, "--hosts", &format!("netns:{hosts}"), "--out"])
         .arg(&out.0)
+        .args(if record { &[][..] } else { &["--no-record"][..] })
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     let (child, _group) = spawn_group(&mut cmd, &name);
@@ -80,7 +83,10 @@ fn a_flapping_follower_host_is_reallocated_around_and_rejoins_each_time() {
     let _g = serial();
     // h3 carries modules 3 and 6 (MRFA-1 without them: ACAI 0.11, full control); cut 4.0-4.8 s,
     // …, 12.0-12.8 s.
-    let Some((s, applied, _out, name)) = fly_across("partition-flap", 3) else { return };
+    // The one recorded flight across hosts: the recorder reads every wire channel through
+    // the routers (the other two judge the flight alone).
+    let Some((s, applied, _out, name)) = fly_across("partition-flap", 3, true) else { return };
+    assert_eq!(s["recording"]["wire_channels"], true, "the wire is recorded across hosts: {}", s["recording"]);
     let epochs: Vec<u64> = s["elections"].as_array().unwrap().iter().map(|e| e["epoch"].as_u64().unwrap()).collect();
     assert_eq!(epochs.len(), 1, "the leader kept leading through five cuts: {}", s["elections"]);
     assert_eq!(s["elections"][0]["leader"], 4);
@@ -98,7 +104,7 @@ fn a_flapping_follower_host_is_reallocated_around_and_rejoins_each_time() {
 fn the_leaders_host_cut_off_mid_flight_fails_over_and_rejoins_under_the_newer_epoch() {
     let _g = serial();
     // h1 carries the leader #4 and #1 (without them: ACAI 0.04, full control); cut 5-8 s.
-    let Some((s, applied, _out, name)) = fly_across("partition-leader", 3) else { return };
+    let Some((s, applied, _out, name)) = fly_across("partition-leader", 3, false) else { return };
     let elections = s["elections"].as_array().unwrap();
     assert_eq!(elections[0]["leader"], 4);
     let after = elections.iter().find(|e| ![1, 4].contains(&e["leader"].as_u64().unwrap())).expect("the rest elected a leader of its own");
@@ -128,7 +134,7 @@ fn a_minority_of_four_or_more_cut_off_does_not_lead_and_rejoins_the_majoritys_ep
     // hex-19: h3 carries 3, 6, 9, 12, 15, 18 (not the leader #10); cut 5-8 s: 13 | 6. Under the
     // quorum rule the six may not claim (6 of 19 docked); under "live4" they did, and their
     // higher epoch took the whole array over at the heal (ARCHITECTURE.md §3).
-    let Some((s, applied, _out, name)) = fly_across("partition-split", 3) else { return };
+    let Some((s, applied, _out, name)) = fly_across("partition-split", 3, false) else { return };
     let elections = s["elections"].as_array().unwrap();
     assert_eq!(elections.len(), 1, "only the first leader ever led: {elections:?}");
     assert_eq!(elections[0]["leader"], 10, "{elections:?}");

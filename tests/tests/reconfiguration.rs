@@ -17,8 +17,20 @@ fn fly_scenario(t: &str, scenario: &str, tag: &str, extra: &[&str]) -> Value {
     fly_in(t, scenario, &name, extra, &RunDir::new(&name))
 }
 
-/// The same as instance `name` into `out` (kept by the caller to read the logs).
+/// The same as instance `name` into `out` (kept by the caller to read the logs), without the
+/// wire recording (`--no-record`): these tests judge the mission from the plant's logs, and over
+/// Zenoh the recording path (the launcher's ground relay and the recorder process) costs as
+/// much CPU as the flight itself (kill-follower: 27 against 14 s of CPU, 15 against 8.4 s of
+/// wall clock). The flagship flies as the user runs it, recorder included ([`fly_recorded`]);
+/// tests/recording.rs judges the recording.
 fn fly_in(t: &str, scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> Value {
+    let mut args = extra.to_vec();
+    args.push("--no-record");
+    fly_recorded(t, scenario, name, &args, out)
+}
+
+/// [`fly_in`] with the wire recording, as `mrfa fly` runs by default.
+fn fly_recorded(t: &str, scenario: &str, name: &str, extra: &[&str], out: &RunDir) -> Value {
     let mut args = vec![scenario, "--lockstep", "--transport", t];
     args.extend_from_slice(extra);
     let s = fly(&args, name, out);
@@ -292,7 +304,8 @@ on_each_transport! {
 on_each_transport! {
     fn the_flagship_run_survives_a_follower_kill_and_a_leader_kill(t) {
         let _g = serial();
-        let s = fly_scenario(t, "flagship", "flag", &[]);
+        let name = unique("flag");
+        let s = fly_recorded(t, "flagship", &name, &[], &RunDir::new(&name));
         assert_eq!(elections(&s), vec![(4, 1), (1, 2)], "one failover (the leader kill); restarts rejoin as followers");
         assert_eq!(causes(&s), ["start", "leader killed"]);
         assert!(events(&s).iter().all(|e| e["ok"] == true));
