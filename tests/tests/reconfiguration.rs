@@ -234,7 +234,7 @@ on_each_transport! {
 }
 
 on_each_transport! {
-    ignore_zenoh = "passes (3 seeds in 457 s on 2 vCPUs, 12-13) but 360 s of lockstep mission over Zenoh would add 7-8 min to CI; run with --ignored",
+    ignore_zenoh = "passes (3 seeds in 304 s on 2 vCPUs without the recorder, 12-25; 457 s with it, 12-13) but 360 s of lockstep mission over Zenoh would add 5 min to CI; run with --ignored",
     fn the_soak_survives_random_kills_hangs_restarts_and_motor_faults_for_three_seeds(t) {
         let _g = serial();
         for seed in ["1", "2", "3"] {
@@ -285,8 +285,10 @@ on_each_transport! {
     }
 }
 
+// hex-19 over Zenoh is 20 processes in a 190-link mesh: ignored while it flew with the recorder
+// (about 12 ms a lockstep tick on 2 vCPUs); without it 66-70 s quiet, 100 s under two `yes` hogs
+// (2026-12-25, 3 of 3 passed).
 on_each_transport! {
-    ignore_zenoh = "hex-19 over Zenoh is 20 processes in a 190-link mesh: about 12 ms a lockstep tick on 2 vCPUs (issue 5 note)",
     fn a_leader_that_leaves_hands_over_first(t) {
         let _g = serial();
         let s = fly_scenario(t, concat!(env!("CARGO_MANIFEST_DIR"), "/data/detach-leader.toml"), "dl", &[]);
