@@ -285,9 +285,9 @@ on_each_transport! {
     }
 }
 
-// hex-19 over Zenoh is 20 processes in a 190-link mesh: ignored while it flew with the recorder
-// (about 12 ms a lockstep tick on 2 vCPUs); without it 66-70 s quiet, 100 s under two `yes` hogs
-// (2026-12-25, 3 of 3 passed).
+// hex-19 over Zenoh is 20 processes in a 190-link mesh. Ignored from 2026-12-13 (about 12 ms a
+// lockstep tick on 2 vCPUs, before the recorder existed); flown without the recorder it took
+// 66-70 s quiet and 100 s under two `yes` hogs (2026-12-25, 3 of 3 passed).
 on_each_transport! {
     fn a_leader_that_leaves_hands_over_first(t) {
         let _g = serial();
