@@ -493,8 +493,7 @@ impl<'a> Server<'a> {
         }
         let out = &self.cfg.out;
         std::fs::write(out.join("plant.json"), serde_json::to_string_pretty(&report)?)?;
-        let lat: Vec<String> = report.latency.latencies_us.iter().map(|l| format!("{l:.1}")).collect();
-        std::fs::write(out.join("latency_us.txt"), lat.join("\n"))?;
+        std::fs::write(out.join("latency_us.txt"), report.latency.latencies_text())?;
         Ok(report)
     }
 }

@@ -66,6 +66,16 @@ pub fn fmt_us(v: Option<f64>) -> String {
     v.map_or_else(|| "undefined (unanswered ticks)".into(), |v| format!("{v:.0}"))
 }
 
+impl LatencyStats {
+    /// latency_us.txt: one answered tick's latency a line, each exactly as the percentiles saw
+    /// it (shortest round-trip form). Rounded to 0.1 µs, the file's median could exceed the
+    /// reported p50 of the same sample (244.9 against 244.857 µs: tests/distributed.rs, CI).
+    pub fn latencies_text(&self) -> String {
+        let lines: Vec<String> = self.latencies_us.iter().map(|l| l.to_string()).collect();
+        lines.join("\n")
+    }
+}
+
 impl TickLatency {
     /// A tracker that gives a tick up as unanswered once `window` newer ticks were published;
     /// `expected_ticks` sizes the sample buffer.
@@ -169,6 +179,13 @@ mod tests {
 
     fn us(n: u64) -> Duration {
         Duration::from_micros(n)
+    }
+
+    #[test]
+    fn the_latency_file_holds_the_latencies_exactly() {
+        let s = LatencyStats { latencies_us: vec![244.85700000000003, 0.1 + 0.2, 1e-3, 1000.0], ..Default::default() };
+        let back: Vec<f64> = s.latencies_text().lines().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(back, s.latencies_us);
     }
 
     #[test]
