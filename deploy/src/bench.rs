@@ -64,6 +64,11 @@ pub struct LoopReport {
     pub cpu_cores: Option<f64>,
     /// Same for the floor run.
     pub floor_cpu_cores: Option<f64>,
+    /// Times the runtime's processes were woken (voluntary context switches) per tick over the
+    /// same windows, all processes together ([`mrfa_shared::cpu_window`]).
+    pub wakeups_per_tick: Option<f64>,
+    /// Same for the floor run.
+    pub floor_wakeups_per_tick: Option<f64>,
     /// The real-time scheduling the runtime's processes were granted (distinct answers).
     pub realtime: Vec<String>,
     /// Heap allocations per tick and process after a warm-up, by role: `plant`, `leader` (the
@@ -131,22 +136,24 @@ fn describe(r: &LoopReport, dir: &Path) -> String {
     writeln!(t, "| {} modules at {} Hz, {} ticks | p50 µs | p99 µs | max µs |", r.modules, r.rate_hz, r.ticks)
         .expect("writing to a String");
     writeln!(t, "|---|---|---|---|").expect("writing to a String");
-    let cores = |c: Option<f64>| c.map_or_else(|| "unmeasured".to_string(), |c| format!("{c:.2}"));
+    let figure = |c: Option<f64>| c.map_or_else(|| "unmeasured".to_string(), |c| format!("{c:.2}"));
     let row = |label: &str, p: &Percentiles| format!("| {label} | {} | {} | {} |", fmt_us(p.p50), fmt_us(p.p99), fmt_us(p.max));
     writeln!(t, "{}", row("runtime (plant → agents → leader → agents → plant)", &r.tick_latency_us)).expect("writing to a String");
     writeln!(t, "{}", row(&format!("bare {} floor, same hops and payloads", r.transport), &r.floor_latency_us))
         .expect("writing to a String");
     writeln!(
         t,
-        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU over the ticks after {} {} cores (floor {}); realtime {}; folder {}",
+        "wall clock; ratio to floor (p50) {}; deadline misses {} ({:.2} %, {} never answered; floor {:.2} %); CPU over the ticks after {} {} cores (floor {}), wake-ups a tick {} (floor {}); realtime {}; folder {}",
         r.ratio_to_floor.map_or_else(|| "undefined".to_string(), |v| format!("{v:.2}")),
         r.deadline_misses,
         100.0 * r.deadline_miss_fraction,
         r.ticks_unanswered,
         100.0 * r.floor_deadline_miss_fraction,
         mrfa_shared::cpu_window::WARMUP_TICKS,
-        cores(r.cpu_cores),
-        cores(r.floor_cpu_cores),
+        figure(r.cpu_cores),
+        figure(r.floor_cpu_cores),
+        figure(r.wakeups_per_tick),
+        figure(r.floor_wakeups_per_tick),
         r.realtime.join(" / "),
         dir.display()
     ).expect("writing to a String");
@@ -225,6 +232,8 @@ pub fn bench_loop(
         deadline_miss_fraction: misses as f64 / flown.max(1) as f64,
         cpu_cores: cpu_cores(&reports),
         floor_cpu_cores: floor["cpu_cores"].as_f64(),
+        wakeups_per_tick: mrfa_shared::cpu_window::wakeups_per_tick(reports.iter().filter_map(|r| r.cpu.as_ref()), rate),
+        floor_wakeups_per_tick: floor["wakeups_per_tick"].as_f64(),
         realtime: {
             let mut g: Vec<String> = run.processes.iter().map(|p| p.realtime.clone().unwrap_or_else(|| "not reported".into())).collect();
             g.sort();

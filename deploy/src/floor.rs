@@ -102,16 +102,14 @@ pub fn run_agent(a: AgentArgs) -> Result<()> {
     Ok(())
 }
 
-/// Cores the floor's processes used over their ticks after the warm-up: the plant's window in
-/// floor.json plus each agent's report (None when none measured).
-fn floor_cores(dir: &Path, floor: &serde_json::Value, modules: usize) -> Option<f64> {
-    let window = |v: serde_json::Value| serde_json::from_value::<CpuWindow>(v).ok()?.cores();
+/// The CPU windows of the floor's processes over their ticks after the warm-up: the plant's in
+/// floor.json and each agent's report.
+fn floor_windows(dir: &Path, floor: &serde_json::Value, modules: usize) -> Vec<CpuWindow> {
     let agents = (1..=modules).filter_map(|id| {
         let text = std::fs::read_to_string(dir.join(format!("logs/agent-{id}.cpu.json"))).ok()?;
-        window(serde_json::from_str(&text).ok()?)
+        serde_json::from_str::<CpuWindow>(&text).ok()
     });
-    let all: Vec<f64> = window(floor["cpu"].clone()).into_iter().chain(agents).collect();
-    (!all.is_empty()).then(|| all.iter().sum())
+    serde_json::from_value::<CpuWindow>(floor["cpu"].clone()).ok().into_iter().chain(agents).collect()
 }
 
 /// What the floor of one `mrfa bench loop` runs.
@@ -131,7 +129,7 @@ pub struct FloorSetup<'a> {
 }
 
 /// Runs the floor as N + 1 processes of this binary in `dir` and returns its floor.json, with
-/// `cpu_cores` added: the processes' cores over their ticks after the warm-up.
+/// `cpu_cores` and `wakeups_per_tick` added: the processes' over their ticks after the warm-up.
 pub fn run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json::Value> {
     let n = setup.modules;
     std::fs::create_dir_all(dir.join("logs"))?;
@@ -173,6 +171,9 @@ pub fn run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json:
     }
     result?;
     let mut floor: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?;
-    floor["cpu_cores"] = floor_cores(dir, &floor, n).into();
+    let windows = floor_windows(dir, &floor, n);
+    let cores: Vec<f64> = windows.iter().filter_map(CpuWindow::cores).collect();
+    floor["cpu_cores"] = (!cores.is_empty()).then(|| cores.iter().sum::<f64>()).into();
+    floor["wakeups_per_tick"] = mrfa_shared::cpu_window::wakeups_per_tick(&windows, setup.rate_hz).into();
     Ok(floor)
 }

@@ -24,3 +24,4 @@ pub mod replay;
 pub mod run;
 pub mod settle;
 pub mod suspicion;
+pub mod wake;

@@ -5,6 +5,7 @@ use crate::{
     barrier::LockstepBarrier,
     io::{Motor, Sensors, SimMotor, SimSensors},
     settle::{SETTLE_POLL, Settle, stalled},
+    wake::Wake,
 };
 use anyhow::{Context, Result};
 use mrfa_shared::{
@@ -93,10 +94,8 @@ impl Ports {
             admin_replies: transport.publisher(Channel::AdminReply)?,
             admin_seen: transport.subscriber(Channel::AdminReply)?,
             wake_monitor: transport.notifier(Inbox::Monitor)?,
-            // Every agent wakes on sensor frames and on commands. Waking followers on commands
-            // only halves their wake-ups but was measured slower (p50 124 → 223 µs on the bare
-            // floor, N = 6): a follower woken by the sensor frame is usually still running when
-            // the command lands.
+            // In this order: the bits of [`crate::wake`]. Which of them wake the agent depends
+            // on its standing ([`Wake::next`]).
             inbox: transport.listeners(&[Inbox::Sensors, Inbox::Agents])?,
             motor: SimMotor::open(transport)?,
             sensors: SimSensors::open(transport)?,
@@ -169,13 +168,17 @@ pub fn run(
     let mut allocs = RoleAllocations::default();
     // One outbox for the life of the process: each flush empties it and it keeps its capacity.
     let mut out = Outbox::default();
+    // The allocation count at the wake-up of the last tick handled after the warm-up, and
+    // whether it led then.
+    let mut span: Option<(u64, bool)> = None;
     while !shutdown.load(Ordering::Relaxed) {
+        let wake = Wake::next(core.leader() == core.id(), IDLE_PERIOD);
         let asked = Instant::now();
-        ports.inbox.wait(IDLE_PERIOD)?;
+        ports.inbox.wait_on(wake.mask, wake.timeout)?;
         let woke = Instant::now();
         let allocs_before = allocations();
         // How much longer than asked this agent was away: not running (stopped, starved).
-        let overslept = (woke - asked).saturating_sub(IDLE_PERIOD);
+        let overslept = (woke - asked).saturating_sub(wake.timeout);
         if overslept > LONG_STALL {
             eprintln!("module-agent {}: did not run for {:.0} ms (scheduling stall)", core.id(), overslept.as_secs_f64() * 1e3);
         }
@@ -187,8 +190,14 @@ pub fn run(
         }
         exchange(&mut ports, &mut core, &mut out)?;
         if handled.is_some_and(|k| k >= WARMUP_TICKS) {
-            let role = if core.leader() == core.id() { &mut allocs.leader } else { &mut allocs.follower };
-            role.add(allocs_before);
+            // A tick's allocations run from its wake-up to the next tick's: a follower's second
+            // wake-up (for the command, where it publishes its setpoint) and the transport's
+            // threads count too. Counting the frame's wake-up alone missed those: a follower
+            // read 0.67-1.05 a tick where every one of its ticks allocates at least once.
+            if let Some((since, led)) = span.replace((allocs_before, core.leader() == core.id())) {
+                let role = if led { &mut allocs.leader } else { &mut allocs.follower };
+                role.add_span(since, allocs_before);
+            }
             allocs.cpu.tick();
         }
         if core.has_left() {

@@ -73,8 +73,13 @@ pub struct TickAllocations {
 impl TickAllocations {
     /// Adds one tick that began when the process had made `before` allocations.
     pub fn add(&mut self, before: u64) {
+        self.add_span(before, allocations());
+    }
+
+    /// Adds one tick over which the process's count went from `from` to `to`.
+    pub fn add_span(&mut self, from: u64, to: u64) {
         self.ticks += 1;
-        self.allocations += allocations().saturating_sub(before);
+        self.allocations += to.saturating_sub(from);
     }
 
     /// Allocations per tick (None before any tick).

@@ -2,6 +2,7 @@
 //! sizes as a real tick, without election, control or allocation.
 
 use anyhow::Result;
+use module_agent::wake;
 use mrfa_shared::{
     channels::{Channel, Inbox},
     cpu_window::CpuWindow,
@@ -25,15 +26,17 @@ pub fn run(instance: &str, id: u16, leader: u16, transport: &impl Transport, shu
     let mut motor = transport.publisher::<MotorSetpoint>(Channel::Motor)?;
     let mut wake_agents = transport.notifier(Inbox::Agents)?;
     let mut wake_plant = transport.notifier(Inbox::Plant)?;
-    // The same wake-up pattern as the runtime: every agent on sensor frames and on commands.
+    // The same wake-up pattern as the runtime (module_agent::wake): the leader on sensor
+    // frames, a follower on sensor frames and commands.
     let mut inbox = transport.listeners(&[Inbox::Sensors, Inbox::Agents])?;
+    let mask = if id == leader { wake::Wake::LEADER } else { wake::Wake::FOLLOWER };
     println!("ready");
     std::io::stdout().flush().ok();
     let mut seq = 0;
     let mut cmd = ArrayCommand::default();
     let mut cpu = CpuWindow::default();
     while !shutdown.load(Ordering::Relaxed) {
-        inbox.wait(Duration::from_millis(50))?;
+        inbox.wait_on(mask, Duration::from_millis(50))?;
         while let Some(f) = sensors.try_recv()? {
             if id == leader {
                 seq += 1;

@@ -227,6 +227,11 @@ impl Iceoryx {
             .node
             .service_builder(&self.service_name(&name)?)
             .event()
+            // Every notification carries the default event id 0. A listener's drain swaps one
+            // atomic counter per possible id (iceoryx2's default allows 256): 2 kB of shared
+            // counters on each of the ≈ 4 drains of every wake-up, 14 % of an agent's CPU in
+            // `perf record` of `mrfa bench loop`.
+            .event_id_max_value(0)
             .max_notifiers(PORTS)
             .max_listeners(PORTS)
             .max_nodes(NODES)
@@ -433,6 +438,34 @@ mod tests {
             let t0 = Instant::now();
             assert!(inbox.wait(Duration::from_secs(10)).unwrap(), "the pending event is reported");
             assert!(t0.elapsed() < Duration::from_secs(5), "woke at once, not at the timeout: {:?}", t0.elapsed());
+        }
+    }
+
+    #[test]
+    fn a_masked_out_inbox_neither_ends_the_wait_nor_stays_pending() {
+        // What a leader relies on (module_agent::wake): its own command's notification of the
+        // agents' inbox does not wake it, and is gone by its next wait.
+        let array = format!("t-mask-{}", std::process::id());
+        let _cleanup = Namespace(array.clone());
+        {
+            let t = Iceoryx::new(&array, "agent-1").unwrap();
+            let mut inbox = t.listeners(&[Inbox::Sensors, Inbox::Agents]).unwrap();
+            let (mut sensors, mut agents) = (t.notifier(Inbox::Sensors).unwrap(), t.notifier(Inbox::Agents).unwrap());
+            agents.notify().unwrap();
+            let wait = Duration::from_millis(30);
+            let t0 = Instant::now();
+            // Only the sensor inbox (bit 0) may end it: it runs to its timeout.
+            inbox.wait_on(1, wait).unwrap();
+            assert!(t0.elapsed() >= wait, "a masked-out notification ended the wait after {:?}", t0.elapsed());
+            // Drained by that wait: the next one, on both inboxes, sleeps to its timeout too.
+            let t0 = Instant::now();
+            assert!(!inbox.wait_on(0b11, wait).unwrap(), "nothing was pending");
+            assert!(t0.elapsed() >= wait, "woke after {:?}", t0.elapsed());
+            // A sensor frame still ends it at once.
+            sensors.notify().unwrap();
+            let t0 = Instant::now();
+            assert!(inbox.wait_on(1, Duration::from_secs(10)).unwrap());
+            assert!(t0.elapsed() < Duration::from_secs(5), "woke after {:?}", t0.elapsed());
         }
     }
 }
