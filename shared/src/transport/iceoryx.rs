@@ -340,8 +340,15 @@ impl Listener for IoxInbox {
             Ok(_) | Err(nix::errno::Errno::EINTR) => {}
             Err(e) => return Err(err(&e)),
         }
-        // Always drain what is pending, or the next wait returns at once (pitfall 6).
-        for p in &self.ports {
+        // Drain what ppoll found ready, or the next wait returns at once (pitfall 6). Only
+        // those: a try_wait on an idle port costs two recvfrom (iceoryx2 polls the socket,
+        // then empties it), and whatever came after ppoll, or to a port not waited on, is
+        // taken by the next wait's drain above.
+        let waited = self.ports.iter().enumerate().filter(|(i, _)| mask & (1 << i) != 0).map(|(_, p)| p);
+        for (p, polled) in waited.zip(&self.polled) {
+            if polled.any() == Some(false) {
+                continue;
+            }
             match p.try_wait(|_| woken = true) {
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
                 Err(e) => return Err(err(&e)),
@@ -438,6 +445,35 @@ mod tests {
             let t0 = Instant::now();
             assert!(inbox.wait(Duration::from_secs(10)).unwrap(), "the pending event is reported");
             assert!(t0.elapsed() < Duration::from_secs(5), "woke at once, not at the timeout: {:?}", t0.elapsed());
+        }
+    }
+
+    #[test]
+    fn a_notification_during_the_wait_ends_it_and_is_drained_by_it() {
+        // The drain after ppoll takes only the ports ppoll found ready: the one notified while
+        // the wait slept must be among them, or the next wait would return at once.
+        let array = format!("t-during-{}", std::process::id());
+        let _cleanup = Namespace(array.clone());
+        {
+            let t = Iceoryx::new(&array, "agent-1").unwrap();
+            let mut inbox = t.listeners(&[Inbox::Sensors, Inbox::Agents]).unwrap();
+            let notifier = std::thread::spawn({
+                let array = array.clone();
+                move || {
+                    let t = Iceoryx::new(&array, "plant").unwrap();
+                    let mut agents = t.notifier(Inbox::Agents).unwrap();
+                    std::thread::sleep(Duration::from_millis(50));
+                    agents.notify().unwrap();
+                }
+            });
+            let t0 = Instant::now();
+            assert!(inbox.wait_on(0b11, Duration::from_secs(10)).unwrap(), "the notification woke it");
+            assert!(t0.elapsed() < Duration::from_secs(5), "woke after {:?}", t0.elapsed());
+            notifier.join().unwrap();
+            let wait = Duration::from_millis(30);
+            let t0 = Instant::now();
+            assert!(!inbox.wait_on(0b11, wait).unwrap(), "nothing was pending");
+            assert!(t0.elapsed() >= wait, "woke after {:?}: the notification was left pending", t0.elapsed());
         }
     }
 
