@@ -157,12 +157,38 @@ pub fn wait_with_watchdog(mut child: Child, instance: &str, limit: Duration) -> 
             return child.wait_with_output().unwrap();
         }
         if Instant::now() > deadline {
-            // Its process group (children spawned by [`spawn_group`] lead one): the [`Group`]
-            // guard of the test kills it and removes the shared memory as the panic unwinds.
+            // First as a user stops it (SIGTERM: a launcher ends the flight and writes its
+            // events.jsonl and summary, left in the run folder for the post-mortem), then for
+            // good. Its process group (children spawned by [`spawn_group`] lead one): the
+            // [`Group`] guard of the test kills it and removes the shared memory as the panic
+            // unwinds.
+            let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            let stop_by = Instant::now() + Duration::from_secs(15);
+            while Instant::now() < stop_by && child.try_wait().unwrap().is_none() {
+                std::thread::sleep(Duration::from_millis(50));
+            }
             let _ = child.kill();
-            panic!("watchdog: {instance} still running after {limit:?}");
+            panic!("watchdog: {instance} still running after {limit:?} (SIGTERM, then SIGKILL); its stderr ended:\n{}", stderr_tail(child));
         }
         std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The last lines a killed child wrote to its piped stderr, waited for at most 5 s (a process
+/// it started may still hold the pipe open until the test's [`Group`] guard kills it).
+fn stderr_tail(child: Child) -> String {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output().map(|o| String::from_utf8_lossy(&o.stderr).into_owned()));
+    });
+    match rx.recv_timeout(Duration::from_secs(5)) {
+        Ok(Ok(text)) => {
+            let lines: Vec<&str> = text.lines().collect();
+            lines[lines.len().saturating_sub(40)..].join("\n")
+        }
+        Ok(Err(e)) => format!("(not read: {e})"),
+        Err(_) => "(not read within 5 s: the pipe is still held open)".into(),
     }
 }
 
