@@ -79,8 +79,7 @@ pub struct LoopReport {
 
 /// Cores used by the processes of `reports` over their steady-state windows (None: none measured).
 pub fn cpu_cores(reports: &[mrfa_shared::transport::DropReport]) -> Option<f64> {
-    let cores: Vec<f64> = reports.iter().filter_map(|r| r.cpu?.cores()).collect();
-    (!cores.is_empty()).then(|| cores.iter().sum())
+    mrfa_shared::cpu_window::cores_of(reports.iter().filter_map(|r| r.cpu.as_ref()))
 }
 
 /// Allocations per tick by role, from the processes' reports (their sums over processes).

@@ -172,8 +172,7 @@ pub fn run(dir: &Path, instance: &str, setup: &FloorSetup) -> Result<serde_json:
     result?;
     let mut floor: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("floor.json"))?)?;
     let windows = floor_windows(dir, &floor, n);
-    let cores: Vec<f64> = windows.iter().filter_map(CpuWindow::cores).collect();
-    floor["cpu_cores"] = (!cores.is_empty()).then(|| cores.iter().sum::<f64>()).into();
+    floor["cpu_cores"] = mrfa_shared::cpu_window::cores_of(&windows).into();
     floor["wakeups_per_tick"] = mrfa_shared::cpu_window::wakeups_per_tick(&windows, setup.rate_hz).into();
     Ok(floor)
 }

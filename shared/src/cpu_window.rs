@@ -74,6 +74,12 @@ impl CpuWindow {
     }
 }
 
+/// Cores a set of processes used: the sum of their windows' (None when none measured).
+pub fn cores_of<'a>(windows: impl IntoIterator<Item = &'a CpuWindow>) -> Option<f64> {
+    let cores: Vec<f64> = windows.into_iter().filter_map(CpuWindow::cores).collect();
+    (!cores.is_empty()).then(|| cores.iter().sum())
+}
+
 /// Wake-ups a tick of a set of processes at `rate_hz`: the sum of their rates over the rate
 /// (None when none measured).
 pub fn wakeups_per_tick<'a>(windows: impl IntoIterator<Item = &'a CpuWindow>, rate_hz: f64) -> Option<f64> {
@@ -106,5 +112,7 @@ mod tests {
         let windows = [w(4000, 2.0), w(1000, 1.0), CpuWindow::default()];
         approx::assert_abs_diff_eq!(wakeups_per_tick(&windows, 1000.0).unwrap(), 3.0, epsilon = 1e-12);
         assert_eq!(wakeups_per_tick(&[], 1000.0), None);
+        approx::assert_abs_diff_eq!(cores_of(&windows).unwrap(), 0.15, epsilon = 1e-12);
+        assert_eq!(cores_of(&[]), None);
     }
 }
